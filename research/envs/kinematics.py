@@ -1,0 +1,174 @@
+"""Batched, differentiable leg and centre-of-mass kinematics relative to the torso.
+
+Forward kinematics comes from pytorch-kinematics, built from the same MJCF as the
+simulation (``build_mjcf(..., free_joint=False)``), rooted at the torso's geometric centre.
+Every quantity is expressed in the **torso frame** (+x forward, +y left, +z up; m, rad).
+
+Mixed statures in one batch: every length of the body scales with ``height / 1.8``
+(``research.envs.body``), so positions at stature h are ``h / 1.8`` times those of the
+nominal chain at the same joint angles, rotations are unchanged, and only the segment masses
+need evaluating per stature. One chain therefore serves a whole batch of different bodies.
+
+Jacobians are geometric: for a revolute joint j with world axis a_j at point p_j, the
+column for a point c downstream is a_j x (c - p_j). For the whole-body COM this sums over
+the bodies below j, which is (m_below_j / M) a_j x (com_below_j - p_j).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import mujoco
+import numpy as np
+import pytorch_kinematics as pk
+import torch
+
+from research.envs.body import NOMINAL_HEIGHT_M, body_spec
+from research.envs.mjcf import JOINT_NAMES, SIDES, build_mjcf
+
+LEG_DOF = 6
+"""Joints per leg; q is ordered left leg then right leg, as JOINT_NAMES."""
+
+
+@lru_cache(maxsize=1)
+def _nominal_tables():
+    """Chain, joint axes and body inertial data of the nominal 1.8 m model (cached, float64, CPU)."""
+    xml = build_mjcf(NOMINAL_HEIGHT_M, free_joint=False)
+    model = mujoco.MjModel.from_xml_string(xml)
+    chain = pk.build_chain_from_mjcf(xml, body="torso").to(dtype=torch.float64)
+    assert tuple(chain.get_joint_parameter_names()) == JOINT_NAMES
+    _offsets_in_float64(chain, model)
+    bodies = [model.body(i).name for i in range(1, model.nbody)]  # skip world
+    body_ids = list(range(1, model.nbody))
+    # Which joint each body hangs below: below[j, b] = 1 if body b moves with joint j.
+    below = torch.zeros(len(JOINT_NAMES), len(bodies), dtype=torch.float64)
+    for bi, b in enumerate(body_ids):
+        node = b
+        while node > 0:
+            for k in range(model.body_jntnum[node]):
+                below[JOINT_NAMES.index(model.joint(model.body_jntadr[node] + k).name), bi] = 1.0
+            node = model.body_parentid[node]
+    joint_bodies = [model.body(model.joint(name).bodyid[0]).name for name in JOINT_NAMES]
+    axes = torch.stack([chain.find_frame(b).joint.axis.to(torch.float64) for b in joint_bodies])
+    ipos = torch.tensor(model.body_ipos[1:], dtype=torch.float64)
+    nominal_mass = torch.tensor(model.body_mass[1:], dtype=torch.float64)
+    return chain, bodies, joint_bodies, below, axes, ipos, nominal_mass
+
+
+def _offsets_in_float64(chain: pk.Chain, model: mujoco.MjModel) -> None:
+    """Re-read each frame's fixed offset from the compiled model in float64.
+
+    pytorch-kinematics 0.10's MJCF loader stores link offsets in float32 whatever the chain's
+    dtype, which limits its positions to ~1e-8 m; the checks against MuJoCo want ~1e-12.
+    Every joint sits at its body's origin (joint pos 0), so a frame's offset is the body's
+    (or site's) pos and quat.
+    """
+    for idx, name in chain.idx_to_frame.items():
+        if idx == 0:
+            continue  # the root: identity
+        obj = model.body(name) if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name) >= 0 else model.site(name)
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, obj.quat)
+        offset = np.eye(4)
+        offset[:3, :3], offset[:3, 3] = rot.reshape(3, 3), obj.pos
+        chain._static_offsets[idx] = torch.from_numpy(offset)
+
+
+def _segment_of(body: str) -> str | None:
+    """Table 1 segment whose mass a body carries, or None for a light joint link."""
+    if body.endswith("_link"):
+        return None
+    for side in SIDES:
+        if body.startswith(side + "_"):
+            return body[len(side) + 1 :]
+    return body
+
+
+@dataclass
+class KinematicsOutput:
+    """All torso-frame kinematics of a batch at one configuration (B = batch size).
+
+    sole_pos: (B, 2, 3) left and right sole centres, m.
+    foot_jacobian: (B, 2, 6, 6) J_k of Eq. 24: rows [v; w] of each sole w.r.t. its own leg's
+        six joints (left leg: q[:, :6]; right leg: q[:, 6:]).
+    com: (B, 3) X_GC-COM of Eq. 19, whole-body COM relative to the torso centre, m.
+    com_jacobian: (B, 3, 12) J_GC-COM of Eq. 22, w.r.t. all 12 joints; ``[..., :6]`` is
+        J_GC-COM-l and ``[..., 6:]`` is J_GC-COM-r of Eq. 23.
+    hip_pos: (B, 2, 3) X_GC-hip, torso centre to each hip joint, m (configuration-independent).
+    """
+
+    sole_pos: torch.Tensor
+    foot_jacobian: torch.Tensor
+    com: torch.Tensor
+    com_jacobian: torch.Tensor
+    hip_pos: torch.Tensor
+
+
+class Kinematics:
+    """Torso-rooted kinematics for a batch of exo-bipeds, possibly of different statures.
+
+    Args:
+        heights_m: (B,) statures (m), or one float for every env.
+        dtype, device: of every returned tensor; float64 for tests against MuJoCo.
+    """
+
+    def __init__(self, heights_m, dtype=torch.float64, device="cpu"):
+        chain, bodies, joint_bodies, below, axes, ipos, nominal_mass = _nominal_tables()
+        heights = torch.as_tensor(heights_m, dtype=torch.float64).reshape(-1)
+        specs = [body_spec(float(h)) for h in heights]  # validates each stature
+        self.dtype, self.device = dtype, torch.device(device)
+        self.chain = chain.to(dtype=dtype, device=self.device)
+        self.bodies, self.joint_bodies = bodies, joint_bodies
+        masses = []
+        for spec in specs:
+            masses.append([
+                spec.segments[seg].mass_kg if (seg := _segment_of(b)) else float(nominal_mass[i])
+                for i, b in enumerate(bodies)
+            ])
+        to = dict(dtype=dtype, device=self.device)
+        self.mass = torch.tensor(masses, **to)  # (B, nb) kg
+        self.total_mass = self.mass.sum(-1)  # (B,) kg
+        self.scale = (heights / NOMINAL_HEIGHT_M).to(**to)  # (B,)
+        self.below = below.to(**to)  # (12, nb)
+        self.axes = axes.to(**to)  # (12, 3), in each joint's body frame
+        self.ipos = ipos.to(**to)  # (nb, 3), nominal, body frame
+        hips = torch.tensor([s.hip_offset_m for s in specs], **to)  # (B, 3), left hip
+        self.hip_pos = torch.stack([hips, hips * torch.tensor([1.0, -1.0, 1.0], **to)], dim=1)
+
+    @property
+    def batch_size(self) -> int:
+        return self.scale.shape[0]
+
+    def __call__(self, q: torch.Tensor) -> KinematicsOutput:
+        """Kinematics at joint angles ``q`` (B, 12) rad, ordered as JOINT_NAMES."""
+        if q.shape != (self.batch_size, len(JOINT_NAMES)):
+            raise ValueError(f"q must have shape ({self.batch_size}, {len(JOINT_NAMES)}), got {tuple(q.shape)}")
+        fk = self.chain.forward_kinematics(q.to(self.dtype))
+        s = self.scale[:, None, None]
+        mat = {name: fk[name].get_matrix() for name in self.bodies + ["left_sole", "right_sole"]}
+        # Nominal-geometry positions; scaled to each stature below.
+        rot_b = torch.stack([mat[b][:, :3, :3] for b in self.bodies], dim=1)  # (B, nb, 3, 3)
+        org_b = torch.stack([mat[b][:, :3, 3] for b in self.bodies], dim=1)  # (B, nb, 3)
+        com_b = org_b + (rot_b @ self.ipos[None, :, :, None]).squeeze(-1)  # (B, nb, 3)
+        joint_org = torch.stack([mat[b][:, :3, 3] for b in self.joint_bodies], dim=1)  # (B, 12, 3)
+        joint_rot = torch.stack([mat[b][:, :3, :3] for b in self.joint_bodies], dim=1)
+        joint_axis = (joint_rot @ self.axes[None, :, :, None]).squeeze(-1)  # (B, 12, 3)
+
+        m = self.mass  # (B, nb)
+        com = (m[..., None] * com_b).sum(1) / self.total_mass[:, None]  # (B, 3) nominal geometry
+        m_below = m @ self.below.T  # (B, 12)
+        com_below = torch.einsum("jn,bn,bnk->bjk", self.below, m, com_b) / m_below[..., None]
+        j_com = (m_below / self.total_mass[:, None])[..., None] * torch.linalg.cross(joint_axis, com_below - joint_org)
+
+        sole = torch.stack([mat["left_sole"][:, :3, 3], mat["right_sole"][:, :3, 3]], dim=1)  # (B, 2, 3)
+        legs = joint_org.reshape(-1, 2, LEG_DOF, 3), joint_axis.reshape(-1, 2, LEG_DOF, 3)
+        lin = torch.linalg.cross(legs[1], sole[:, :, None, :] - legs[0])  # (B, 2, 6, 3)
+        foot_jac = torch.cat([s[..., None] * lin.transpose(-1, -2), legs[1].transpose(-1, -2)], dim=-2)
+        return KinematicsOutput(
+            sole_pos=s * sole,
+            foot_jacobian=foot_jac,
+            com=s[:, 0] * com,
+            com_jacobian=s * j_com.transpose(-1, -2),
+            hip_pos=self.hip_pos,
+        )
