@@ -146,7 +146,8 @@ def _leg(spec: BodySpec, side: str) -> str:
     jz, jy, jx, jk, jay, jax = JOINTS
     exo_thigh, exo_shank = s["exo_thigh"], s["exo_shank"]
     sole_z = -foot.size_m[2]
-    pad = (foot.size_m[0], foot.size_m[1], 2 * SOLE_PAD_THICKNESS_M * spec.scale)
+    # 10% wider than the sole so that contacts at its corners fall inside.
+    pad = (1.1 * foot.size_m[0], 1.1 * foot.size_m[1], 2 * SOLE_PAD_THICKNESS_M * spec.scale)
     return f"""
     <body name="{side}_hip_z_link" pos="{_v((hx, sign * hy, hz))}">
       {light}{joint(jz)}

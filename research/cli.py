@@ -1,0 +1,146 @@
+"""The one command-line front end: ``research <command> ...``.
+
+Every command validates its input before doing any work, and a bad value exits with code 2
+and a one-line message (argparse's convention), writing nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from research.envs.body import HeightOutOfRangeError, check_height
+
+
+def _height(text: str) -> float:
+    try:
+        return check_height(float(text))
+    except ValueError as e:  # HeightOutOfRangeError included
+        raise argparse.ArgumentTypeError(str(e) if isinstance(e, HeightOutOfRangeError) else f"not a number: {text!r}")
+
+
+def model_summary(height_m: float) -> dict:
+    """JSON-ready summary of the compiled MuJoCo model at a stature, read back from MjModel."""
+    import mujoco
+
+    from research.envs.body import body_spec
+    from research.envs.mjcf import JOINT_NAMES, JOINTS, load_model
+
+    spec = body_spec(height_m)
+    model = load_model(height_m)
+    segments = {}
+    for name in ("torso", "thigh", "shank", "foot", "backpack", "exo_thigh", "exo_shank"):
+        body = name if name in ("torso", "backpack") else f"left_{name}"
+        bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
+        gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, body)
+        segments[name] = {
+            "mass_kg": round(float(model.body_mass[bid]), 6),
+            "size_m": [round(2 * float(v), 6) for v in model.geom_size[gid]],
+        }
+    return {
+        "height_m": spec.height_m,
+        "total_mass_kg": round(float(mujoco.mj_getTotalmass(model)), 6),
+        "human_mass_kg": round(spec.human_mass_kg, 6),
+        "device_mass_kg": round(spec.device_mass_kg, 6),
+        "leg_length_m": round(spec.leg_length_m, 6),
+        "standing_torso_height_m": round(spec.standing_torso_height_m, 6),
+        "timestep_s": float(model.opt.timestep),
+        "integrator": "implicitfast",
+        "frame": "x forward, y left, z up (the paper's y forward, x right)",
+        "joints": {
+            f"{j.name}": {
+                "range_rad": [round(v, 6) for v in j.range_rad],
+                "torque_limit_nm": j.torque_limit_nm,
+                "kp": j.kp,
+                "kd": j.kd,
+            }
+            for j in JOINTS
+        },
+        "num_joints": len(JOINT_NAMES),
+        "segments": segments,
+    }
+
+
+def cmd_model(args: argparse.Namespace) -> int:
+    from research.envs.mjcf import build_mjcf
+
+    summary = model_summary(args.height)
+    if args.mjcf:
+        Path(args.mjcf).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.mjcf).write_text(build_mjcf(args.height))
+    if args.png:
+        from research.envs.render import save_statures_figure
+
+        save_statures_figure(args.png, heights_m=(args.height,))
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(
+            f"exo-biped {summary['height_m']:.2f} m: {summary['total_mass_kg']:.2f} kg "
+            f"(human {summary['human_mass_kg']:.2f} + device {summary['device_mass_kg']:.2f}), "
+            f"leg {summary['leg_length_m']:.3f} m, {summary['num_joints']} joints, dt {summary['timestep_s']} s"
+        )
+        for name, seg in summary["segments"].items():
+            print(f"  {name:10s} {seg['mass_kg']:8.4f} kg  {' x '.join(f'{v:.4f}' for v in seg['size_m'])} m")
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from research.bench import bench_kinematics
+
+    import torch
+
+    result = bench_kinematics(args.num_envs, args.seconds, dtype=getattr(torch, args.dtype))
+    print(json.dumps(result, indent=2) if args.json else result)
+    return 0
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}")
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}")
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="research", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("model", help="build the exo-biped at a stature; print its summary")
+    p.add_argument("--height", type=_height, default=1.8, help="stature in m (default 1.8)")
+    p.add_argument("--mjcf", help="write the simulation MJCF here")
+    p.add_argument("--png", help="write a rendered picture here")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(func=cmd_model)
+
+    p = sub.add_parser("bench", help="time the hot paths (kinematics) on this machine")
+    p.add_argument("--num-envs", type=_positive_int, default=64, help="batch size (default 64)")
+    p.add_argument("--seconds", type=_positive_float, default=2.0, help="time to spend per measurement")
+    p.add_argument("--dtype", choices=("float32", "float64"), default="float32")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,79 @@
+"""The simulation model compiles, stands, senses and respects its limits at every stature."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from research.envs.body import body_spec
+from research.envs.mjcf import JOINT_NAMES, JOINTS, build_mjcf, load_model
+
+HEIGHTS = (1.3, 1.4, 1.8, 2.2, 2.3)
+
+
+@pytest.mark.parametrize("height", HEIGHTS)
+def test_stands_for_one_second_with_joints_held_at_zero(height):
+    model = load_model(height)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    z0 = data.qpos[2]
+    assert z0 == pytest.approx(body_spec(height).standing_torso_height_m + 0.001, abs=1e-12)
+    zs = []
+    for _ in range(int(1.0 / model.opt.timestep)):
+        data.ctrl[:] = 0.0  # position targets 0, velocity targets 0, no feedforward
+        mujoco.mj_step(model, data)
+        zs.append(data.qpos[2])
+    assert np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))
+    assert np.max(np.abs(np.array(zs) - z0)) < 0.02
+    assert np.abs(data.qpos[7:]).max() < 0.02  # joints stay near zero
+    # Both soles carry the weight: touch sensors sum to m g.
+    weight = mujoco.mj_getTotalmass(model) * 9.81
+    touch = data.sensor("left_touch").data[0] + data.sensor("right_touch").data[0]
+    assert touch == pytest.approx(weight, rel=0.02)
+
+
+def test_angles_are_radians_and_ranges_are_full_human_range():
+    model = load_model(1.8)
+    knee = model.joint("left_knee").range
+    assert knee[1] == pytest.approx(np.deg2rad(135))  # degrees would give 2.36 deg
+    for name in JOINT_NAMES:
+        lo, hi = model.joint(name).range
+        assert lo <= 0.0 <= hi and hi - lo > np.deg2rad(45), name
+
+
+def test_actuator_sum_is_clamped_to_the_torque_limit():
+    model = load_model(1.8)
+    data = mujoco.MjData(model)
+    knee = JOINT_NAMES.index("left_knee")
+    limit = next(j for j in JOINTS if j.name == "knee").torque_limit_nm
+    data.ctrl[3 * knee] = 2.0  # far position target
+    data.ctrl[3 * knee + 1] = 20.0  # fast velocity target
+    data.ctrl[3 * knee + 2] = limit  # and full feedforward
+    mujoco.mj_forward(model, data)
+    dof = model.joint("left_knee").dofadr[0]
+    assert data.qfrc_actuator[dof] == pytest.approx(limit, rel=1e-9)
+
+
+def test_sensors_and_sites_are_present():
+    model = load_model(1.8)
+    for name in ("left_touch", "right_touch", "torso_quat", "torso_gyro", "torso_linvel", "com_pos", "com_vel"):
+        assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, name) >= 0, name
+    for name in ("torso_center", "left_sole", "right_sole", "imu"):
+        assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name) >= 0, name
+    assert model.nu == 3 * len(JOINT_NAMES)
+    assert model.opt.timestep == 0.002
+
+
+def test_com_sensor_is_the_whole_body_com():
+    model = load_model(1.8)
+    data = mujoco.MjData(model)
+    data.qpos[7:] = np.random.default_rng(1).uniform(-0.3, 0.3, 12)
+    mujoco.mj_forward(model, data)
+    manual = (model.body_mass[:, None] * data.xipos).sum(0) / model.body_mass.sum()
+    np.testing.assert_allclose(data.sensor("com_pos").data, manual, atol=1e-12)
+
+
+def test_kinematic_variant_has_no_free_joint_and_same_bodies():
+    kin = mujoco.MjModel.from_xml_string(build_mjcf(1.8, free_joint=False))
+    sim = load_model(1.8)
+    assert kin.nq == 12 and sim.nq == 19
+    np.testing.assert_allclose(kin.body_mass, sim.body_mass)

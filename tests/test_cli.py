@@ -1,0 +1,61 @@
+"""Smoke tests: the command-line front end and the reproduce script, in subprocesses."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(*args, cwd=ROOT):
+    return subprocess.run([sys.executable, *args], cwd=cwd, capture_output=True, text=True, timeout=300)
+
+
+def test_model_json_reports_table_1():
+    r = run("-m", "research.cli", "model", "--height", "1.8", "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["height_m"] == 1.8 and out["timestep_s"] == 0.002
+    assert out["human_mass_kg"] == pytest.approx(77.825) and out["device_mass_kg"] == pytest.approx(13.0)
+    assert out["segments"]["torso"] == {"mass_kg": 50.85, "size_m": [0.18, 0.36, 0.72]}
+    assert out["segments"]["backpack"]["mass_kg"] == 5.0
+    assert out["leg_length_m"] == pytest.approx(0.441 + 0.414 + 0.03)
+
+
+@pytest.mark.parametrize("height", ["1.29", "2.31", "tall"])
+def test_bad_height_exits_2_and_writes_nothing(tmp_path, height):
+    mjcf = tmp_path / "m.xml"
+    r = run("-m", "research.cli", "model", "--height", height, "--mjcf", str(mjcf), "--png", str(tmp_path / "m.png"))
+    assert r.returncode == 2
+    assert "supported range [1.3, 2.3]" in r.stderr or "not a number" in r.stderr
+    assert "Traceback" not in r.stderr
+    assert not any(tmp_path.iterdir())
+
+
+def test_model_writes_mjcf_and_picture(tmp_path):
+    r = run("-m", "research.cli", "model", "--height", "2.0", "--mjcf", str(tmp_path / "m.xml"),
+            "--png", str(tmp_path / "m.png"))
+    assert r.returncode == 0, r.stderr
+    import mujoco
+
+    assert mujoco.MjModel.from_xml_path(str(tmp_path / "m.xml")).nu == 36
+    assert (tmp_path / "m.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_render_draws_the_body():
+    from research.envs.render import render_standing
+
+    image = render_standing(1.8, width=160, height=240)
+    assert image.shape == (240, 160, 3)
+    # The skin-coloured torso is in the picture, not just sky and floor.
+    skin = (abs(image[..., 0].astype(int) - 200) < 40) & (image[..., 2] < 170) & (image[..., 0] > image[..., 2] + 30)
+    assert skin.sum() > 200
+
+
+def test_reproduce_quick(tmp_path):
+    r = run("paper_figures/reproduce.py", "--quick", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "fig_1_statures.png").exists() and (tmp_path / "exo_biped_1.8m.xml").exists()
