@@ -32,3 +32,74 @@ def bench_kinematics(num_envs: int = 64, seconds: float = 2.0, dtype=torch.float
         "calls": len(times),
         "torch_threads": torch.get_num_threads(),
     }
+
+
+def _peak_rss_mb() -> float:
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def bench_env(num_envs: int = 64, seconds: float = 20.0, threads: int = 2, heights_m=(1.8,)) -> dict:
+    """Raw MuJoCo stepping and the env's control steps, on the same models, batch and threads.
+
+    physics_steps_per_s: ``mujoco.rollout`` advancing the batch's standing states, 100
+        physics steps per call (call overhead amortized away): the ceiling.
+    env_steps_per_s: ``ExoBipedEnv.step`` control steps summed over the batch, with the
+        joints held at zero (the same standing physics), observation, rewards and
+        bookkeeping included.
+    env_vs_physics: env_steps_per_s * substeps / physics_steps_per_s (1.0 = no overhead).
+    """
+    import mujoco
+    from mujoco import rollout
+
+    from research.envs.exo_env import EnvConfig, ExoBipedEnv
+    from research.envs.physics import CONTROL_SPEC
+
+    env = ExoBipedEnv(EnvConfig(num_envs=num_envs, heights_m=tuple(heights_m), threads=threads), seed=0)
+    td = env.reset()
+    td.update(env.zero_action())
+    ph = env.physics
+
+    # Raw physics: same models, same standing initial states, same thread count. The two
+    # measurements alternate in short blocks so that machine noise hits both alike.
+    nstep = 100
+    control = np.zeros((num_envs, nstep, ph.ncontrol))
+    state_out = np.zeros((num_envs, nstep, ph.nstate))
+    sensor_out = np.zeros((num_envs, nstep, ph.sensordata.shape[1]))
+    datas = [mujoco.MjData(ph.models[0]) for _ in range(ph.threads)]
+    raw_state = ph.state.copy()
+    raw_steps = env_steps = 0
+    raw_time = env_time = 0.0
+    for _ in range(3):
+        env.step(td)  # warm-up
+    block = min(0.25, seconds / 8)
+    with rollout.Rollout(nthread=ph.threads) as r:
+        while raw_time + env_time < seconds:
+            t0 = time.perf_counter()
+            while time.perf_counter() - t0 < block:
+                r.rollout(ph.models, datas, raw_state, control, control_spec=CONTROL_SPEC, skip_checks=True,
+                          nstep=nstep, state=state_out, sensordata=sensor_out)
+                raw_state = state_out[:, -1].copy()
+                raw_steps += num_envs * nstep
+            raw_time += time.perf_counter() - t0
+            t0 = time.perf_counter()
+            while time.perf_counter() - t0 < block:
+                env.step(td)
+                env_steps += num_envs
+            env_time += time.perf_counter() - t0
+    physics_steps_per_s = raw_steps / raw_time
+    env_steps_per_s = env_steps / env_time
+    fell = int((ph.qpos[:, 2] < 0.6 * env.scale).sum())
+    env.close()
+    return {
+        "num_envs": num_envs,
+        "threads": ph.threads,
+        "substeps": ph.substeps,
+        "physics_steps_per_s": round(physics_steps_per_s, 1),
+        "env_steps_per_s": round(env_steps_per_s, 1),
+        "env_vs_physics": round(env_steps_per_s * ph.substeps / physics_steps_per_s, 4),
+        "realtime_factor": round(env_steps_per_s / 50.0, 1),
+        "fallen_during_bench": fell,
+        "peak_rss_mb": round(_peak_rss_mb(), 1),
+    }

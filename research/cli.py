@@ -88,11 +88,14 @@ def cmd_model(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from research.bench import bench_kinematics
-
     import torch
 
-    result = bench_kinematics(args.num_envs, args.seconds, dtype=getattr(torch, args.dtype))
+    from research.bench import bench_env, bench_kinematics
+
+    result = {} if args.kinematics_only else bench_env(args.num_envs, args.seconds, threads=args.threads)
+    kin = bench_kinematics(args.num_envs, min(args.seconds, 2.0), dtype=getattr(torch, args.dtype))
+    result["kinematics_ms_per_call"] = kin["kinematics_ms_per_call"]
+    result.setdefault("num_envs", args.num_envs)
     print(json.dumps(result, indent=2) if args.json else result)
     return 0
 
@@ -128,9 +131,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=cmd_model)
 
-    p = sub.add_parser("bench", help="time the hot paths (kinematics) on this machine")
+    p = sub.add_parser("bench", help="throughput: raw physics vs the env, and the kinematics cost")
     p.add_argument("--num-envs", type=_positive_int, default=64, help="batch size (default 64)")
-    p.add_argument("--seconds", type=_positive_float, default=2.0, help="time to spend per measurement")
+    p.add_argument("--seconds", type=_positive_float, default=20.0, help="total measuring time (default 20)")
+    p.add_argument("--threads", type=_positive_int, default=2, help="physics threads (default 2)")
+    p.add_argument("--kinematics-only", action="store_true", help="time only the kinematics call")
     p.add_argument("--dtype", choices=("float32", "float64"), default="float32")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_bench)

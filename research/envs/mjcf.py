@@ -87,8 +87,8 @@ JOINTS = (
     JointSpec("hip_y", (0.0, -1.0, 0.0), (radians(-30), radians(120)), 200.0, 1000.0, 50.0),
     JointSpec("hip_x", (1.0, 0.0, 0.0), (radians(-30), radians(45)), 200.0, 1000.0, 50.0),
     JointSpec("knee", (0.0, 1.0, 0.0), (radians(0), radians(135)), 200.0, 1000.0, 50.0),
-    JointSpec("ankle_y", (0.0, -1.0, 0.0), (radians(-50), radians(20)), 150.0, 400.0, 20.0),
-    JointSpec("ankle_x", (-1.0, 0.0, 0.0), (radians(-15), radians(35)), 150.0, 400.0, 20.0),
+    JointSpec("ankle_y", (0.0, -1.0, 0.0), (radians(-50), radians(20)), 150.0, 2000.0, 40.0),
+    JointSpec("ankle_x", (-1.0, 0.0, 0.0), (radians(-15), radians(35)), 150.0, 2000.0, 40.0),
 )
 SIDES = ("left", "right")
 JOINT_NAMES = tuple(f"{side}_{j.name}" for side in SIDES for j in JOINTS)

@@ -1,0 +1,310 @@
+"""The batched exo-biped environment (TorchRL ``EnvBase``, ``batch_size=[N]``).
+
+N MuJoCo simulations in one process (``physics.BatchedMujoco``), a 50 Hz control loop
+(Sec. 5), pushes at the torso centre (Sec. 6), random target coordinates and speeds
+(Sec. 5.2), resets when the torso falls (Sec. 6). The action is the low-level joint command
+-- position targets, velocity targets and feedforward torques for the 12 joints -- so any
+controller, classical or learned, drives the same physics; composing the core controller
+with a residual policy happens in a layer above this env.
+
+Observations (all float32, world frame unless noted; +x forward, +y left, +z up)::
+
+    torso_pos      (N, 3)  m
+    torso_quat     (N, 4)  w, x, y, z
+    torso_angle    (N, 1)  P of Eq. 4: angle between torso z and world z, rad
+    torso_linvel   (N, 3)  m/s
+    torso_angvel   (N, 3)  torso frame (gyro), rad/s
+    com_pos        (N, 3)  whole-body COM minus torso centre, m
+    com_vel        (N, 3)  COM velocity minus torso velocity, m/s
+    joint_pos      (N, 12) rad, ordered as mjcf.JOINT_NAMES
+    joint_vel      (N, 12) rad/s
+    contact        (N, 2)  left, right sole in contact (1.0) or not (0.0)
+    contact_force  (N, 2)  normal force at each sole, N
+    sole_pos       (N, 6)  left then right sole centre, m
+    target_xy      (N, 2)  target coordinate, m
+    target_speed   (N, 1)  m/s
+    time           (N, 1)  s since reset
+    unstable       (N, 1)  bool: a numerical blow-up ended this step (keep out of training)
+    reward_terms/* (N, 1)  every reward term of rewards.py, whatever the preset
+
+Episodes end (``terminated``) when the torso centre drops below 0.6 m x (h / 1.8) or passes
+``max_forward_m``; they are ``truncated`` at ``max_episode_steps`` (Table 2: 32,000) and when
+the env blew up numerically. A new random target is drawn whenever the torso passes the
+current target's forward coordinate (Sec. 6); on a waypoint path, the next waypoint.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from research.envs import commands, rewards
+from research.envs.body import NOMINAL_HEIGHT_M, check_height
+from research.envs.mjcf import JOINT_NAMES, JOINTS, TIMESTEP_S
+from research.envs.perturbations import Perturbations
+from research.envs.physics import BatchedMujoco
+
+FALL_HEIGHT_M = 0.6
+"""Torso height below which the 1.8 m biped has fallen (m); scales with stature."""
+CONTACT_THRESHOLD_N = 1.0
+"""A sole touches the ground when its normal force exceeds this (N)."""
+
+OBS_SIZES = {
+    "torso_pos": 3, "torso_quat": 4, "torso_angle": 1, "torso_linvel": 3, "torso_angvel": 3,
+    "com_pos": 3, "com_vel": 3, "joint_pos": 12, "joint_vel": 12, "contact": 2,
+    "contact_force": 2, "sole_pos": 6, "target_xy": 2, "target_speed": 1, "time": 1,
+}
+REWARD_TERMS = ("height", "target", "speed", "speed_abs", "forward_travel", "torso_stability")
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Settings of the exo-biped environment."""
+
+    num_envs: int = 16
+    """Simulations in the batch (N)."""
+    heights_m: tuple[float, ...] = (NOMINAL_HEIGHT_M,)
+    """Statures (m): one for every env, or one per env (length N) to mix them."""
+    control_hz: float = 50.0
+    """Control rate (Hz); physics substeps at the model's 2 ms timestep in between."""
+    max_episode_steps: int = 32_000
+    """Truncation (control steps), Table 2."""
+    max_forward_m: float = 100.0
+    """Episodes end when the torso passes this forward coordinate (m)."""
+    reward: str = "eq28"
+    """Reward preset: one of rewards.REWARD_PRESETS."""
+    path: str | None = None
+    """None: random targets (training); else a Fig. 10 path preset of commands.PATHS."""
+    target_speed_range_mps: tuple[float, float] = commands.TARGET_SPEED_RANGE_MPS
+    """Target speeds are drawn uniformly from this range at reset (m/s)."""
+    init_joint_noise_rad: float = 0.02
+    """Initial joint angles are uniform in +-this (rad)."""
+    init_yaw_noise_rad: float = 0.05
+    """Initial torso yaw is uniform in +-this (rad)."""
+    init_forward_speed_mps: tuple[float, float] = (0.0, 0.0)
+    """Initial forward velocity of the whole body, uniform in this range (m/s)."""
+    threads: int = 2
+    """Threads stepping the physics."""
+
+
+def substeps(config: EnvConfig, timestep_s: float) -> int:
+    """Physics steps per control step; the control period must be a whole number of them."""
+    n = 1.0 / (config.control_hz * timestep_s)
+    if abs(n - round(n)) > 1e-9 or round(n) < 1:
+        raise ValueError(f"control_hz={config.control_hz} is not a whole divisor of 1/{timestep_s} s")
+    return int(round(n))
+
+
+def _validate(config: EnvConfig) -> np.ndarray:
+    if config.num_envs < 1:
+        raise ValueError(f"num_envs must be >= 1, got {config.num_envs}")
+    heights = np.asarray(config.heights_m, dtype=np.float64).reshape(-1)
+    if heights.size == 1:
+        heights = np.full(config.num_envs, heights[0])
+    if heights.size != config.num_envs:
+        raise ValueError(f"heights_m has {heights.size} entries; give 1 or num_envs={config.num_envs}")
+    for h in heights:
+        check_height(h)
+    if config.reward not in rewards.REWARD_PRESETS:
+        raise ValueError(f"unknown reward preset {config.reward!r}; choose one of {', '.join(rewards.REWARD_PRESETS)}")
+    if config.path is not None:
+        commands.waypoint_path(config.path)  # raises on an unknown preset
+    if config.max_episode_steps < 1:
+        raise ValueError(f"max_episode_steps must be >= 1, got {config.max_episode_steps}")
+    return heights
+
+
+def _yaw(quat: np.ndarray) -> np.ndarray:
+    w, x, y, z = quat.T
+    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+class ExoBipedEnv(EnvBase):
+    """N exo-bipeds in one process. See the module docstring for keys and units."""
+
+    def __init__(self, config: EnvConfig = EnvConfig(), seed: int = 0, device="cpu"):
+        heights = _validate(config)
+        super().__init__(device=device, batch_size=torch.Size([config.num_envs]))
+        self.config = config
+        self.physics = BatchedMujoco(
+            heights, substeps=substeps(config, TIMESTEP_S), threads=min(config.threads, config.num_envs)
+        )
+        self.heights = heights
+        self.scale = heights / NOMINAL_HEIGHT_M
+        self.perturbations = Perturbations(config.num_envs)
+        self.path = None if config.path is None else commands.waypoint_path(config.path)
+        n = config.num_envs
+        self.target_xy = np.zeros((n, 2))
+        self.target_speed = np.zeros(n)
+        self.waypoint_index = np.zeros(n, dtype=np.int64)
+        self.step_count = np.zeros(n, dtype=np.int64)
+        self.unstable_count = 0
+        self._make_specs()
+        self._set_seed(seed)
+
+    # ---- specs ------------------------------------------------------------------------------
+    def _make_specs(self) -> None:
+        n, f32 = self.batch_size, torch.float32
+        obs = {k: Unbounded(shape=(*n, d), dtype=f32) for k, d in OBS_SIZES.items()}
+        obs["unstable"] = Unbounded(shape=(*n, 1), dtype=torch.bool)
+        obs["reward_terms"] = Composite({k: Unbounded(shape=(*n, 1), dtype=f32) for k in REWARD_TERMS}, shape=n)
+        self.observation_spec = Composite(obs, shape=n)
+        lo = torch.tensor([j.range_rad[0] for j in JOINTS] * 2, dtype=f32).expand(*n, 12)
+        hi = torch.tensor([j.range_rad[1] for j in JOINTS] * 2, dtype=f32).expand(*n, 12)
+        tau = torch.tensor([j.torque_limit_nm for j in JOINTS] * 2, dtype=f32).expand(*n, 12)
+        self.action_spec = Composite(
+            q_target=Bounded(low=lo, high=hi, shape=(*n, 12), dtype=f32),
+            qd_target=Bounded(low=-20.0, high=20.0, shape=(*n, 12), dtype=f32),
+            tau_ff=Bounded(low=-tau, high=tau, shape=(*n, 12), dtype=f32),
+            shape=n,
+        )
+        self.reward_spec = Unbounded(shape=(*n, 1), dtype=f32)
+        flag = lambda: Categorical(n=2, shape=(*n, 1), dtype=torch.bool)  # noqa: E731
+        self.done_spec = Composite(done=flag(), terminated=flag(), truncated=flag(), shape=n)
+
+    def _set_seed(self, seed: int | None) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    # ---- reset ------------------------------------------------------------------------------
+    def _reset_envs(self, ids: np.ndarray) -> None:
+        """Randomized initial state, commands and an empty force table for envs ``ids``."""
+        cfg, k = self.config, len(ids)
+        qpos = self.physics.default_qpos()[ids]
+        qpos[:, 7:] += self.rng.uniform(-cfg.init_joint_noise_rad, cfg.init_joint_noise_rad, (k, 12))
+        yaw = self.rng.uniform(-cfg.init_yaw_noise_rad, cfg.init_yaw_noise_rad, k)
+        qpos[:, 3:7] = np.stack([np.cos(yaw / 2), 0 * yaw, 0 * yaw, np.sin(yaw / 2)], axis=-1)
+        qvel = np.zeros((k, self.physics.nv))
+        qvel[:, 0] = self.rng.uniform(*cfg.init_forward_speed_mps, k)
+        self.physics.set_state(ids, qpos, qvel)
+        # Drop the body so that its lowest sole sits 1 mm above the ground.
+        soles = np.stack([self.physics.sensor("left_sole_pos")[ids, 2], self.physics.sensor("right_sole_pos")[ids, 2]])
+        qpos[:, 2] -= soles.min(axis=0) - 0.001
+        self.physics.set_state(ids, qpos, qvel)
+        self.target_speed[ids] = commands.sample_target_speed(self.rng, k, cfg.target_speed_range_mps)
+        self.waypoint_index[ids] = 0
+        self.target_xy[ids] = self._new_targets(ids)
+        self.step_count[ids] = 0
+        self.perturbations.clear(ids)
+
+    def _new_targets(self, ids: np.ndarray) -> np.ndarray:
+        if self.path is None:
+            return commands.sample_targets(self.rng, self.physics.qpos[ids, :2])
+        return self.path[np.minimum(self.waypoint_index[ids], len(self.path) - 1)]
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        mask = None if tensordict is None else tensordict.get("_reset", None)
+        ids = np.arange(self.config.num_envs) if mask is None else np.nonzero(mask.reshape(-1).cpu().numpy())[0]
+        self._reset_envs(ids)
+        zeros = np.zeros(self.config.num_envs)
+        out = self._observe(unstable=np.zeros(self.config.num_envs, dtype=bool),
+                            terms={k: zeros for k in REWARD_TERMS})
+        done = torch.zeros((*self.batch_size, 1), dtype=torch.bool)
+        out.update({"done": done, "terminated": done.clone(), "truncated": done.clone()})
+        return out
+
+    # ---- step -------------------------------------------------------------------------------
+    def control_from_action(self, tensordict: TensorDictBase) -> np.ndarray:
+        """(N, 36) MuJoCo controls, joint-major [pos, vel, tau] as the actuators are declared."""
+        parts = [tensordict.get(k).detach().to("cpu", torch.float64).numpy() for k in ("q_target", "qd_target", "tau_ff")]
+        return np.stack(parts, axis=-1).reshape(self.config.num_envs, 3 * len(JOINT_NAMES))
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        ctrl = self.control_from_action(tensordict)
+        ph = self.physics
+        x_before = ph.qpos[:, 0].copy()
+        force = self.perturbations.force(ph.time, _yaw(ph.qpos[:, 3:7]))
+        unstable = ph.step(ctrl, force).unstable
+        self.step_count += 1
+        if unstable.any():
+            ids = np.nonzero(unstable)[0]
+            self.unstable_count += len(ids)
+            self._reset_envs(ids)
+            x_before[ids] = ph.qpos[ids, 0]
+        terms = self._reward_terms(x_before)
+        terms = {k: np.where(unstable, 0.0, v) for k, v in terms.items()}
+        reward = rewards.total(terms, self.config.reward)
+
+        torso = ph.qpos[:, :3]
+        passed = torso[:, 0] > self.target_xy[:, 0]
+        if passed.any():
+            ids = np.nonzero(passed)[0]
+            self.waypoint_index[ids] += 1
+            self.target_xy[ids] = self._new_targets(ids)
+        fallen = torso[:, 2] < FALL_HEIGHT_M * self.scale
+        terminated = (fallen | (torso[:, 0] > self.config.max_forward_m)) & ~unstable
+        truncated = (self.step_count >= self.config.max_episode_steps) | unstable
+
+        out = self._observe(unstable, terms)
+        col = lambda a: torch.from_numpy(np.ascontiguousarray(a)).reshape(*self.batch_size, 1)  # noqa: E731
+        out.update({
+            "reward": col(reward.astype(np.float32)),
+            "terminated": col(terminated),
+            "truncated": col(truncated),
+            "done": col(terminated | truncated),
+        })
+        return out
+
+    def _reward_terms(self, x_before: np.ndarray) -> dict[str, np.ndarray]:
+        ph = self.physics
+        torso_xy, vel_xy = ph.qpos[:, :2], ph.qvel[:, :2]
+        return {
+            "height": rewards.height(ph.qpos[:, 2], self.scale),
+            "target": rewards.target_error(torso_xy, self.target_xy),
+            "speed": rewards.speed(vel_xy, self.target_speed),
+            "speed_abs": rewards.speed(vel_xy, self.target_speed, absolute=True),
+            "forward_travel": rewards.forward_travel(x_before, ph.qpos[:, 0]),
+            "torso_stability": rewards.torso_stability(self.torso_angle(), ph.qvel[:, 3:6]),
+        }
+
+    # ---- observations -----------------------------------------------------------------------
+    def torso_angle(self) -> np.ndarray:
+        """(N,) P of Eq. 4: acos of the world-z component of the torso's z axis (rad)."""
+        _, x, y, _ = self.physics.qpos[:, 3:7].T
+        return np.arccos(np.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0))
+
+    def _observe(self, unstable: np.ndarray, terms: dict[str, np.ndarray]) -> TensorDict:
+        ph = self.physics
+        qpos, qvel = ph.qpos, ph.qvel
+        touch = np.concatenate([ph.sensor("left_touch"), ph.sensor("right_touch")], axis=-1)
+        values = {
+            "torso_pos": qpos[:, :3],
+            "torso_quat": qpos[:, 3:7],
+            "torso_angle": self.torso_angle()[:, None],
+            "torso_linvel": qvel[:, :3],
+            "torso_angvel": ph.sensor("torso_gyro"),
+            "com_pos": ph.sensor("com_pos") - qpos[:, :3],
+            "com_vel": ph.sensor("com_vel") - qvel[:, :3],
+            "joint_pos": qpos[:, 7:],
+            "joint_vel": qvel[:, 6:],
+            "contact": (touch > CONTACT_THRESHOLD_N).astype(np.float64),
+            "contact_force": touch,
+            "sole_pos": np.concatenate([ph.sensor("left_sole_pos"), ph.sensor("right_sole_pos")], axis=-1),
+            "target_xy": self.target_xy,
+            "target_speed": self.target_speed[:, None],
+            "time": ph.time[:, None],
+        }
+        flat = np.concatenate([values[k] for k in OBS_SIZES], axis=-1).astype(np.float32)
+        chunks = torch.from_numpy(flat).split(list(OBS_SIZES.values()), dim=-1)
+        out = dict(zip(OBS_SIZES, chunks))
+        out["unstable"] = torch.from_numpy(unstable.copy()).reshape(*self.batch_size, 1)
+        term_arr = torch.from_numpy(np.stack([terms[k] for k in REWARD_TERMS], axis=-1).astype(np.float32))
+        out["reward_terms"] = TensorDict(dict(zip(REWARD_TERMS, term_arr.split(1, dim=-1))), batch_size=self.batch_size)
+        return TensorDict(out, batch_size=self.batch_size)
+
+    # ---- helpers for controllers and tests --------------------------------------------------
+    def zero_action(self) -> TensorDict:
+        """Hold every joint at zero with zero velocity target and no feedforward torque."""
+        z = torch.zeros((*self.batch_size, 12))
+        return TensorDict({"q_target": z, "qd_target": z.clone(), "tau_ff": z.clone()}, batch_size=self.batch_size)
+
+    def config_dict(self) -> dict:
+        return asdict(self.config)
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        self.physics.close()
+        super().close(raise_if_closed=raise_if_closed)

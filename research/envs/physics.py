@@ -1,0 +1,179 @@
+"""Physics backend: N MuJoCo simulations stepped together in C, on all cores.
+
+Why this and not TorchRL's ``MujocoEnv``: its C-MuJoCo backend simulates one env, so a
+batch would go through ``SerialEnv``/``ParallelEnv`` (one Python step or one process per
+env), which on a 2-core machine costs more than the physics. Here the whole batch is one
+array of MuJoCo states, ``(N, nstate)``, advanced by ``mujoco.rollout`` with a persistent
+thread pool: no Python per env or per substep on the hot path. The env (``exo_env.py``)
+talks only to the small interface below (``step``, ``set_state``, ``qpos``, ``qvel``,
+``sensor``), so a GPU backend (mujoco-torch, MJX) can replace this class behind the same
+env API.
+
+Statures may be mixed: each env has its own ``MjModel``; all share one size signature.
+Commands are held constant across the substeps of a control period (zero-order hold); the
+PD loops inside MuJoCo still run at every physics step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+from research.envs.mjcf import JOINT_NAMES, load_model
+
+STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
+CONTROL_SPEC = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_XFRC_APPLIED
+
+MAX_SPEED = 50.0
+"""Any generalized velocity above this (m/s or rad/s) is a numerical blow-up."""
+MAX_ACCEL = 5e4
+"""Any generalized acceleration above this (m/s^2 or rad/s^2), measured across one physics
+step, is a numerical blow-up (a 1000 N push on the 50 kg torso is 20 m/s^2; foot impacts
+reach a few thousand)."""
+
+
+@lru_cache(maxsize=32)
+def cached_model(height_m: float) -> mujoco.MjModel:
+    """One compiled model per stature, shared by every env of that stature (read-only use)."""
+    return load_model(height_m)
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """What one control period produced, per env.
+
+    unstable: (N,) bool; NaN/Inf, MuJoCo's own reset after a bad acceleration, or
+        velocities/accelerations past MAX_SPEED/MAX_ACCEL at any substep.
+    """
+
+    unstable: np.ndarray
+
+
+class BatchedMujoco:
+    """N MuJoCo simulations held as one state array.
+
+    Args:
+        heights_m: (N,) statures (m).
+        substeps: physics steps per control step.
+        threads: worker threads for ``mujoco.rollout``.
+    """
+
+    def __init__(self, heights_m, substeps: int, threads: int = 2):
+        self.heights = np.asarray(heights_m, dtype=np.float64).reshape(-1)
+        self.models = [cached_model(float(h)) for h in self.heights]
+        m = self.models[0]
+        self.num_envs, self.substeps, self.threads = len(self.models), int(substeps), int(threads)
+        self.nq, self.nv, self.nu, self.nbody = m.nq, m.nv, m.nu, m.nbody
+        self.nstate = mujoco.mj_stateSize(m, STATE_SPEC)
+        self.ncontrol = mujoco.mj_stateSize(m, CONTROL_SPEC)
+        self._qpos0 = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_TIME)
+        self._qvel0 = self._qpos0 + self.nq
+        self.torso_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "torso")
+        self._xfrc0 = self.nu + 6 * self.torso_id
+        self.sensor_slices = {
+            m.sensor(i).name: slice(m.sensor_adr[i], m.sensor_adr[i] + m.sensor_dim[i]) for i in range(m.nsensor)
+        }
+        self._thread_data = [mujoco.MjData(m) for _ in range(self.threads)]
+        self._scratch = {id(model): mujoco.MjData(model) for model in self.models}
+        self._rollout = rollout.Rollout(nthread=self.threads)
+        self.state = np.zeros((self.num_envs, self.nstate))
+        self.sensordata = np.zeros((self.num_envs, m.nsensordata))
+        self._control = np.zeros((self.num_envs, self.substeps, self.ncontrol))
+        self._state_out = np.zeros((self.num_envs, self.substeps, self.nstate))
+        self._sensor_out = np.zeros((self.num_envs, self.substeps, m.nsensordata))
+        self.timestep = float(m.opt.timestep)
+        self.joint_names = JOINT_NAMES
+
+    def close(self) -> None:
+        self._rollout.close()
+
+    # ---- state accessors (views into the batch state) -------------------------------------
+    @property
+    def qpos(self) -> np.ndarray:
+        """(N, nq): torso position (3, world), quaternion (4, w first), 12 joint angles (rad)."""
+        return self.state[:, self._qpos0 : self._qpos0 + self.nq]
+
+    @property
+    def qvel(self) -> np.ndarray:
+        """(N, nv): torso linear velocity (3, world), angular velocity (3, torso frame), 12 joint rates."""
+        return self.state[:, self._qvel0 : self._qvel0 + self.nv]
+
+    @property
+    def time(self) -> np.ndarray:
+        """(N,) simulated time since each env's last reset (s)."""
+        return self.state[:, 0]
+
+    def sensor(self, name: str) -> np.ndarray:
+        """(N, dim) the named sensor at the end of the last control period."""
+        return self.sensordata[:, self.sensor_slices[name]]
+
+    # ---- stepping --------------------------------------------------------------------------
+    def step(self, ctrl: np.ndarray, torso_force: np.ndarray) -> StepResult:
+        """Advance every env by one control period.
+
+        Args:
+            ctrl: (N, nu) actuator controls, held for the period.
+            torso_force: (N, 3) world-frame force (N) at the torso's centre of mass, held for
+                the period (the torso body's COM is the geometric centre: Table 1 offset 0).
+        """
+        self._control[:, :, : self.nu] = ctrl[:, None, :]
+        self._control[:, :, self._xfrc0 : self._xfrc0 + 3] = torso_force[:, None, :]
+        start_time = self.state[:, 0].copy()
+        start_qvel = self.qvel.copy()
+        self._rollout.rollout(
+            self.models,
+            self._thread_data,
+            self.state,
+            self._control,
+            control_spec=CONTROL_SPEC,
+            skip_checks=True,
+            nstep=self.substeps,
+            state=self._state_out,
+            sensordata=self._sensor_out,
+        )
+        unstable = self._unstable(start_time, start_qvel)
+        self.state[:] = self._state_out[:, -1]
+        self.sensordata[:] = self._sensor_out[:, -1]
+        return StepResult(unstable=unstable)
+
+    def _unstable(self, start_time: np.ndarray, start_qvel: np.ndarray) -> np.ndarray:
+        """(N,) bool: a blow-up anywhere in the period just simulated.
+
+        MuJoCo itself resets a simulation whose state turns NaN or huge (its mj_check*
+        functions), so a blow-up shows as a jump back in time; anything that slips through shows
+        as a non-finite final state or a velocity or acceleration out of bounds at some substep.
+        """
+        traj = self._state_out
+        qvel = traj[:, :, self._qvel0 : self._qvel0 + self.nv]
+        with np.errstate(invalid="ignore"):
+            finite = np.isfinite(traj[:, -1]).all(axis=1) & np.isfinite(self._sensor_out[:, -1]).all(axis=1)
+            too_fast = np.abs(qvel).max(axis=(1, 2)) > MAX_SPEED
+            dv = np.abs(np.diff(qvel, axis=1)).max(axis=(1, 2)) if self.substeps > 1 else 0.0
+            dv = np.maximum(dv, np.abs(qvel[:, 0] - start_qvel).max(axis=1))
+            elapsed = traj[:, -1, 0] - start_time
+        time_jump = np.abs(elapsed - self.substeps * self.timestep) > 1e-9
+        return ~finite | too_fast | (dv / self.timestep > MAX_ACCEL) | time_jump
+
+    # ---- resets -----------------------------------------------------------------------------
+    def set_state(self, env_ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """Put envs ``env_ids`` at (qpos, qvel) with time 0 and refresh their sensors.
+
+        A loop over the envs being reset (rare, not per step): MuJoCo needs one forward pass each
+        to compute the sensors of the new state.
+        """
+        for k, i in enumerate(np.asarray(env_ids).reshape(-1)):
+            model = self.models[i]
+            data = self._scratch[id(model)]
+            mujoco.mj_resetData(model, data)
+            data.qpos[:], data.qvel[:] = qpos[k], qvel[k]
+            mujoco.mj_forward(model, data)
+            mujoco.mj_getState(model, data, self.state[i], STATE_SPEC)
+            self.sensordata[i] = data.sensordata
+
+    def default_qpos(self) -> np.ndarray:
+        """(N, nq) every env's model standing with joints at zero (its qpos0)."""
+        return np.stack([m.qpos0 for m in self.models])

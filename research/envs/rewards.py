@@ -1,0 +1,67 @@
+"""Reward terms: pure functions of the state, each returning (N,); one documented total.
+
+Eq. 28 (global method, waypoint following), exactly as printed::
+
+    r = min(z_torso, 1.2) - ((x - x_t)^2 + (y - y_t)^2) / (x_t^2 + y_t^2)
+        - 0.05 (sqrt(v_x^2 + v_y^2) - v_target)
+
+The printed speed term is signed: it rewards walking *slower* than the target. The preset
+``eq28_abs_speed`` reads it as the absolute error ``-0.05 |speed - v_target|`` instead.
+The height cap 1.2 m belongs to the 1.8 m model; it scales with stature (1.2 h / 1.8), so at
+1.8 m the term is exactly as printed. Target coordinates are in the world frame whose origin
+is the episode's start.
+
+Local method (Sec. 5.1): the foot-placement network is rewarded by forward travel (summed
+over a footstep, per control step here), the stance network by the norm of the torso angle
+and angular velocity (a penalty).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+HEIGHT_CAP_M = 1.2
+"""Eq. 28's torso-height cap for the 1.8 m model (m)."""
+SPEED_WEIGHT = 0.05
+"""Eq. 28's speed coefficient."""
+
+
+def height(torso_z: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """min(z_torso, 1.2 * h / 1.8); torso_z (N,) m, scale = h / 1.8 (N,)."""
+    return np.minimum(torso_z, HEIGHT_CAP_M * scale)
+
+
+def target_error(torso_xy: np.ndarray, target_xy: np.ndarray) -> np.ndarray:
+    """-|p - p_t|^2 / |p_t|^2 with torso and target (N, 2) in the world frame (m)."""
+    return -((torso_xy - target_xy) ** 2).sum(-1) / np.maximum((target_xy**2).sum(-1), 1e-9)
+
+
+def speed(torso_vel_xy: np.ndarray, target_speed: np.ndarray, absolute: bool = False) -> np.ndarray:
+    """-0.05 (|v| - v_target), or -0.05 ||v| - v_target| when ``absolute``; v (N, 2) m/s."""
+    err = np.linalg.norm(torso_vel_xy, axis=-1) - target_speed
+    return -SPEED_WEIGHT * (np.abs(err) if absolute else err)
+
+
+def forward_travel(x_before: np.ndarray, x_after: np.ndarray) -> np.ndarray:
+    """Forward displacement of the torso over the control step (m)."""
+    return x_after - x_before
+
+
+def torso_stability(torso_angle: np.ndarray, torso_angvel: np.ndarray) -> np.ndarray:
+    """-||(P, omega)||: torso angle P (N,) rad and angular velocity (N, 3) rad/s."""
+    return -np.sqrt(torso_angle**2 + (torso_angvel**2).sum(-1))
+
+
+REWARD_PRESETS = {
+    "eq28": ("height", "target", "speed"),
+    "eq28_abs_speed": ("height", "target", "speed_abs"),
+    "local_swing": ("forward_travel",),
+    "local_stance": ("torso_stability",),
+}
+"""Which named terms add up to the reward of each preset (unit weights: the weights are
+inside the terms, as printed in the paper)."""
+
+
+def total(terms: dict[str, np.ndarray], preset: str) -> np.ndarray:
+    """The reward: the plain sum of the preset's terms (N,). Every term is logged regardless."""
+    return sum(terms[name] for name in REWARD_PRESETS[preset])
