@@ -84,7 +84,7 @@ def check_height(height_m: float) -> float:
     h = float(height_m)
     if not (MIN_HEIGHT_M <= h <= MAX_HEIGHT_M):  # also rejects NaN
         raise HeightOutOfRangeError(
-            f"height {height_m!r} m is outside the supported range "
+            f"height {h:g} m is outside the supported range "
             f"[{MIN_HEIGHT_M}, {MAX_HEIGHT_M}] m"
         )
     return h

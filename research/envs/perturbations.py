@@ -31,7 +31,7 @@ def _check(name: str, values, minimum: float, strict: bool = False) -> np.ndarra
     arr = np.asarray(values, dtype=np.float64)
     bad = ~np.isfinite(arr) | ((arr <= minimum) if strict else (arr < minimum))
     if bad.any():
-        raise ValueError(f"{name} must be {'>' if strict else '>='} {minimum}, got {arr[bad].ravel()[0]!r}")
+        raise ValueError(f"{name} must be {'>' if strict else '>='} {minimum:g}, got {float(arr[bad].ravel()[0]):g}")
     return arr
 
 
@@ -69,7 +69,7 @@ class Perturbations:
         start = np.broadcast_to(_check("start time (s)", start_s, 0.0), ids.shape)
         direction = np.broadcast_to(np.asarray(direction_rad, dtype=np.float64), ids.shape)
         if not np.isfinite(direction).all():
-            raise ValueError(f"direction (rad) must be finite, got {direction!r}")
+            raise ValueError(f"direction (rad) must be finite, got {float(direction[~np.isfinite(direction)][0]):g}")
         # One new column per call keeps the table rectangular; unused cells have zero force.
         col = np.zeros((self.num_envs, 1))
         self.start = np.hstack([self.start, col.copy()])

@@ -1,0 +1,86 @@
+"""A single exo-biped as a gymnasium env, for users of other RL libraries.
+
+The same physics, model, rewards and perturbations as ``ExoBipedEnv`` (a batch of one).
+Observation: the env's named observations concatenated in ``exo_env.OBS_SIZES`` order
+(float32, 58 values). Action: 36 values, [q_target (12, rad), qd_target (12, rad/s),
+tau_ff (12, N m)], bounded by the joint ranges, 20 rad/s and the torque limits.
+``info`` carries every reward term and the ``unstable`` flag.
+"""
+
+from __future__ import annotations
+
+import gymnasium
+import numpy as np
+import torch
+from gymnasium import spaces
+from tensordict import TensorDict
+
+from research.envs.exo_env import OBS_SIZES, REWARD_TERMS, EnvConfig, ExoBipedEnv
+
+
+class ExoBipedGymEnv(gymnasium.Env):
+    """gymnasium.make("ExoBiped-v0", height_m=1.8, reward="eq28", path=None, max_episode_steps=32000)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+
+    def __init__(self, height_m: float = 1.8, reward: str = "eq28", path: str | None = None,
+                 max_episode_steps: int = 32_000, render_mode: str | None = None, **config):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        cfg = EnvConfig(num_envs=1, heights_m=(height_m,), reward=reward, path=path,
+                        max_episode_steps=max_episode_steps, threads=1, **config)
+        self._env = ExoBipedEnv(cfg)
+        self.render_mode = render_mode
+        self._renderer = None
+        size = sum(OBS_SIZES.values())
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float32)
+        spec = self._env.action_spec
+        low = np.concatenate([spec[k].space.low[0].numpy() for k in ("q_target", "qd_target", "tau_ff")])
+        high = np.concatenate([spec[k].space.high[0].numpy() for k in ("q_target", "qd_target", "tau_ff")])
+        self.action_space = spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
+
+    @staticmethod
+    def _flat(td: TensorDict) -> np.ndarray:
+        return torch.cat([td[k][0] for k in OBS_SIZES]).numpy()
+
+    def _info(self, td: TensorDict) -> dict:
+        info = {k: float(td["reward_terms", k][0, 0]) for k in REWARD_TERMS}
+        info["unstable"] = bool(td["unstable"][0, 0])
+        return info
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self._env.set_seed(seed)
+        td = self._env.reset()
+        return self._flat(td), self._info(td)
+
+    def step(self, action):
+        a = torch.as_tensor(np.asarray(action, dtype=np.float32)).reshape(3, 12)
+        td = TensorDict({"q_target": a[0:1], "qd_target": a[1:2], "tau_ff": a[2:3]}, batch_size=[1])
+        out = self._env.step(td)["next"]
+        return (self._flat(out), float(out["reward"][0, 0]), bool(out["terminated"][0, 0]),
+                bool(out["truncated"][0, 0]), self._info(out))
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        import mujoco
+
+        model = self._env.physics.models[0]
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(model, height=480, width=640)
+            self._data = mujoco.MjData(model)
+        mujoco.mj_setState(model, self._data, self._env.physics.state[0], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        mujoco.mj_forward(model, self._data)
+        camera = mujoco.MjvCamera()
+        camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+        camera.trackbodyid, camera.distance, camera.elevation = 1, 4.0, -10.0
+        self._renderer.update_scene(self._data, camera=camera)
+        return self._renderer.render().copy()
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        self._env.close()
