@@ -56,7 +56,9 @@ def bench_env(num_envs: int = 64, seconds: float = 20.0, threads: int = 2, heigh
     from research.envs.exo_env import EnvConfig, ExoBipedEnv
     from research.envs.physics import CONTROL_SPEC
 
-    env = ExoBipedEnv(EnvConfig(num_envs=num_envs, heights_m=tuple(heights_m), threads=threads), seed=0)
+    # Joints start exactly at zero so that the held pose stands for the whole measurement.
+    config = EnvConfig(num_envs=num_envs, heights_m=tuple(heights_m), threads=threads, init_joint_noise_rad=0.0)
+    env = ExoBipedEnv(config, seed=0)
     td = env.reset()
     td.update(env.zero_action())
     ph = env.physics
@@ -74,7 +76,8 @@ def bench_env(num_envs: int = 64, seconds: float = 20.0, threads: int = 2, heigh
     for _ in range(3):
         env.step(td)  # warm-up
     block = min(0.25, seconds / 8)
-    with rollout.Rollout(nthread=ph.threads) as r:
+    r = ph._rollout  # the env's own thread pool: same threads, and no second pool competing
+    if True:
         while raw_time + env_time < seconds:
             t0 = time.perf_counter()
             while time.perf_counter() - t0 < block:

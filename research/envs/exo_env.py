@@ -145,6 +145,7 @@ class ExoBipedEnv(EnvBase):
         self.step_count = np.zeros(n, dtype=np.int64)
         self.unstable_count = 0
         self._make_specs()
+        self._make_gather()
         self._set_seed(seed)
 
     # ---- specs ------------------------------------------------------------------------------
@@ -210,8 +211,8 @@ class ExoBipedEnv(EnvBase):
     # ---- step -------------------------------------------------------------------------------
     def control_from_action(self, tensordict: TensorDictBase) -> np.ndarray:
         """(N, 36) MuJoCo controls, joint-major [pos, vel, tau] as the actuators are declared."""
-        parts = [tensordict.get(k).detach().to("cpu", torch.float64).numpy() for k in ("q_target", "qd_target", "tau_ff")]
-        return np.stack(parts, axis=-1).reshape(self.config.num_envs, 3 * len(JOINT_NAMES))
+        parts = torch.stack([tensordict.get(k) for k in ("q_target", "qd_target", "tau_ff")], dim=-1)
+        return parts.detach().to("cpu", torch.float64).reshape(self.config.num_envs, -1).numpy()
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         ctrl = self.control_from_action(tensordict)
@@ -220,13 +221,15 @@ class ExoBipedEnv(EnvBase):
         force = self.perturbations.force(ph.time, _yaw(ph.qpos[:, 3:7]))
         unstable = ph.step(ctrl, force).unstable
         self.step_count += 1
-        if unstable.any():
+        any_unstable = unstable.any()
+        if any_unstable:
             ids = np.nonzero(unstable)[0]
             self.unstable_count += len(ids)
             self._reset_envs(ids)
             x_before[ids] = ph.qpos[ids, 0]
         terms = self._reward_terms(x_before)
-        terms = {k: np.where(unstable, 0.0, v) for k, v in terms.items()}
+        if any_unstable:
+            terms = {k: np.where(unstable, 0.0, v) for k, v in terms.items()}
         reward = rewards.total(terms, self.config.reward)
 
         torso = ph.qpos[:, :3]
@@ -235,19 +238,10 @@ class ExoBipedEnv(EnvBase):
             ids = np.nonzero(passed)[0]
             self.waypoint_index[ids] += 1
             self.target_xy[ids] = self._new_targets(ids)
-        fallen = torso[:, 2] < FALL_HEIGHT_M * self.scale
+        fallen = torso[:, 2] < self._fall_height
         terminated = (fallen | (torso[:, 0] > self.config.max_forward_m)) & ~unstable
         truncated = (self.step_count >= self.config.max_episode_steps) | unstable
-
-        out = self._observe(unstable, terms)
-        col = lambda a: torch.from_numpy(np.ascontiguousarray(a)).reshape(*self.batch_size, 1)  # noqa: E731
-        out.update({
-            "reward": col(reward.astype(np.float32)),
-            "terminated": col(terminated),
-            "truncated": col(truncated),
-            "done": col(terminated | truncated),
-        })
-        return out
+        return self._observe(unstable, terms, reward, terminated, truncated)
 
     def _reward_terms(self, x_before: np.ndarray) -> dict[str, np.ndarray]:
         ph = self.physics
@@ -267,33 +261,49 @@ class ExoBipedEnv(EnvBase):
         _, x, y, _ = self.physics.qpos[:, 3:7].T
         return np.arccos(np.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0))
 
-    def _observe(self, unstable: np.ndarray, terms: dict[str, np.ndarray]) -> TensorDict:
+    def _make_gather(self) -> None:
+        """Column map from [MuJoCo state | sensordata] to the flat observation (one fancy index per step)."""
         ph = self.physics
-        qpos, qvel = ph.qpos, ph.qvel
-        touch = np.concatenate([ph.sensor("left_touch"), ph.sensor("right_touch")], axis=-1)
-        values = {
-            "torso_pos": qpos[:, :3],
-            "torso_quat": qpos[:, 3:7],
-            "torso_angle": self.torso_angle()[:, None],
-            "torso_linvel": qvel[:, :3],
-            "torso_angvel": ph.sensor("torso_gyro"),
-            "com_pos": ph.sensor("com_pos") - qpos[:, :3],
-            "com_vel": ph.sensor("com_vel") - qvel[:, :3],
-            "joint_pos": qpos[:, 7:],
-            "joint_vel": qvel[:, 6:],
-            "contact": (touch > CONTACT_THRESHOLD_N).astype(np.float64),
-            "contact_force": touch,
-            "sole_pos": np.concatenate([ph.sensor("left_sole_pos"), ph.sensor("right_sole_pos")], axis=-1),
-            "target_xy": self.target_xy,
-            "target_speed": self.target_speed[:, None],
-            "time": ph.time[:, None],
+        q, v, nstate = ph._qpos0, ph._qvel0, ph.nstate
+        sens = lambda name: list(range(nstate + ph.sensor_slices[name].start, nstate + ph.sensor_slices[name].stop))  # noqa: E731
+        sources = {
+            "torso_pos": range(q, q + 3), "torso_quat": range(q + 3, q + 7), "torso_linvel": range(v, v + 3),
+            "torso_angvel": sens("torso_gyro"), "com_pos": sens("com_pos"), "com_vel": sens("com_vel"),
+            "joint_pos": range(q + 7, q + ph.nq), "joint_vel": range(v + 6, v + ph.nv),
+            "contact_force": sens("left_touch") + sens("right_touch"),
+            "sole_pos": sens("left_sole_pos") + sens("right_sole_pos"), "time": [0],
         }
-        flat = np.concatenate([values[k] for k in OBS_SIZES], axis=-1).astype(np.float32)
-        chunks = torch.from_numpy(flat).split(list(OBS_SIZES.values()), dim=-1)
-        out = dict(zip(OBS_SIZES, chunks))
-        out["unstable"] = torch.from_numpy(unstable.copy()).reshape(*self.batch_size, 1)
-        term_arr = torch.from_numpy(np.stack([terms[k] for k in REWARD_TERMS], axis=-1).astype(np.float32))
-        out["reward_terms"] = TensorDict(dict(zip(REWARD_TERMS, term_arr.split(1, dim=-1))), batch_size=self.batch_size)
+        offsets = np.cumsum([0, *OBS_SIZES.values()])
+        self._cols = {k: slice(offsets[i], offsets[i + 1]) for i, k in enumerate(OBS_SIZES)}
+        dst, src = [], []
+        for key, cols in sources.items():
+            dst += list(range(self._cols[key].start, self._cols[key].stop))
+            src += list(cols)
+        self._gather_dst, self._gather_src = np.array(dst), np.array(src)
+        self._flat = np.zeros((self.config.num_envs, offsets[-1]))
+        self._fall_height = FALL_HEIGHT_M * self.scale
+
+    def _observe(self, unstable, terms, reward=None, terminated=None, truncated=None) -> TensorDict:
+        """The step's TensorDict: observations, reward terms, and (after a step) reward and flags."""
+        ph, c, flat = self.physics, self._cols, self._flat
+        flat[:, self._gather_dst] = np.concatenate([ph.state, ph.sensordata], axis=1)[:, self._gather_src]
+        flat[:, c["torso_angle"]] = self.torso_angle()[:, None]
+        flat[:, c["com_pos"]] -= flat[:, c["torso_pos"]]
+        flat[:, c["com_vel"]] -= flat[:, c["torso_linvel"]]
+        flat[:, c["contact"]] = flat[:, c["contact_force"]] > CONTACT_THRESHOLD_N
+        flat[:, c["target_xy"]] = self.target_xy
+        flat[:, c["target_speed"]] = self.target_speed[:, None]
+        obs = torch.from_numpy(flat.astype(np.float32)).split(list(OBS_SIZES.values()), dim=-1)
+        out = dict(zip(OBS_SIZES, obs))
+        scalars = np.stack([terms[k] for k in REWARD_TERMS] + ([] if reward is None else [reward]), axis=-1)
+        scalars = torch.from_numpy(scalars.astype(np.float32)).split(1, dim=-1)
+        out["reward_terms"] = dict(zip(REWARD_TERMS, scalars))
+        if reward is not None:
+            out["reward"] = scalars[-1]
+            flags = torch.from_numpy(np.stack([terminated, truncated, terminated | truncated, unstable], axis=-1))
+            out["terminated"], out["truncated"], out["done"], out["unstable"] = flags.split(1, dim=-1)
+        else:
+            out["unstable"] = torch.from_numpy(unstable.copy()).reshape(*self.batch_size, 1)
         return TensorDict(out, batch_size=self.batch_size)
 
     # ---- helpers for controllers and tests --------------------------------------------------

@@ -150,13 +150,11 @@ class BatchedMujoco:
         traj = self._state_out
         qvel = traj[:, :, self._qvel0 : self._qvel0 + self.nv]
         with np.errstate(invalid="ignore"):
-            finite = np.isfinite(traj[:, -1]).all(axis=1) & np.isfinite(self._sensor_out[:, -1]).all(axis=1)
-            too_fast = np.abs(qvel).max(axis=(1, 2)) > MAX_SPEED
-            dv = np.abs(np.diff(qvel, axis=1)).max(axis=(1, 2)) if self.substeps > 1 else 0.0
-            dv = np.maximum(dv, np.abs(qvel[:, 0] - start_qvel).max(axis=1))
-            elapsed = traj[:, -1, 0] - start_time
-        time_jump = np.abs(elapsed - self.substeps * self.timestep) > 1e-9
-        return ~finite | too_fast | (dv / self.timestep > MAX_ACCEL) | time_jump
+            finite = np.isfinite(traj[:, -1].sum(axis=1) + self._sensor_out[:, -1].sum(axis=1))
+            dv = np.abs(np.diff(qvel, axis=1, prepend=start_qvel[:, None])).max(axis=(1, 2))
+            bad = (np.abs(qvel).max(axis=(1, 2)) > MAX_SPEED) | (dv > MAX_ACCEL * self.timestep)
+        time_jump = np.abs(traj[:, -1, 0] - start_time - self.substeps * self.timestep) > 1e-9
+        return ~finite | bad | time_jump
 
     # ---- resets -----------------------------------------------------------------------------
     def set_state(self, env_ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
