@@ -3,7 +3,8 @@
 N MuJoCo simulations in one process (``physics.BatchedMujoco``), a 50 Hz control loop
 (Sec. 5), pushes at the torso centre (Sec. 6), random target coordinates and speeds
 (Sec. 5.2), resets when the torso falls (Sec. 6). The action is the low-level joint command
--- position targets, velocity targets and feedforward torques for the 12 joints -- so any
+-- position targets, velocity targets, feedforward torques and PD gains for the 12 joints,
+``tau = kp (q* - q) + kd (qd* - qd) + tau_ff`` at the physics rate -- so any
 controller, classical or learned, drives the same physics; composing the core controller
 with a residual policy happens in a layer above this env.
 
@@ -45,7 +46,7 @@ from torchrl.envs import EnvBase
 
 from research.envs import commands, rewards
 from research.envs.body import NOMINAL_HEIGHT_M, check_height
-from research.envs.mjcf import JOINT_NAMES, JOINTS, TIMESTEP_S
+from research.envs.mjcf import JOINTS, MAX_KD, MAX_KP, TIMESTEP_S, actuator_controls, default_gains
 from research.envs.perturbations import Perturbations
 from research.envs.physics import BatchedMujoco
 
@@ -162,6 +163,8 @@ class ExoBipedEnv(EnvBase):
             q_target=Bounded(low=lo, high=hi, shape=(*n, 12), dtype=f32),
             qd_target=Bounded(low=-20.0, high=20.0, shape=(*n, 12), dtype=f32),
             tau_ff=Bounded(low=-tau, high=tau, shape=(*n, 12), dtype=f32),
+            kp=Bounded(low=0.0, high=MAX_KP, shape=(*n, 12), dtype=f32),
+            kd=Bounded(low=0.0, high=MAX_KD, shape=(*n, 12), dtype=f32),
             shape=n,
         )
         self.reward_spec = Unbounded(shape=(*n, 1), dtype=f32)
@@ -210,9 +213,9 @@ class ExoBipedEnv(EnvBase):
 
     # ---- step -------------------------------------------------------------------------------
     def control_from_action(self, tensordict: TensorDictBase) -> np.ndarray:
-        """(N, 36) MuJoCo controls, joint-major [pos, vel, tau] as the actuators are declared."""
-        parts = torch.stack([tensordict.get(k) for k in ("q_target", "qd_target", "tau_ff")], dim=-1)
-        return parts.detach().to("cpu", torch.float64).reshape(self.config.num_envs, -1).numpy()
+        """(N, 36) MuJoCo controls from the action's targets, torques and gains (mjcf.actuator_controls)."""
+        parts = [tensordict.get(k).detach() for k in ("q_target", "qd_target", "tau_ff", "kp", "kd")]
+        return actuator_controls(*parts).to("cpu", torch.float64).numpy()
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         ctrl = self.control_from_action(tensordict)
@@ -308,9 +311,11 @@ class ExoBipedEnv(EnvBase):
 
     # ---- helpers for controllers and tests --------------------------------------------------
     def zero_action(self) -> TensorDict:
-        """Hold every joint at zero with zero velocity target and no feedforward torque."""
+        """Hold every joint at zero with the default gains, zero velocity target, no feedforward."""
         z = torch.zeros((*self.batch_size, 12))
-        return TensorDict({"q_target": z, "qd_target": z.clone(), "tau_ff": z.clone()}, batch_size=self.batch_size)
+        kp, kd = (torch.tensor(g, dtype=torch.float32).expand(*self.batch_size, 12).clone() for g in default_gains())
+        return TensorDict({"q_target": z, "qd_target": z.clone(), "tau_ff": z.clone(), "kp": kp, "kd": kd},
+                          batch_size=self.batch_size)
 
     def config_dict(self) -> dict:
         return asdict(self.config)

@@ -3,7 +3,8 @@
 The same physics, model, rewards and perturbations as ``ExoBipedEnv`` (a batch of one).
 Observation: the env's named observations concatenated in ``exo_env.OBS_SIZES`` order
 (float32, 58 values). Action: 36 values, [q_target (12, rad), qd_target (12, rad/s),
-tau_ff (12, N m)], bounded by the joint ranges, 20 rad/s and the torque limits.
+tau_ff (12, N m)], bounded by the joint ranges, 20 rad/s and the torque limits; the PD gains
+are the model's defaults (``mjcf.JOINTS``).
 ``info`` carries every reward term and the ``unstable`` flag.
 """
 
@@ -57,7 +58,8 @@ class ExoBipedGymEnv(gymnasium.Env):
 
     def step(self, action):
         a = torch.as_tensor(np.asarray(action, dtype=np.float32)).reshape(3, 12)
-        td = TensorDict({"q_target": a[0:1], "qd_target": a[1:2], "tau_ff": a[2:3]}, batch_size=[1])
+        td = self._env.zero_action()
+        td.update({"q_target": a[0:1], "qd_target": a[1:2], "tau_ff": a[2:3]})
         out = self._env.step(td)["next"]
         return (self._flat(out), float(out["reward"][0, 0]), bool(out["terminated"][0, 0]),
                 bool(out["truncated"][0, 0]), self._info(out))

@@ -23,11 +23,18 @@ Joint ranges are the full human range of motion: the American Academy of Orthopa
 Surgeons' norms (Greene & Heckman, The Clinical Measurement of Joint Motion, AAOS 1994).
 The paper cites Zoss et al. (2005) for the same purpose.
 
-Actuation. Each joint has three MuJoCo actuators whose forces add inside the physics step:
-``{joint}_pos`` (position target, stiffness kp), ``{joint}_vel`` (velocity target, damping
-kd) and ``{joint}_tau`` (feedforward torque). The joint's ``actuatorfrcrange`` clamps their
-sum to the torque limit, so the limit holds whatever the mix. This is a PD loop at the
-physics rate, 500 Hz, beneath a 50 Hz controller.
+Actuation: a PD loop with commanded gains, evaluated by MuJoCo at every physics step
+(500 Hz) beneath a 50 Hz controller::
+
+    tau = kp (q* - q) + kd (qd* - qd) + tau_ff
+
+Each joint has three actuators whose forces add: ``{joint}_stiffness`` (affine gain
+``q``, control ``-kp``), ``{joint}_damping`` (affine gain ``qd``, control ``-kd``) and
+``{joint}_drive`` (a motor, control ``kp q* + kd qd* + tau_ff``). A controller therefore sets
+targets, feedforward torques *and* gains per joint and per step: kp = kd = 0 makes a joint
+purely torque-controlled (the paper's stance hips), large gains make it a stiff position
+servo. The joint's ``actuatorfrcrange`` clamps the sum to the torque limit.
+``mjcf.actuator_controls`` maps (q*, qd*, tau_ff, kp, kd) to the 36 controls.
 
 Timestep and integrator: 2 ms with ``implicitfast``. 2 ms resolves MuJoCo's default contact
 time constant (20 ms needs at least 2 steps; we get 10) and divides the 20 ms control period
@@ -41,6 +48,8 @@ from dataclasses import dataclass
 from math import radians
 
 import mujoco
+import numpy as np
+import torch
 
 from research.envs.body import BodySpec, body_spec
 
@@ -71,9 +80,9 @@ class JointSpec:
     range_rad: tuple[float, float]
     torque_limit_nm: float
     kp: float
-    """Position stiffness (N m/rad)."""
+    """Default position stiffness (N m/rad)."""
     kd: float
-    """Velocity damping of the velocity actuator (N m s/rad)."""
+    """Default velocity damping (N m s/rad)."""
 
 
 # Ranges: AAOS norms (deg): hip flexion 120 / extension 30, abduction 45 / adduction 30,
@@ -182,17 +191,41 @@ def _leg(spec: BodySpec, side: str) -> str:
     </body>"""
 
 
+MAX_KP = 5000.0
+"""Largest commandable stiffness (N m/rad)."""
+MAX_KD = 500.0
+"""Largest commandable damping (N m s/rad)."""
+ACTUATORS_PER_JOINT = 3
+"""stiffness, damping, drive: joint-major, in JOINT_NAMES order."""
+
+
 def _actuators() -> str:
     lines = []
     for name in JOINT_NAMES:
-        j = next(j for j in JOINTS if name.endswith(j.name))
-        lo, hi = j.range_rad
-        lines.append(f'<position name="{name}_pos" joint="{name}" kp="{j.kp}" ctrlrange="{lo:.17g} {hi:.17g}"/>')
-        lines.append(f'<velocity name="{name}_vel" joint="{name}" kv="{j.kd}" ctrlrange="-20 20"/>')
-        lines.append(
-            f'<motor name="{name}_tau" joint="{name}" ctrlrange="{-j.torque_limit_nm} {j.torque_limit_nm}"/>'
-        )
+        lines.append(f'<general name="{name}_stiffness" joint="{name}" gaintype="affine" gainprm="0 1 0" '
+                     f'ctrlrange="{-MAX_KP} 0"/>')
+        lines.append(f'<general name="{name}_damping" joint="{name}" gaintype="affine" gainprm="0 0 1" '
+                     f'ctrlrange="{-MAX_KD} 0"/>')
+        lines.append(f'<motor name="{name}_drive" joint="{name}" ctrllimited="false"/>')
     return "\n    ".join(lines)
+
+
+def actuator_controls(q_target, qd_target, tau_ff, kp, kd):
+    """(..., 36) MuJoCo controls from per-joint targets, feedforward torques and gains (..., 12).
+
+    Works on numpy arrays and torch tensors alike (joint-major: stiffness, damping, drive).
+    """
+    drive = kp * q_target + kd * qd_target + tau_ff
+    parts = (-kp, -kd, drive)
+    if isinstance(drive, torch.Tensor):
+        return torch.stack(parts, dim=-1).flatten(-2)
+    return np.stack(parts, axis=-1).reshape(*drive.shape[:-1], -1)
+
+
+def default_gains():
+    """(kp, kd) tuples of the 12 joints' default gains, in JOINT_NAMES order."""
+    specs = [next(j for j in JOINTS if name.endswith(j.name)) for name in JOINT_NAMES]
+    return tuple(j.kp for j in specs), tuple(j.kd for j in specs)
 
 
 def _sensors() -> str:

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from research.envs.body import body_spec
-from research.envs.mjcf import JOINT_NAMES, JOINTS, build_mjcf, load_model
+from research.envs.mjcf import JOINT_NAMES, JOINTS, actuator_controls, build_mjcf, default_gains, load_model
 
 HEIGHTS = (1.3, 1.4, 1.8, 2.2, 2.3)
 
@@ -18,8 +18,10 @@ def test_stands_for_one_second_with_joints_held_at_zero(height):
     z0 = data.qpos[2]
     assert z0 == pytest.approx(body_spec(height).standing_torso_height_m + 0.001, abs=1e-12)
     zs = []
+    kp, kd = (np.array(g) for g in default_gains())
+    zero = np.zeros(len(JOINT_NAMES))
     for _ in range(int(1.0 / model.opt.timestep)):
-        data.ctrl[:] = 0.0  # position targets 0, velocity targets 0, no feedforward
+        data.ctrl[:] = actuator_controls(zero, zero, zero, kp, kd)  # hold zero, default gains
         mujoco.mj_step(model, data)
         zs.append(data.qpos[2])
     assert np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))
@@ -40,16 +42,28 @@ def test_angles_are_radians_and_ranges_are_full_human_range():
         assert lo <= 0.0 <= hi and hi - lo > np.deg2rad(45), name
 
 
-def test_actuator_sum_is_clamped_to_the_torque_limit():
+def test_commanded_pd_law_and_torque_limit():
     model = load_model(1.8)
     data = mujoco.MjData(model)
     knee = JOINT_NAMES.index("left_knee")
-    limit = next(j for j in JOINTS if j.name == "knee").torque_limit_nm
-    data.ctrl[3 * knee] = 2.0  # far position target
-    data.ctrl[3 * knee + 1] = 20.0  # fast velocity target
-    data.ctrl[3 * knee + 2] = limit  # and full feedforward
-    mujoco.mj_forward(model, data)
     dof = model.joint("left_knee").dofadr[0]
+    n = len(JOINT_NAMES)
+    q_t, qd_t, tau, kp, kd = (np.zeros(n) for _ in range(5))
+    data.qpos[7 + knee], data.qvel[6 + knee] = 0.3, -0.5
+    q_t[knee], qd_t[knee], tau[knee], kp[knee], kd[knee] = 0.4, 0.2, 7.0, 300.0, 20.0
+    data.ctrl[:] = actuator_controls(q_t, qd_t, tau, kp, kd)
+    mujoco.mj_forward(model, data)
+    expected = 300.0 * (0.4 - 0.3) + 20.0 * (0.2 - (-0.5)) + 7.0
+    assert data.qfrc_actuator[dof] == pytest.approx(expected, rel=1e-12)
+    # Zero gains: a pure torque.
+    data.ctrl[:] = actuator_controls(q_t, qd_t, tau, 0 * kp, 0 * kd)
+    mujoco.mj_forward(model, data)
+    assert data.qfrc_actuator[dof] == pytest.approx(7.0, rel=1e-12)
+    # The sum is clamped to the joint's torque limit.
+    limit = next(j for j in JOINTS if j.name == "knee").torque_limit_nm
+    q_t[knee], kp[knee], tau[knee] = 2.0, 5000.0, limit
+    data.ctrl[:] = actuator_controls(q_t, qd_t, tau, kp, kd)
+    mujoco.mj_forward(model, data)
     assert data.qfrc_actuator[dof] == pytest.approx(limit, rel=1e-9)
 
 
