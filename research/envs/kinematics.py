@@ -96,6 +96,11 @@ class KinematicsOutput:
     com_jacobian: (B, 3, 12) J_GC-COM of Eq. 22, w.r.t. all 12 joints; ``[..., :6]`` is
         J_GC-COM-l and ``[..., 6:]`` is J_GC-COM-r of Eq. 23.
     hip_pos: (B, 2, 3) X_GC-hip, torso centre to each hip joint, m (configuration-independent).
+    foot_rot: (B, 2, 3, 3) orientation of each foot (torso frame <- foot frame).
+    joint_pos: (B, 12, 3) position of each joint's axis point, m.
+    joint_axis: (B, 12, 3) unit axis of each joint.
+    subtree_mass: (B, 12) mass moved by each joint (the bodies below it), kg.
+    subtree_com: (B, 12, 3) COM of the bodies below each joint, m.
     """
 
     sole_pos: torch.Tensor
@@ -103,6 +108,22 @@ class KinematicsOutput:
     com: torch.Tensor
     com_jacobian: torch.Tensor
     hip_pos: torch.Tensor
+    foot_rot: torch.Tensor
+    joint_pos: torch.Tensor
+    joint_axis: torch.Tensor
+    subtree_mass: torch.Tensor
+    subtree_com: torch.Tensor
+
+    def gravity_torques(self, gravity_torso: torch.Tensor) -> torch.Tensor:
+        """(B, 12) joint torques that hold each joint's subtree against gravity, N m.
+
+        gravity_torso: (B, 3) gravitational acceleration in the torso frame (R^T [0, 0, -9.81]).
+        Exact for a leg in the air (its subtree is all that the joint carries); meaningless for
+        a stance leg, which carries the body through the ground.
+        """
+        weight = self.subtree_mass[..., None] * gravity_torso[:, None, :]
+        moment = torch.linalg.cross(self.subtree_com - self.joint_pos, weight)
+        return -(moment * self.joint_axis).sum(-1)
 
 
 class Kinematics:
@@ -171,4 +192,9 @@ class Kinematics:
             com=s[:, 0] * com,
             com_jacobian=s * j_com.transpose(-1, -2),
             hip_pos=self.hip_pos,
+            foot_rot=torch.stack([mat["left_foot"][:, :3, :3], mat["right_foot"][:, :3, :3]], dim=1),
+            joint_pos=s * joint_org,
+            joint_axis=joint_axis,
+            subtree_mass=m_below,
+            subtree_com=s * com_below,
         )

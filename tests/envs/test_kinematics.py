@@ -102,3 +102,30 @@ def test_bad_shape_and_stature_are_clear_errors():
         Kinematics([1.8, 1.8])(torch.zeros(2, 6, dtype=torch.float64))
     with pytest.raises(ValueError, match="supported range"):
         Kinematics([2.9])
+
+
+def test_gravity_torques_match_mujoco_for_a_leg_in_the_air():
+    """With the torso held still (qvel = 0), MuJoCo's bias force on the leg joints is gravity."""
+    model = load_model(1.8)
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(7)
+    q, pos, quat = _random_state(model, rng)
+    data.qpos[:3], data.qpos[3:7], data.qpos[7:] = pos, quat, q
+    mujoco.mj_forward(model, data)
+    R = data.xmat[model.body("torso").id].reshape(3, 3)
+    out = Kinematics([1.8])(torch.tensor(q[None]))
+    tau = out.gravity_torques(torch.tensor((R.T @ model.opt.gravity)[None]))
+    np.testing.assert_allclose(tau[0].numpy(), data.qfrc_bias[6:], atol=1e-9)
+
+
+def test_foot_rotation_matches_mujoco():
+    model = load_model(1.8)
+    data = mujoco.MjData(model)
+    q, pos, quat = _random_state(model, np.random.default_rng(8))
+    data.qpos[:3], data.qpos[3:7], data.qpos[7:] = pos, quat, q
+    mujoco.mj_forward(model, data)
+    R = data.xmat[model.body("torso").id].reshape(3, 3)
+    out = Kinematics([1.8])(torch.tensor(q[None]))
+    for k, side in enumerate(("left", "right")):
+        foot = data.xmat[model.body(f"{side}_foot").id].reshape(3, 3)
+        np.testing.assert_allclose(out.foot_rot[0, k].numpy(), R.T @ foot, atol=1e-12)
