@@ -16,6 +16,7 @@ the bodies below j, which is (m_below_j / M) a_j x (com_below_j - p_j).
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -139,7 +140,8 @@ class Kinematics:
         heights = torch.as_tensor(heights_m, dtype=torch.float64).reshape(-1)
         specs = [body_spec(float(h)) for h in heights]  # validates each stature
         self.dtype, self.device = dtype, torch.device(device)
-        self.chain = chain.to(dtype=dtype, device=self.device)
+        # .to() converts a chain in place: copy the cached float64 chain first.
+        self.chain = copy.deepcopy(chain).to(dtype=dtype, device=self.device)
         self.bodies, self.joint_bodies = bodies, joint_bodies
         masses = []
         for spec in specs:

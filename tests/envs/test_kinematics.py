@@ -129,3 +129,11 @@ def test_foot_rotation_matches_mujoco():
     for k, side in enumerate(("left", "right")):
         foot = data.xmat[model.body(f"{side}_foot").id].reshape(3, 3)
         np.testing.assert_allclose(out.foot_rot[0, k].numpy(), R.T @ foot, atol=1e-12)
+
+
+def test_a_float32_instance_leaves_float64_ones_exact():
+    q = torch.tensor(np.random.default_rng(9).uniform(-0.4, 0.4, (2, 12)))
+    before = Kinematics([1.8, 1.8])(q).sole_pos
+    Kinematics([1.8, 1.8], dtype=torch.float32)(q.float())
+    after = Kinematics([1.8, 1.8])(q).sole_pos
+    assert after.dtype == torch.float64 and torch.equal(before, after)
