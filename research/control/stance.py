@@ -1,0 +1,494 @@
+"""Stance-leg controller of Sec. 4.1 (Eqs. 1-14): the single-support biped as a 3D double
+inverted pendulum whose torso is held upright by the hip torques while the ankle is passive.
+
+The pendulum (world frame: +x forward, +y left, +z up; SI units, rad):
+
+- **link 1, the stance leg**: a rigid link from the ankle, a fixed point on the ground at the
+  origin, to the hip at ``leg_length * leg_dir``;
+- **link 2, the upper body**: torso, backpack and the swing leg lumped (assumption 3), hinged
+  at the hip.
+
+Generalized coordinates ``q = [ankle_x, ankle_y, hip_x, hip_y]`` (rad): rotations about x
+then y at the ankle (world-fixed base), then about x then y at the hip (in the leg frame), so
+the leg frame is ``R1 = R_x(q0) R_y(q1)``, the upper-body frame is ``R2 = R1 R_x(q2) R_y(q3)``
+and the torso's z axis is ``k' = R2 e_z`` (Eq. 3). The paper lists the hip joints first; the
+order here follows the chain from the ground. Rotation matrices are the standard
+right-handed ones, not the biped's joint sign conventions: ``pendulum_state`` maps measured
+directions into this q.
+
+Every function is batched over a leading dimension B, works in float32 and float64 and is
+differentiable (torch.func transforms inside ``vmap``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import astuple, dataclass
+from math import pi
+
+import torch
+from torch.func import grad, hessian, jacfwd, jvp, vmap
+
+from research.envs.body import ANKLE_TO_FOOT_CENTRE_FRACTION, body_spec
+
+GRAVITY_M_S2 = 9.81
+"""Gravitational acceleration (m/s^2), along -z."""
+
+
+@dataclass(frozen=True)
+class PendulumParams:
+    """Mass properties of the double pendulum, one row per env (link frames at zero angles
+    coincide with the world frame: z along the link)."""
+
+    leg_mass: torch.Tensor
+    """(B,) stance-leg mass (kg)."""
+    leg_length: torch.Tensor
+    """(B,) ankle to hip (m)."""
+    leg_com: torch.Tensor
+    """(B,) ankle to the leg COM along the leg (m)."""
+    leg_inertia: torch.Tensor
+    """(B,) leg inertia about its COM about either transverse axis (kg m^2)."""
+    leg_inertia_axial: torch.Tensor
+    """(B,) leg inertia about its COM about the leg axis (kg m^2)."""
+    upper_mass: torch.Tensor
+    """(B,) upper-body mass (kg)."""
+    upper_com: torch.Tensor
+    """(B,) hip to the upper-body COM along the upper body's z axis (m)."""
+    upper_inertia: torch.Tensor
+    """(B, 3) principal inertia of the upper body about its COM, upper-body frame (kg m^2)."""
+
+
+def _box_inertia(mass: float, size: Sequence[float]) -> torch.Tensor:
+    """(3, 3) inertia of a uniform box about its centre, box frame (kg m^2): m/12 (b^2 + c^2) ..."""
+    a, b, c = size
+    return torch.diag(torch.tensor([b * b + c * c, a * a + c * c, a * a + b * b], dtype=torch.float64)) * mass / 12
+
+
+def _lump(parts: list[tuple[float, Sequence[float], Sequence[float]]]) -> tuple[float, float, torch.Tensor]:
+    """Mass (kg), on-axis COM height (m) and diagonal inertia (3,) (kg m^2) of boxes
+    (mass, size, centre) in a link frame whose z axis is the link axis.
+
+    The inertia is taken (parallel axis) about the COM's projection onto the link axis,
+    ``(0, 0, z_com)``, where the pendulum places the point mass, so that the link's diagonal
+    inertia about its proximal joint is exact. What the pendulum drops is the COM's off-axis
+    offset and the products of inertia.
+    """
+    mass = sum(m for m, _, _ in parts)
+    centres = torch.tensor([c for _, _, c in parts], dtype=torch.float64)
+    masses = torch.tensor([m for m, _, _ in parts], dtype=torch.float64)
+    z_com = float((masses * centres[:, 2]).sum() / mass)
+    inertia = torch.zeros(3, 3, dtype=torch.float64)
+    for (m, size, _), centre in zip(parts, centres):
+        d = centre - torch.tensor([0.0, 0.0, z_com], dtype=torch.float64)
+        inertia += _box_inertia(m, size) + m * (d.dot(d) * torch.eye(3, dtype=torch.float64) - torch.outer(d, d))
+    return mass, z_com, inertia.diagonal()
+
+
+def pendulum_params(heights_m: Sequence[float] | torch.Tensor, dtype: torch.dtype = torch.float64) -> PendulumParams:
+    """PendulumParams of the exo-biped at statures ``heights_m`` (B,) (m), straight-leg standing pose.
+
+    Built from ``research.envs.body.body_spec`` and the joint placement of
+    ``research.envs.mjcf`` (hips at ``hip_offset_m`` from the torso centre, exoskeleton links
+    ``offset_m`` in front of their segments, the foot centre ahead of the ankle):
+
+    - leg = thigh + shank + exo_thigh + exo_shank of the stance leg (assumption 1: the knee
+      is straight); the stance foot lies below the ankle, does not move, and is excluded.
+      Leg length = thigh + shank lengths.
+    - upper body = torso + backpack + the whole swing leg (thigh, shank, foot, exo links),
+      all joints at zero, in a frame at the stance hip with the torso's axes.
+
+    Approximations (see ``_lump``): each COM is replaced by its projection onto the link axis
+    (at 1.8 m, leg: the exo links put it 1.3 cm forward of the axis; upper body: the torso
+    and the swing leg put it 0.11 m to the swing side of the stance hip, the backpack and
+    swing foot 0.3 cm back, a lateral gravity moment the pendulum does not see); products of
+    inertia are dropped; the leg's two transverse inertias (which differ only by the exo
+    links' forward offset) are averaged. The upper-body inertia is the same for either stance
+    side (mirroring flips only products of inertia). The 1 g joint links of the MJCF are left
+    out.
+    """
+    rows = []
+    for h in torch.as_tensor(heights_m, dtype=torch.float64).reshape(-1).tolist():
+        spec = body_spec(h)
+        s = spec.segments
+        thigh_len, shank_len = s["thigh"].size_m[2], s["shank"].size_m[2]
+        exo_thigh_x, exo_shank_x = s["exo_thigh"].offset_m[0], s["exo_shank"].offset_m[0]
+        foot_x = ANKLE_TO_FOOT_CENTRE_FRACTION * s["foot"].size_m[0]
+
+        def box(name, x, y, z):
+            return s[name].mass_kg, s[name].size_m, (x, y, z)
+
+        shank_z, thigh_z = shank_len / 2, shank_len + thigh_len / 2  # above the ankle
+        leg = [box("shank", 0.0, 0.0, shank_z), box("exo_shank", exo_shank_x, 0.0, shank_z),
+               box("thigh", 0.0, 0.0, thigh_z), box("exo_thigh", exo_thigh_x, 0.0, thigh_z)]
+        _, hip_y, hip_z = spec.hip_offset_m
+        swing_y = -2 * hip_y  # the swing hip, seen from the stance hip
+        swing_thigh_z, swing_shank_z = -thigh_len / 2, -thigh_len - shank_len / 2  # below the hip
+        swing_foot_z = -thigh_len - shank_len - s["foot"].size_m[2] / 2
+        pack_x, pack_y, pack_z = s["backpack"].offset_m  # from the torso centre
+        upper = [box("torso", 0.0, -hip_y, -hip_z), box("backpack", pack_x, pack_y - hip_y, pack_z - hip_z),
+                 box("thigh", 0.0, swing_y, swing_thigh_z), box("exo_thigh", exo_thigh_x, swing_y, swing_thigh_z),
+                 box("shank", 0.0, swing_y, swing_shank_z), box("exo_shank", exo_shank_x, swing_y, swing_shank_z),
+                 box("foot", foot_x, swing_y, swing_foot_z)]
+        leg_mass, leg_com, leg_inertia = _lump(leg)
+        upper_mass, upper_com, upper_inertia = _lump(upper)
+        rows.append((leg_mass, thigh_len + shank_len, leg_com, float(leg_inertia[:2].mean()), float(leg_inertia[2]),
+                     upper_mass, upper_com, upper_inertia))
+    columns = list(zip(*rows))
+    scalars = [torch.tensor(c, dtype=dtype) for c in columns[:-1]]
+    return PendulumParams(*scalars, upper_inertia=torch.stack(columns[-1]).to(dtype))
+
+
+def _rot_x(a: torch.Tensor) -> torch.Tensor:
+    """(..., 3, 3) right-handed rotation about x by ``a`` (...,) (rad)."""
+    c, s, one, zero = torch.cos(a), torch.sin(a), torch.ones_like(a), torch.zeros_like(a)
+    return torch.stack([one, zero, zero, zero, c, -s, zero, s, c], -1).reshape(*a.shape, 3, 3)
+
+
+def _rot_y(a: torch.Tensor) -> torch.Tensor:
+    """(..., 3, 3) right-handed rotation about y by ``a`` (...,) (rad)."""
+    c, s, one, zero = torch.cos(a), torch.sin(a), torch.ones_like(a), torch.zeros_like(a)
+    return torch.stack([c, zero, s, zero, one, zero, -s, zero, c], -1).reshape(*a.shape, 3, 3)
+
+
+def _frames(q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Leg frame R1, frame after the hip-x joint R1 R_x(q2), upper-body frame R2, each (..., 3, 3)
+    (link -> world), from q (..., 4) (rad)."""
+    leg = _rot_x(q[..., 0]) @ _rot_y(q[..., 1])
+    hip_x = leg @ _rot_x(q[..., 2])
+    return leg, hip_x, hip_x @ _rot_y(q[..., 3])
+
+
+def tilt_vector(q: torch.Tensor) -> torch.Tensor:
+    """Eq. 3: the torso's z axis in the world, k' = R_ankle_x R_ankle_y R_hip_x R_hip_y k, (B, 3),
+    from q (B, 4) (rad)."""
+    return _frames(q)[2][..., 2]
+
+
+def torso_angle(q: torch.Tensor) -> torch.Tensor:
+    """Eq. 4: P, the angle between the torso's z axis and the world z axis (B,) (rad).
+
+    The z component is clamped to [-1, 1] against rounding; the gradient of acos is
+    singular at P = 0, which is why the controller works with X and Y (Eq. 8) instead.
+    """
+    return torch.acos(tilt_vector(q)[..., 2].clamp(-1.0, 1.0))
+
+
+def tilt_x(q: torch.Tensor) -> torch.Tensor:
+    """Eq. 8: X = [1, 0, 0] . k'(q), the torso axis's forward component (B,) (dimensionless)."""
+    return tilt_vector(q)[..., 0]
+
+
+def tilt_y(q: torch.Tensor) -> torch.Tensor:
+    """Eq. 8: Y = [0, 1, 0] . k'(q), the torso axis's leftward component (B,) (dimensionless)."""
+    return tilt_vector(q)[..., 1]
+
+
+def _tilt_xy(q: torch.Tensor) -> torch.Tensor:
+    """(X, Y) of Eq. 8 for one env, (2,)."""
+    return tilt_vector(q)[:2]
+
+
+def _link_coms(q: torch.Tensor, p: tuple[torch.Tensor, ...]) -> torch.Tensor:
+    """(2, 3) world positions (m) of the leg and upper-body COMs for one env; ``p`` is
+    ``astuple(PendulumParams)`` of that env."""
+    leg, _, upper = _frames(q)
+    _, leg_length, leg_com, _, _, _, upper_com, _ = p
+    hip = leg_length * leg[:, 2]
+    return torch.stack([leg_com * leg[:, 2], hip + upper_com * upper[:, 2]])
+
+
+def _link_velocities(q: torch.Tensor, qd: torch.Tensor, p: tuple[torch.Tensor, ...]):
+    """Rigid-body velocities of one env: COM velocities (2, 3) (m/s, world) of the leg and the
+    upper body, and their angular velocities (2, 3) (rad/s), each in its own link frame.
+
+    The angular velocities are the joint rates times their world axes; a COM at r on a link
+    moves as omega x r about the link's (moving) joint. Writing the velocities this way
+    rather than as a jvp of the COM positions is exact and keeps one transform out of the
+    third-order derivatives of ``_dynamics_one`` (about 3x faster).
+    """
+    leg, hip_x, upper = _frames(q)
+    _, leg_length, leg_com, _, _, _, upper_com, _ = p
+    e_x, e_y = torch.eye(3, dtype=q.dtype, device=q.device)[:2]
+    omega_leg = qd[0] * e_x + qd[1] * (_rot_x(q[0]) @ e_y)
+    omega_upper = omega_leg + qd[2] * (leg @ e_x) + qd[3] * (hip_x @ e_y)
+    hip_velocity = torch.linalg.cross(omega_leg, leg_length * leg[:, 2])
+    com_velocity = torch.stack([torch.linalg.cross(omega_leg, leg_com * leg[:, 2]),
+                                hip_velocity + torch.linalg.cross(omega_upper, upper_com * upper[:, 2])])
+    return com_velocity, torch.stack([leg.T @ omega_leg, upper.T @ omega_upper])
+
+
+def _kinetic_energy(q: torch.Tensor, qd: torch.Tensor, p: tuple[torch.Tensor, ...]) -> torch.Tensor:
+    """T of Eq. 1 for one env (J): each link's COM translation plus its rotation with the
+    link-frame inertia tensor (diag(I, I, I_axial) for the leg, diag(upper_inertia) above)."""
+    leg_mass, _, _, leg_inertia, leg_inertia_axial, upper_mass, _, upper_inertia = p
+    com_velocity, omega = _link_velocities(q, qd, p)
+    inertia = torch.stack([torch.stack([leg_inertia, leg_inertia, leg_inertia_axial]), upper_inertia])
+    translation = leg_mass * com_velocity[0].dot(com_velocity[0]) + upper_mass * com_velocity[1].dot(com_velocity[1])
+    return 0.5 * (translation + (inertia * omega**2).sum())
+
+
+def _potential_energy(q: torch.Tensor, p: tuple[torch.Tensor, ...]) -> torch.Tensor:
+    """V of Eq. 1 for one env (J): gravity on both COMs, zero at the ankle height."""
+    heights = _link_coms(q, p)[:, 2]
+    return GRAVITY_M_S2 * (p[0] * heights[0] + p[5] * heights[1])
+
+
+def _dynamics_one(q: torch.Tensor, qd: torch.Tensor, p: tuple[torch.Tensor, ...]):
+    """D (4, 4), C (4, 4), G (4,) of Eq. 2 for one env, by differentiating L = T - V (Eq. 1)."""
+
+    def inertia_matrix(q_):
+        # T is quadratic in qd, so its Hessian in qd is the same at every qd.
+        mass_matrix = hessian(_kinetic_energy, argnums=1)(q_, torch.zeros_like(qd), p)
+        return mass_matrix, mass_matrix
+
+    dD, D = jacfwd(inertia_matrix, has_aux=True)(q)  # dD[i, j, k] = dD_ij / dq_k
+    christoffel = 0.5 * (dD + dD.transpose(1, 2) - dD.permute(2, 0, 1))
+    C = christoffel @ qd
+    G = grad(_potential_energy)(q, p)
+    return D, C, G
+
+
+def dynamics(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams):
+    """Eq. 2, D qdd + C qd + G = Q, derived by automatic differentiation of L = T - V (Eq. 1).
+
+    T is the exact rigid-body kinetic energy of the two links. D = d^2T/dqd^2; C is the
+    Christoffel form, C_ij = sum_k c_ijk qd_k with c_ijk = (dD_ij/dq_k + dD_ik/dq_j - dD_jk/dq_i)/2,
+    so that C qd is the Coriolis-centrifugal vector d/dt(dT/dqd) - dT/dq - D qdd; G = dV/dq.
+
+    Args:
+        q, qd: (B, 4) joint angles (rad) and rates (rad/s).
+        params: PendulumParams of B envs.
+
+    Returns:
+        D (B, 4, 4) (kg m^2), C (B, 4, 4) (kg m^2/s), G (B, 4) (N m).
+    """
+    return vmap(_dynamics_one)(q, qd, astuple(params))
+
+
+DEFAULT_NATURAL_FREQ_HZ = 2.0
+"""Default natural frequency of the X, Y loops of Eq. 9 (Hz): settles within a ~0.4 s stance."""
+DEFAULT_DAMPING_RATIO = 1.0
+"""Default damping ratio: critically damped, since torso oscillation upsets foot placement."""
+
+
+def _pole_gains(natural_freq_hz: float, damping_ratio: float) -> tuple[float, float]:
+    """kp = w^2 (1/s^2), kv = 2 zeta w (1/s), w = 2 pi natural_freq_hz: s^2 + kv s + kp = 0."""
+    w = 2 * pi * natural_freq_hz
+    return w * w, 2 * damping_ratio * w
+
+
+_DEFAULT_KP, _DEFAULT_KV = _pole_gains(DEFAULT_NATURAL_FREQ_HZ, DEFAULT_DAMPING_RATIO)
+
+
+@dataclass(frozen=True)
+class StanceGains:
+    """Feedback gains of Eq. 9 on the torso axis's x and y components (defaults: 2 Hz,
+    critically damped)."""
+
+    kp_x: float = _DEFAULT_KP
+    """Position gain on X (1/s^2)."""
+    kv_x: float = _DEFAULT_KV
+    """Velocity gain on X (1/s)."""
+    kp_y: float = _DEFAULT_KP
+    """Position gain on Y (1/s^2)."""
+    kv_y: float = _DEFAULT_KV
+    """Velocity gain on Y (1/s)."""
+
+    @classmethod
+    def from_poles(cls, natural_freq_hz: float, damping_ratio: float) -> StanceGains:
+        """Pole placement for Eq. 9 / the matrix A_X of Eq. 12 (eigenvalues = the poles of
+        s^2 + kv s + kp): kp = w^2, kv = 2 zeta w, w = 2 pi natural_freq_hz; same for X and Y."""
+        kp, kv = _pole_gains(natural_freq_hz, damping_ratio)
+        return cls(kp_x=kp, kv_x=kv, kp_y=kp, kv_y=kv)
+
+
+def _constrained_accelerations(q, qd, D, C, G, gains: StanceGains) -> torch.Tensor:
+    """Eq. 10 from precomputed D, C, G; shapes as in ``stance_accelerations``."""
+    jac = vmap(jacfwd(_tilt_xy))(q)  # (B, 2, 4)
+    hess = vmap(hessian(_tilt_xy))(q)  # (B, 2, 4, 4)
+    xy = tilt_vector(q)[:, :2]
+    xy_rate = (jac @ qd.unsqueeze(-1)).squeeze(-1)
+    curvature = torch.einsum("bi,bnij,bj->bn", qd, hess, qd)
+    kp = torch.tensor([gains.kp_x, gains.kp_y], dtype=q.dtype, device=q.device)
+    kv = torch.tensor([gains.kv_x, gains.kv_y], dtype=q.dtype, device=q.device)
+    lhs = torch.cat([D[:, :2], jac], dim=1)
+    rhs = torch.cat([-(C[:, :2] @ qd.unsqueeze(-1)).squeeze(-1) - G[:, :2],
+                     -kp * xy - kv * xy_rate - curvature], dim=1)
+    return torch.linalg.solve(lhs, rhs)
+
+
+def stance_accelerations(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams, gains: StanceGains) -> torch.Tensor:
+    """Eq. 10: joint accelerations qdd (B, 4) (rad/s^2) with zero ankle torque and the torso
+    axis's X, Y following Eq. 9.
+
+    Rows 1-2: the ankle rows of Eq. 2 with Q_ankle = 0, D_u qdd + C_u qd + G_u = 0.
+    Rows 3-4: Xddot = dX/dq qdd + qd^T (d^2X/dq^2) qd = -kp_x X - kv_x dX/dq qd (Eq. 8, 9), and
+    the same for Y; gradients and Hessians of X, Y by automatic differentiation.
+
+    Args:
+        q, qd: (B, 4) joint angles (rad) and rates (rad/s).
+    """
+    D, C, G = dynamics(q, qd, params)
+    return _constrained_accelerations(q, qd, D, C, G, gains)
+
+
+def _free_accelerations(qd, D, C, G) -> torch.Tensor:
+    """qdd0 = D^-1 (-C qd - G), (B, 4), from precomputed D, C, G."""
+    return torch.linalg.solve(D, -(C @ qd.unsqueeze(-1)).squeeze(-1) - G)
+
+
+def zero_torque_accelerations(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams) -> torch.Tensor:
+    """Joint accelerations (B, 4) (rad/s^2) with no torque at any joint, qdd0 = D^-1 (-C qd - G)
+    (Eq. 2 with Q = 0): the target of the decay loop of Eq. 14."""
+    D, C, G = dynamics(q, qd, params)
+    return _free_accelerations(qd, D, C, G)
+
+
+def _com(q: torch.Tensor, p: tuple[torch.Tensor, ...]) -> torch.Tensor:
+    """(3,) world position of the whole pendulum's COM (m), one env."""
+    coms = _link_coms(q, p)
+    return (p[0] * coms[0] + p[5] * coms[1]) / (p[0] + p[5])
+
+
+def _com_jacobian_and_bias(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams):
+    """J_com (B, 3, 4) (m/rad) and dJ_com/dt qd (B, 3) (m/s^2) of the pendulum COM."""
+
+    def one(q_, qd_, p):
+        velocity = lambda x: jvp(lambda y: _com(y, p), (x,), (qd_,))[1]  # noqa: E731  J_com(x) qd
+        return jacfwd(_com)(q_, p), jvp(velocity, (q_,), (qd_,))[1]
+
+    return vmap(one)(q, qd, astuple(params))
+
+
+def _grf(J, bias, qdd, total_mass) -> torch.Tensor:
+    """F = M (J qdd + Jdot qd + g e_z), (B, 3) (N)."""
+    gravity = torch.tensor([0.0, 0.0, GRAVITY_M_S2], dtype=qdd.dtype, device=qdd.device)
+    return total_mass.unsqueeze(-1) * ((J @ qdd.unsqueeze(-1)).squeeze(-1) + bias + gravity)
+
+
+def ground_reaction_force(q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor, params: PendulumParams) -> torch.Tensor:
+    """Force the ground exerts on the pendulum at the ankle, (B, 3) (N, world frame):
+    F = M (a_com + [0, 0, g]), M = leg_mass + upper_mass, a_com = J_com qdd + (dJ_com/dt) qd.
+
+    The stance foot is not part of the pendulum; being at rest it adds only its weight to F_z
+    at the sole.
+    """
+    J, bias = _com_jacobian_and_bias(q, qd, params)
+    return _grf(J, bias, qdd, params.leg_mass + params.upper_mass)
+
+
+def _in_friction_cone(force: torch.Tensor, mu: float) -> torch.Tensor:
+    """Eq. 11: F_x^2 + F_y^2 < mu^2 F_z^2 and F_z > 0, (B,) bool, from force (B, 3) (N)."""
+    fz = force[:, 2]
+    return (force[:, :2].square().sum(-1) < mu * mu * fz * fz) & (fz > 0)
+
+
+@dataclass(frozen=True)
+class StanceOutput:
+    """Result of ``stance_torques`` for B envs."""
+
+    torque: torch.Tensor
+    """(B, 4) generalized forces Q = D qdd + C qd + G (N m); the ankle entries are ~0."""
+    qdd: torch.Tensor
+    """(B, 4) joint accelerations that Q produces (rad/s^2)."""
+    grf: torch.Tensor
+    """(B, 3) ground reaction force on the pendulum (N, world)."""
+    iterations: torch.Tensor
+    """(B,) int64 decay steps of Eq. 14 applied: 0 where the raw solution met Eq. 11,
+    max_iters where the bound was reached first."""
+    torso_torque_world: torch.Tensor
+    """(B, 3) torque the leg applies to the upper body at the hip (N m, world), without yaw."""
+
+
+def _torso_torque_world(q: torch.Tensor, hip_torque: torch.Tensor) -> torch.Tensor:
+    """(B, 3) world torque tau with a_hx . tau = Q_hip_x, a_hy . tau = Q_hip_y, k' . tau = 0,
+    where a_hx, a_hy are the hip joints' world axes; hip_torque (B, 2) (N m). Singular only
+    at hip_y = +-pi/2, where k' lies along a_hx."""
+    leg, hip_x, upper = _frames(q)
+    axes = torch.stack([leg[..., 0], hip_x[..., 1], upper[..., 2]], dim=1)
+    rhs = torch.cat([hip_torque, torch.zeros_like(hip_torque[:, :1])], dim=1)
+    return torch.linalg.solve(axes, rhs)
+
+
+def stance_torques(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams, gains: StanceGains,
+                   mu: float = 0.8, clip: bool = True, decay: float = 0.5, max_iters: int = 20) -> StanceOutput:
+    """The stance-leg core controller: Eq. 10 for qdd, Eq. 2 for the torques, Eq. 11/14 for
+    the friction cone.
+
+    ``clip=False`` ("raw-core") returns the Eq. 10 solution as is. ``clip=True``
+    ("core-clipped") runs the decay loop of Eq. 14 on the envs whose ground reaction force
+    leaves the cone of Eq. 11: ``qdd <- qdd - decay (qdd - qdd0)``, qdd0 the zero-torque
+    accelerations, at most ``max_iters`` times. The paper prints ``qdd + lambda (qdd - qdd0)``,
+    which would move away from qdd0 and increase the torques; the text ("the control output
+    is reduced") says the opposite, so we decay toward qdd0. Both ends have zero ankle
+    torque and Q is affine in qdd, so the ankle stays unactuated throughout; the X, Y
+    tracking of Eq. 9 is what is given up.
+
+    Args:
+        q, qd: (B, 4) joint angles (rad) and rates (rad/s).
+        params: PendulumParams of B envs.
+        gains: Eq. 9 gains.
+        mu: foot-ground friction coefficient of Eq. 11.
+        clip: run the decay loop.
+        decay: lambda of Eq. 14, in (0, 1).
+        max_iters: bound on the decay steps.
+    """
+    D, C, G = dynamics(q, qd, params)
+    qdd = _constrained_accelerations(q, qd, D, C, G, gains)
+    J, bias = _com_jacobian_and_bias(q, qd, params)
+    total_mass = params.leg_mass + params.upper_mass
+    grf = _grf(J, bias, qdd, total_mass)
+    iterations = torch.zeros(q.shape[0], dtype=torch.int64, device=q.device)
+    if clip:
+        qdd0 = _free_accelerations(qd, D, C, G)
+        for _ in range(max_iters):
+            violated = ~_in_friction_cone(grf, mu)
+            if not bool(violated.any()):
+                break
+            qdd = torch.where(violated.unsqueeze(-1), qdd - decay * (qdd - qdd0), qdd)
+            grf = _grf(J, bias, qdd, total_mass)
+            iterations = iterations + violated
+    torque = (D @ qdd.unsqueeze(-1) + C @ qd.unsqueeze(-1)).squeeze(-1) + G
+    return StanceOutput(torque=torque, qdd=qdd, grf=grf, iterations=iterations,
+                        torso_torque_world=_torso_torque_world(q, torque[:, 2:]))
+
+
+def _direction_angles(v: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(a, b) (rad) with R_x(a) R_y(b) e_z parallel to v (..., 3), b in [-pi/2, pi/2]:
+    R_x(a) R_y(b) e_z = (sin b, -sin a cos b, cos a cos b)."""
+    return torch.atan2(-v[..., 1], v[..., 2]), torch.atan2(v[..., 0], torch.linalg.vector_norm(v[..., 1:], dim=-1))
+
+
+def _forward_directions(q: torch.Tensor) -> torch.Tensor:
+    """(6,) leg direction and torso z axis (world, unit) of one env: the map pendulum_state inverts."""
+    leg, _, upper = _frames(q)
+    return torch.cat([leg[:, 2], upper[:, 2]])
+
+
+def pendulum_state(leg_dir: torch.Tensor, leg_dir_rate: torch.Tensor, torso_z: torch.Tensor,
+                   torso_z_rate: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Pendulum coordinates from measured directions: the inverse of the forward maps
+    leg_dir = R_x(q0) R_y(q1) e_z and k' = R1 R_x(q2) R_y(q3) e_z (Eq. 3).
+
+    q: closed-form atan2 inversion, first of the leg direction, then of the torso axis in the
+    leg frame (R1^T k'); the y-angles come out in [-pi/2, pi/2]. qd: least-squares solution of
+    J(q) qd = [leg_dir_rate, torso_z_rate], J (6, 4) the Jacobian of the forward map
+    (the measured rates need not be exactly tangent to the unit sphere).
+
+    Args:
+        leg_dir: (B, 3) unit vector ankle -> hip (world).
+        leg_dir_rate: (B, 3) its time derivative (1/s).
+        torso_z: (B, 3) the torso's z axis (world, unit).
+        torso_z_rate: (B, 3) its time derivative (1/s).
+
+    Returns:
+        q (B, 4) (rad), qd (B, 4) (rad/s).
+    """
+    ankle_x, ankle_y = _direction_angles(leg_dir)
+    leg = _rot_x(ankle_x) @ _rot_y(ankle_y)
+    hip_x, hip_y = _direction_angles((leg.transpose(-1, -2) @ torso_z.unsqueeze(-1)).squeeze(-1))
+    q = torch.stack([ankle_x, ankle_y, hip_x, hip_y], dim=-1)
+    J = vmap(jacfwd(_forward_directions))(q)
+    rates = torch.cat([leg_dir_rate, torso_z_rate], dim=-1).unsqueeze(-1)
+    qd = torch.linalg.lstsq(J, rates).solution.squeeze(-1)
+    return q, qd
