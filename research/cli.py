@@ -120,6 +120,71 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _controller(text: str) -> str:
+    from research.control.core import CONTROLLERS
+
+    if text not in CONTROLLERS:
+        raise argparse.ArgumentTypeError(f"unknown controller {text!r}; choose one of {', '.join(CONTROLLERS)}")
+    return text
+
+
+def _nonnegative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}")
+    if not value >= 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return value
+
+
+def _finite_float(text: str) -> float:
+    import math
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}")
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text}")
+    return value
+
+
+def _check_output(parser, path) -> None:
+    """Refuse an output path whose folder cannot be created, before any simulation runs."""
+    if path is None:
+        return
+    parent = Path(path).resolve().parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        parser.error(f"cannot write {path}: {e.strerror}")
+
+
+def cmd_walk(args: argparse.Namespace) -> int:
+    from research.analysis.walking import run_walk
+
+    _check_output(args.parser, args.log)
+    _check_output(args.parser, args.video)
+    result = run_walk(args.controller, args.height, args.speed, args.seconds, args.seeds, log_path=args.log,
+                      video_path=args.video, seed0=args.seed)
+    print(json.dumps(result, indent=2) if args.json else result)
+    return 0
+
+
+def cmd_push(args: argparse.Namespace) -> int:
+    from research.analysis.walking import Push, run_walk
+
+    push = Push(force_n=args.force, direction_rad=args.direction, duration_s=args.duration)
+    result = run_walk(args.controller, args.height, args.speed, push.start_s + 0.07 * args.seeds + args.after,
+                      args.seeds, push=push, seed0=args.seed)
+    keys = ("controller", "height_m", "speed_cmd_mps", "force_n", "direction_rad", "duration_s", "seeds",
+            "survived", "falls", "fell_at_s")
+    out = {k: result[k] for k in keys}
+    print(json.dumps(out, indent=2) if args.json else out)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="research", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -139,6 +204,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dtype", choices=("float32", "float64"), default="float32")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_bench)
+
+    def walking_args(p):
+        p.add_argument("--controller", type=_controller, default="core-clipped", help="core-clipped or raw-core")
+        p.add_argument("--height", type=_height, default=1.8, help="stature in m (default 1.8)")
+        p.add_argument("--speed", type=_positive_float, default=1.0, help="commanded speed, m/s (default 1.0)")
+        p.add_argument("--seeds", type=_positive_int, default=10, help="envs, one seed each (default 10)")
+        p.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+        p.add_argument("--json", action="store_true", help="print JSON")
+        p.set_defaults(parser=p)
+
+    p = sub.add_parser("walk", help="walk a controller; print gait metrics")
+    walking_args(p)
+    p.add_argument("--seconds", type=_positive_float, default=60.0, help="trial length (default 60)")
+    p.add_argument("--log", help="CSV with one row per control step and env")
+    p.add_argument("--video", help="MP4 of seed 0")
+    p.set_defaults(func=cmd_walk)
+
+    p = sub.add_parser("push", help="push the walking biped once per seed; print how many survived")
+    walking_args(p)
+    p.add_argument("--force", type=_nonnegative_float, required=True, help="push magnitude, N")
+    p.add_argument("--direction", type=_finite_float, default=0.0,
+                   help="rad: -pi/2 rearward, 0 lateral (to the left), +pi/2 forward (Fig. 7)")
+    p.add_argument("--duration", type=_positive_float, default=0.1, help="push duration, s (default 0.1)")
+    p.add_argument("--after", type=_positive_float, default=5.0, help="walking time after the last push, s")
+    p.set_defaults(func=cmd_push)
     return parser
 
 

@@ -1,0 +1,198 @@
+"""Walking trials: run a controller on a batch of seeds and measure the gait.
+
+One env per seed, all in one batched env. Every seed starts from its own randomized initial
+state (joint noise, yaw) moving forward at the commanded speed (the gait is launched, not
+initiated from rest). Metrics, all measured from the simulation:
+
+* ``falls`` / ``fell_at_s``: torso centre below the env's fall height;
+* ``mean_speed_mps``: forward COM travel over the measured window divided by its duration,
+  averaged over seeds that did not fall (window: after ``settle_s``);
+* ``speed_std_mps``: standard deviation of the 1 s forward COM speeds in the window;
+* ``step_length_m``: mean forward distance between consecutive touchdown positions of
+  opposite feet; ``cadence_steps_per_min``: touchdowns per minute;
+* ``max_torso_angle_rad``: largest torso angle P during single support;
+* ``min_swing_clearance_m``: over all steps, the smallest peak sole height reached during a
+  swing (a shuffling gait would have ~0);
+* ``lateral_drift_m``: largest |lateral torso displacement| from the start.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from research.control.core import CoreController, load_params
+from research.control.gait import SINGLE
+from research.envs.exo_env import FALL_HEIGHT_M, EnvConfig, ExoBipedEnv
+
+CONTROL_DT = 0.02
+
+
+@dataclass(frozen=True)
+class Push:
+    """A push for every seed: magnitude (N), direction (rad, Fig. 7 convention), duration (s), and
+    start time of seed k: ``start_s + k * phase_step_s`` (a different gait phase per seed)."""
+
+    force_n: float
+    direction_rad: float
+    duration_s: float = 0.1
+    start_s: float = 6.0
+    phase_step_s: float = 0.07
+
+
+def make_controller(name: str, heights, params_path=None):
+    return CoreController(heights, load_params(name, params_path))
+
+
+def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps: float = 1.0, seconds: float = 60.0,
+             seeds: int = 10, push: Push | None = None, log_path: str | Path | None = None, settle_s: float = 5.0,
+             seed0: int = 0, params_path=None, video_path: str | Path | None = None, progress: bool = True) -> dict:
+    """Walk ``seeds`` envs for ``seconds`` and return the metrics (see module docstring)."""
+    n = seeds
+    cfg = EnvConfig(num_envs=n, heights_m=(height_m,), target_speed_range_mps=(speed_mps, speed_mps),
+                    init_forward_speed_mps=(speed_mps, speed_mps), max_forward_m=1e6, max_episode_steps=10**9)
+    env = ExoBipedEnv(cfg, seed=seed0)
+    ctrl = make_controller(controller, [height_m] * n, params_path)
+    obs = env.reset()
+    state = ctrl.initial_state(obs)
+    if push is not None:
+        env.perturbations.add(np.arange(n), push.force_n, push.direction_rad,
+                              push.start_s + push.phase_step_s * np.arange(n), push.duration_s)
+    steps = int(round(seconds / CONTROL_DT))
+    fell_at = np.full(n, np.nan)
+    fall_h = FALL_HEIGHT_M * height_m / 1.8
+    start_xy = obs["torso_pos"][:, :2].numpy().copy()
+    com_x, torso_y, times = [], [], []
+    max_angle = np.zeros(n)
+    touch_x = [[] for _ in range(n)]
+    touch_side = [[] for _ in range(n)]
+    peak = np.zeros(n)
+    clearances = [[] for _ in range(n)]
+    rows = [] if log_path else None
+    frames = [] if video_path else None
+    renderer = _Renderer(env) if video_path else None
+    for k in tqdm(range(steps), desc=f"walk {controller} {height_m} m {speed_mps} m/s", disable=not progress,
+                  mininterval=2.0):
+        action, state, raw = ctrl(obs, state)
+        obs = env.step(obs.update(action))["next"]
+        t = (k + 1) * CONTROL_DT
+        pos = obs["torso_pos"].numpy()
+        com = pos + obs["com_pos"].numpy()
+        alive = np.isnan(fell_at)
+        newly = alive & (pos[:, 2] < fall_h)
+        fell_at[newly] = t
+        alive &= ~newly
+        single = (state.gait.phase == SINGLE).numpy()
+        angle = obs["torso_angle"][:, 0].numpy()
+        measuring = t > settle_s
+        max_angle = np.where(alive & single & measuring, np.maximum(max_angle, angle), max_angle)
+        soles = obs["sole_pos"].numpy().reshape(n, 2, 3)
+        swing = state.gait.swing.numpy()
+        peak = np.where(single, np.maximum(peak, soles[np.arange(n), swing, 2]), peak)
+        td = state.gait.touchdown.numpy()
+        stance = state.gait.stance.numpy()
+        for i in np.nonzero(td & alive)[0]:
+            touch_x[i].append(soles[i, stance[i], 0])
+            touch_side[i].append(stance[i])
+            if measuring:
+                clearances[i].append(peak[i])
+            peak[i] = 0.0
+        com_x.append(com[:, 0].copy())
+        torso_y.append(pos[:, 1].copy())
+        times.append(t)
+        if rows is not None:
+            contact = obs["contact"].numpy()
+            for i in range(n):
+                rows.append((seed0 + i, round(t, 4), *pos[i], *com[i], int(contact[i, 0]), int(contact[i, 1]),
+                             float(angle[i]), int(single[i]), int(stance[i])))
+        if frames is not None and k % 2 == 0:
+            frames.append(renderer.frame(0))
+    env.close()
+    if rows is not None:
+        _write_csv(log_path, rows)
+    if frames is not None:
+        _write_video(video_path, frames)
+    return _summary(controller, height_m, speed_mps, seconds, seeds, seed0, settle_s, fell_at, np.array(times),
+                    np.array(com_x), np.array(torso_y), start_xy, max_angle, touch_x, touch_side, clearances, push)
+
+
+def _summary(controller, height_m, speed_mps, seconds, seeds, seed0, settle_s, fell_at, times, com_x, torso_y,
+             start_xy, max_angle, touch_x, touch_side, clearances, push):
+    alive = np.isnan(fell_at)
+    window = times > settle_s
+    res = {
+        "controller": controller, "height_m": height_m, "speed_cmd_mps": speed_mps, "seconds": seconds,
+        "seeds": seeds, "seed0": seed0, "falls": int((~alive).sum()),
+        "fell_at_s": [None if np.isnan(f) else round(float(f), 2) for f in fell_at],
+    }
+    if push is not None:
+        res.update(force_n=push.force_n, direction_rad=push.direction_rad, duration_s=push.duration_s,
+                   survived=int(alive.sum()))
+    if alive.any() and window.sum() > 50:
+        x = com_x[window][:, alive]
+        tw = times[window]
+        res["mean_speed_mps"] = round(float(((x[-1] - x[0]) / (tw[-1] - tw[0])).mean()), 4)
+        per_s = int(round(1.0 / CONTROL_DT))
+        v1 = (x[per_s::per_s] - x[:-per_s:per_s][: len(x[per_s::per_s])]) / 1.0
+        res["speed_std_mps"] = round(float(v1.std()), 4) if v1.size else None
+        lengths, cadence = [], []
+        for i in np.nonzero(alive)[0]:
+            tx = np.array(touch_x[i])
+            if tx.size > 2:
+                lengths.append(np.diff(tx).mean())
+                cadence.append(60.0 * tx.size / (seconds - 0.0))
+        res["step_length_m"] = round(float(np.mean(lengths)), 4) if lengths else None
+        res["cadence_steps_per_min"] = round(float(np.mean(cadence)), 2) if cadence else None
+        res["max_torso_angle_rad"] = round(float(max_angle[alive].max()), 4)
+        clear = [min(c) for i, c in enumerate(clearances) if alive[i] and c]
+        res["min_swing_clearance_m"] = round(float(min(clear)), 4) if clear else None
+        res["lateral_drift_m"] = round(float(np.abs(torso_y[:, alive] - start_xy[alive, 1]).max()), 4)
+    return res
+
+
+def _write_csv(path, rows):
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    with tmp.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["seed", "t", "torso_x", "torso_y", "torso_z", "com_x", "com_y", "com_z", "left_contact",
+                    "right_contact", "torso_angle", "single_support", "stance"])
+        w.writerows(rows)
+    tmp.replace(path)
+
+
+class _Renderer:
+    """Offscreen frames of env 0, the camera tracking the torso."""
+
+    def __init__(self, env, width=640, height=400):
+        import mujoco
+
+        self.env, self.mujoco = env, mujoco
+        self.model = env.physics.models[0]
+        self.data = mujoco.MjData(self.model)
+        self.renderer = mujoco.Renderer(self.model, height=height, width=width)
+        self.camera = mujoco.MjvCamera()
+        self.camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+        self.camera.trackbodyid, self.camera.distance = 1, 3.5
+        self.camera.elevation, self.camera.azimuth = -12.0, 110.0
+
+    def frame(self, i):
+        m = self.mujoco
+        m.mj_setState(self.model, self.data, self.env.physics.state[i], m.mjtState.mjSTATE_FULLPHYSICS)
+        m.mj_forward(self.model, self.data)
+        self.renderer.update_scene(self.data, camera=self.camera)
+        return self.renderer.render().copy()
+
+
+def _write_video(path, frames, fps=25):
+    import imageio.v2 as imageio
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    imageio.mimwrite(path, frames, fps=fps, macro_block_size=8)

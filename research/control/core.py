@@ -1,0 +1,380 @@
+"""The composed core controller (Fig. 4's "core"): one batched call per 50 Hz tick.
+
+    action, state, raw = controller(obs, state)
+
+``obs`` is the env's observation TensorDict; ``action`` the env's joint command (targets,
+feedforward torques and gains for the 12 joints); ``raw`` the controller's own outputs that
+the global policy takes as input and adds its residual to (stance hip torques, stance-leg
+joint velocities and the swing foot target, Sec. 5.2).
+
+Roles of the legs follow the gait phases (``gait.py``):
+
+* stance leg: hip x/y torques from the double-pendulum torso stabilizer (``stance.py``,
+  Eqs. 1-14), the hip yaw held (Sec. 4.1 locks hip-z), a soft, heavily damped knee;
+* swing leg: the foot target of Eq. 17 (``foot_placement.py``), a swing trajectory with
+  clearance, and joint velocities from Eq. 26 (``swing.py``), integrated to joint targets,
+  with gravity compensation;
+* double support: the leading leg keeps stabilizing the torso, the trailing leg holds.
+
+Corrections where the paper's assumptions do not hold in simulation (documented in
+``CoreParams``): the ankle keeps the foot level (zero torque while the foot is flat, so the
+pendulum's un-actuated ankle still holds), and the stance hip also cancels the swing hip's
+reaction on the torso (the paper neglects it, assumption 3).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+
+import torch
+from tensordict import TensorDict
+
+from research.control import foot_placement as fp
+from research.control import gait
+from research.control import stance as st
+from research.control import swing as sw
+from research.envs.body import body_spec
+from research.envs.kinematics import Kinematics
+from research.envs.mjcf import JOINT_NAMES, JOINTS
+
+GRAVITY = 9.81
+PARAMS_DIR = Path(__file__).with_name("params")
+CONTROLLERS = ("core-clipped", "raw-core")
+# Indices within a leg's 6 joints (mjcf.JOINTS order).
+HIP_Z, HIP_Y, HIP_X, KNEE, ANKLE_Y, ANKLE_X = range(6)
+
+
+@dataclass(frozen=True)
+class CoreParams:
+    """Free parameters of the core controller beyond the paper's equations (SI units)."""
+
+    gait: gait.GaitParams = field(default_factory=gait.GaitParams)
+    """Phase timing."""
+    clip: bool = True
+    """core-clipped (Eq. 14 decay loop enforcing Eq. 11) if True, raw-core if False."""
+    friction_mu: float = 0.8
+    """Friction coefficient of the Eq. 11 cone."""
+    decay: float = 0.5
+    """lambda of Eq. 14."""
+    torso_freq_hz: float = 1.2
+    """Natural frequency of the torso-angle error dynamics (Eq. 9, pole placement)."""
+    torso_damping: float = 1.2
+    """Damping ratio of the same (over-damped: oscillation hurts foot placement)."""
+    stance_hip_kd: float = 20.0
+    """Extra damping on the torque-controlled stance hips (N m s/rad)."""
+    hip_yaw_kp: float = 300.0
+    hip_yaw_kd: float = 20.0
+    stance_knee_rad: float = 0.12
+    """Stance knee target: slightly flexed."""
+    stance_knee_kp: float = 250.0
+    stance_knee_kd: float = 40.0
+    """A soft, heavily damped stance knee (a stiff one hops)."""
+    ankle_level_kp: float = 80.0
+    """Correction: ankle torque per rad of foot tilt from level (zero when flat)."""
+    ankle_level_kd: float = 4.0
+    swing_kp: float = 600.0
+    swing_kd: float = 30.0
+    swing_ankle_kp: float = 150.0
+    swing_ankle_kd: float = 6.0
+    trailing_kp: float = 300.0
+    trailing_kd: float = 30.0
+    clearance_m: float = 0.07
+    """Peak swing foot lift above the straight line from liftoff to target."""
+    touchdown_depth_m: float = 0.02
+    """The swing trajectory ends this far below the ground so that the foot lands."""
+    foot_feedback_per_s: float = 12.0
+    """Task-space feedback on the swing foot position (1/s)."""
+    foot_orientation_per_s: float = 8.0
+    """Feedback keeping the swing foot level and pointing along the heading (1/s)."""
+    midstance_speed_ratio: float = 0.85
+    """Forward orbital energy: that of a LIPM passing the stance foot at this fraction of the command."""
+    lateral_energy: float = -0.02
+    """Lateral orbital energy (J/kg): negative, so the COM does not cross the stance foot."""
+    reflex_knee_nm: float = 40.0
+    """Reflexive knee-flexion torque after a premature contact."""
+    max_joint_speed: float = 8.0
+    """Clamp on the swing joint velocities from Eq. 26 (rad/s)."""
+    swing_reaction_compensation: bool = True
+    """Stance hip also cancels the swing hip's reaction torque on the torso."""
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self), indent=2)
+
+    @staticmethod
+    def from_dict(d: dict) -> "CoreParams":
+        known = {f.name for f in fields(CoreParams)}
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(f"unknown core parameters: {sorted(unknown)}")
+        d = dict(d)
+        if "gait" in d:
+            d["gait"] = gait.GaitParams(**d["gait"])
+        return CoreParams(**d)
+
+
+def load_params(controller: str = "core-clipped", path: str | Path | None = None) -> CoreParams:
+    """The committed, tuned parameters (``params/core_1.8m.json``) for a named controller."""
+    if controller not in CONTROLLERS:
+        raise ValueError(f"unknown controller {controller!r}; choose one of {', '.join(CONTROLLERS)}")
+    path = Path(path) if path else PARAMS_DIR / "core_1.8m.json"
+    params = CoreParams.from_dict(json.loads(path.read_text())) if path.exists() else CoreParams()
+    return replace(params, clip=(controller == "core-clipped"))
+
+
+@dataclass(frozen=True)
+class ControllerState:
+    """Per-env memory of the controller (leading batch dimension B)."""
+
+    gait: gait.GaitState
+    q_des: torch.Tensor
+    """(B, 12) integrated joint targets (the swing leg's come from Eq. 26)."""
+    liftoff_xf: torch.Tensor
+    """(B, 3) swing foot X_f (Eq. 18) at liftoff."""
+    target_xf: torch.Tensor
+    """(B, 3) current swing foot target X_f."""
+
+
+def quat_to_mat(q: torch.Tensor) -> torch.Tensor:
+    """(B, 3, 3) rotation (world <- body) from quaternions (B, 4) w, x, y, z."""
+    w, x, y, z = q.unbind(-1)
+    return torch.stack([
+        1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+        2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+        2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
+    ], dim=-1).reshape(*q.shape[:-1], 3, 3)
+
+
+def _skew(w: torch.Tensor) -> torch.Tensor:
+    z = torch.zeros_like(w[..., 0])
+    return torch.stack([z, -w[..., 2], w[..., 1], w[..., 2], z, -w[..., 0], -w[..., 1], w[..., 0], z],
+                       dim=-1).reshape(*w.shape[:-1], 3, 3)
+
+
+def _leg(x: torch.Tensor, side: torch.Tensor) -> torch.Tensor:
+    """Pick one leg's 6 entries from (B, 12, ...) by side (B,) 0/1."""
+    idx = (side[:, None] * 6 + torch.arange(6, device=side.device)).long()
+    shape = idx.shape + x.shape[2:]
+    return x.gather(1, idx.reshape(*idx.shape, *([1] * (x.dim() - 2))).expand(shape))
+
+
+def _assemble(stance_cmd: torch.Tensor, other_cmd: torch.Tensor, stance: torch.Tensor) -> torch.Tensor:
+    """(B, 12) from per-role (B, 6) commands, left leg first."""
+    left_is_stance = (stance == gait.LEFT)[:, None]
+    left = torch.where(left_is_stance, stance_cmd, other_cmd)
+    right = torch.where(left_is_stance, other_cmd, stance_cmd)
+    return torch.cat([left, right], dim=-1)
+
+
+def _min_jerk(s: torch.Tensor):
+    """Blend b(s) and db/ds of a minimum-jerk profile on s in [0, 1]."""
+    return s**3 * (10 - 15 * s + 6 * s**2), 30 * s**2 * (1 - s) ** 2
+
+
+class CoreController:
+    """The paper's core controller for a batch of exo-bipeds (statures may differ).
+
+    Args:
+        heights_m: (B,) statures; the nominal parameters are used for every stature (the paper
+            re-tunes nothing; it reports the core controller as brittle off-nominal).
+        params: CoreParams (``load_params`` gives the committed ones).
+        dt: control period (s).
+    """
+
+    def __init__(self, heights_m, params: CoreParams | None = None, dt: float = 0.02, dtype=torch.float64):
+        self.params = params or load_params()
+        self.dt, self.dtype = dt, dtype
+        heights = torch.as_tensor(heights_m, dtype=torch.float64).reshape(-1)
+        self.batch = heights.numel()
+        self.kin = Kinematics(heights, dtype=dtype)
+        self.pendulum = st.pendulum_params(heights, dtype=dtype)
+        p = self.params
+        self.torso_gains = st.StanceGains.from_poles(p.torso_freq_hz, p.torso_damping)
+        to = dict(dtype=dtype)
+        self.hip_lateral = torch.tensor([body_spec(float(h)).hip_offset_m[1] for h in heights], **to)
+        self.q_low = torch.tensor([j.range_rad[0] for j in JOINTS] * 2, **to)
+        self.q_high = torch.tensor([j.range_rad[1] for j in JOINTS] * 2, **to)
+        self.tau_limit = torch.tensor([j.torque_limit_nm for j in JOINTS] * 2, **to)
+
+    # ---- state --------------------------------------------------------------------------------
+    def initial_state(self, obs: TensorDict) -> ControllerState:
+        q = obs["joint_pos"].to(self.dtype)
+        z3 = torch.zeros(self.batch, 3, dtype=self.dtype)
+        return ControllerState(gait=gait.GaitState.initial(self.batch), q_des=q.clone(), liftoff_xf=z3,
+                               target_xf=z3.clone())
+
+    def reset_where(self, state: ControllerState, mask: torch.Tensor, obs: TensorDict) -> ControllerState:
+        """Fresh state for the envs in ``mask`` (B,) bool, e.g. after the env reset them."""
+        fresh = self.initial_state(obs)
+        m = mask.reshape(-1)
+        return ControllerState(
+            gait=gait.reset_where(state.gait, m, fresh.gait),
+            q_des=torch.where(m[:, None], fresh.q_des, state.q_des),
+            liftoff_xf=torch.where(m[:, None], fresh.liftoff_xf, state.liftoff_xf),
+            target_xf=torch.where(m[:, None], fresh.target_xf, state.target_xf),
+        )
+
+    # ---- the tick -----------------------------------------------------------------------------
+    def __call__(self, obs: TensorDict, state: ControllerState):
+        p, dt, dtype = self.params, self.dt, self.dtype
+        B = self.batch
+        get = lambda k: obs[k].to(dtype)  # noqa: E731
+        pos, R = get("torso_pos"), quat_to_mat(get("torso_quat"))
+        w_body, v_torso = get("torso_angvel"), get("torso_linvel")
+        w_world = (R @ w_body[..., None])[..., 0]
+        q, qd = get("joint_pos"), get("joint_vel")
+        contact = obs["contact"] > 0.5
+        com_vel = get("com_vel") + v_torso
+        speed = com_vel[:, :2].norm(dim=-1)
+        kin = self.kin(q)
+        com = pos + (R @ kin.com[..., None])[..., 0]
+        yaw = torch.atan2(R[:, 1, 0], R[:, 0, 0])
+        cy, sy = torch.cos(yaw), torch.sin(yaw)
+
+        g_state = gait.advance(state.gait, p.gait, contact, speed, dt)
+        stance, swing_side = g_state.stance, g_state.swing
+        single = g_state.swinging()
+
+        # ---- stance leg: torso stabilization (Eqs. 1-14) ----
+        ankle_t = _leg(kin.joint_pos, stance)[:, ANKLE_Y]
+        hip_t = _leg(kin.joint_pos, stance)[:, HIP_Z]
+        leg_vec = (R @ (hip_t - ankle_t)[..., None])[..., 0]
+        leg_len = leg_vec.norm(dim=-1, keepdim=True)
+        hip_vel = v_torso + torch.linalg.cross(w_world, (R @ hip_t[..., None])[..., 0])
+        leg_dir = leg_vec / leg_len
+        leg_dir_rate = (hip_vel - (hip_vel * leg_dir).sum(-1, keepdim=True) * leg_dir) / leg_len
+        torso_z = R[:, :, 2]
+        q_p, qd_p = st.pendulum_state(leg_dir, leg_dir_rate, torso_z, torch.linalg.cross(w_world, torso_z))
+        pend = st.stance_torques(q_p, qd_p, self.pendulum, self.torso_gains, mu=p.friction_mu, clip=p.clip,
+                                 decay=p.decay)
+        axes_w = R[:, None] @ kin.joint_axis[..., None]  # (B, 12, 3, 1) world axes
+        axes_w = axes_w[..., 0]
+
+        # Swing leg command first: its hip reaction on the torso is cancelled by the stance hip.
+        swing_cmd, xf_target, q_des_swing, xf_now = self._swing(obs, state, g_state, kin, R, w_world, com, com_vel,
+                                                                 q, qd, yaw, cy, sy, q_p)
+        swing_tau_est = (swing_cmd["kp"] * (swing_cmd["q"] - _leg(q[..., None], swing_side)[..., 0])
+                         + swing_cmd["kd"] * (swing_cmd["qd"] - _leg(qd[..., None], swing_side)[..., 0])
+                         + swing_cmd["tau"])
+        swing_axes = _leg(axes_w, swing_side)[:, :3]  # hip z, y, x
+        reaction = -(swing_tau_est[:, :3, None] * swing_axes).sum(1)  # torque on torso from swing hip
+        use_reaction = (single & torch.tensor(p.swing_reaction_compensation))[:, None]
+        torso_torque = pend.torso_torque_world - torch.where(use_reaction, reaction, torch.zeros_like(reaction))
+        stance_axes = _leg(axes_w, stance)[:, :3]  # (B, 3 joints, 3)
+        hip_tau = -torch.linalg.solve(stance_axes.transpose(1, 2), torso_torque)
+
+        q_st, qd_st = _leg(q[..., None], stance)[..., 0], _leg(qd[..., None], stance)[..., 0]
+        zeros6 = torch.zeros(B, 6, dtype=dtype)
+        st_q, st_qd, st_tau = q_st.clone(), zeros6.clone(), zeros6.clone()
+        st_kp, st_kd = zeros6.clone(), zeros6.clone()
+        st_tau[:, HIP_Y], st_tau[:, HIP_X] = hip_tau[:, 1], hip_tau[:, 2]
+        st_kd[:, HIP_Y] = st_kd[:, HIP_X] = p.stance_hip_kd
+        st_q[:, HIP_Z], st_kp[:, HIP_Z], st_kd[:, HIP_Z] = 0.0, p.hip_yaw_kp, p.hip_yaw_kd
+        st_tau[:, HIP_Z] = hip_tau[:, 0]
+        st_q[:, KNEE], st_kp[:, KNEE], st_kd[:, KNEE] = p.stance_knee_rad, p.stance_knee_kp, p.stance_knee_kd
+        level = self._ankle_level_torque(kin, R, stance, axes_w)
+        st_tau[:, ANKLE_Y:] = p.ankle_level_kp * level
+        st_kd[:, ANKLE_Y:] = p.ankle_level_kd
+
+        # ---- double support: the trailing leg holds where it landed ----
+        tr_q = _leg(state.q_des[..., None], swing_side)[..., 0]
+        hold = {"q": tr_q, "qd": zeros6, "tau": zeros6.clone(), "kp": torch.full_like(zeros6, p.trailing_kp),
+                "kd": torch.full_like(zeros6, p.trailing_kd)}
+        trail_level = self._ankle_level_torque(kin, R, swing_side, axes_w)
+        hold["tau"][:, ANKLE_Y:] = p.ankle_level_kp * trail_level
+        hold["kp"][:, ANKLE_Y:] = 0.0
+        other = {k: torch.where(single[:, None], swing_cmd[k], hold[k]) for k in hold}
+        stance_cmd = {"q": st_q, "qd": st_qd, "tau": st_tau, "kp": st_kp, "kd": st_kd}
+        cmd = {k: _assemble(stance_cmd[k], other[k], stance) for k in stance_cmd}
+
+        # Integrated targets: swing leg from Eq. 26; the other leg follows its measurement.
+        q_des = _assemble(q_st, torch.where(single[:, None], q_des_swing, tr_q), stance)
+        q_des = torch.where(g_state.touchdown[:, None], q, q_des)  # freeze the landing pose for DS
+        new_state = ControllerState(gait=g_state, q_des=q_des,
+                                    liftoff_xf=torch.where(g_state.liftoff[:, None], xf_now, state.liftoff_xf),
+                                    target_xf=xf_target)
+        f32 = torch.float32
+        action = TensorDict({
+            "q_target": cmd["q"].clamp(self.q_low, self.q_high).to(f32),
+            "qd_target": cmd["qd"].clamp(-20, 20).to(f32),
+            "tau_ff": cmd["tau"].clamp(-self.tau_limit, self.tau_limit).to(f32),
+            "kp": cmd["kp"].to(f32), "kd": cmd["kd"].to(f32),
+        }, batch_size=[B])
+        raw = {"stance_pendulum_torque": pend.torque, "stance_hip_torque": hip_tau, "foot_target": xf_target,
+               "grf": pend.grf, "clip_iterations": pend.iterations, "torso_angle_P": st.torso_angle(q_p),
+               "phase": g_state.phase, "stance": stance, "touchdown": g_state.touchdown}
+        return action, new_state, raw
+
+    # ---- pieces ---------------------------------------------------------------------------------
+    def _ankle_level_torque(self, kin, R, side, axes_w):
+        """(B, 2) ankle (y, x) torque directions that rotate the foot's sole normal back to vertical."""
+        foot_R = R @ kin.foot_rot.gather(1, side[:, None, None, None].expand(-1, 1, 3, 3))[:, 0]
+        normal = foot_R[:, :, 2]
+        up = torch.zeros_like(normal)
+        up[:, 2] = 1.0
+        err = torch.linalg.cross(normal, up)
+        ankle_axes = _leg(axes_w, side)[:, ANKLE_Y:]
+        return (ankle_axes * err[:, None, :]).sum(-1)
+
+    def _swing(self, obs, state, g_state, kin, R, w_world, com, com_vel, q, qd, yaw, cy, sy, q_p):
+        """Swing-leg command: Eq. 17 target, a clearance trajectory in X_f, Eq. 26 velocities."""
+        p, dt = self.params, self.dt
+        B, dtype = self.batch, self.dtype
+        side = g_state.swing
+        xf_now = sw.foot_position_rel_com(kin, R, com[:, 2], side)
+        # Eq. 17 in the heading frame.
+        v_head = torch.stack([cy * com_vel[:, 0] + sy * com_vel[:, 1], -sy * com_vel[:, 0] + cy * com_vel[:, 1]], -1)
+        com_height = com[:, 2]
+        energy = fp.desired_energies(obs["target_speed"][:, 0].to(dtype), p.midstance_speed_ratio, p.lateral_energy)
+        place = fp.foot_placement(v_head, com_height, st.torso_angle(q_p), energy, self.hip_lateral,
+                                  side == gait.LEFT)
+        target_xy = torch.stack([cy * place[:, 0] - sy * place[:, 1], sy * place[:, 0] + cy * place[:, 1]], -1)
+        target = torch.cat([target_xy, torch.full((B, 1), -p.touchdown_depth_m, dtype=dtype)], -1)
+
+        start = torch.where(g_state.liftoff[:, None], xf_now, state.liftoff_xf)
+        s = (g_state.t_phase / p.gait.swing_s).clamp(0.0, 1.0)
+        blend, dblend = _min_jerk(s)
+        traj = start + (target - start) * blend[:, None]
+        vel = (target - start) * (dblend / p.gait.swing_s)[:, None]
+        lift = torch.sin(torch.pi * s)
+        traj = traj.clone()
+        traj[:, 2] = traj[:, 2] + p.clearance_m * lift
+        vel[:, 2] = vel[:, 2] + p.clearance_m * torch.pi / p.gait.swing_s * torch.cos(torch.pi * s) * (s < 1)
+        late = g_state.t_phase > p.gait.max_swing_fraction * p.gait.swing_s
+        vel[:, 2] = torch.where(late, torch.full_like(vel[:, 2], -0.3), vel[:, 2])
+        foot_vel = vel + p.foot_feedback_per_s * (traj - xf_now)
+
+        # Foot orientation: level, toes along the heading.
+        foot_R = R @ kin.foot_rot.gather(1, side[:, None, None, None].expand(-1, 1, 3, 3))[:, 0]
+        heading = torch.zeros(B, 3, 3, dtype=dtype)
+        heading[:, 0, 0], heading[:, 0, 1], heading[:, 1, 0], heading[:, 1, 1] = cy, -sy, sy, cy
+        heading[:, 2, 2] = 1.0
+        orient_err = 0.5 * torch.linalg.cross(foot_R, heading, dim=1).sum(-1)
+        R_dot = _skew(w_world) @ R
+        com_z_rate = com_vel[:, 2]
+        qd_sw = sw.swing_joint_velocities(kin, R, R_dot, qd, side, foot_vel, com_z_rate,
+                                          p.foot_orientation_per_s * orient_err)
+        qd_sw = qd_sw.clamp(-p.max_joint_speed, p.max_joint_speed)
+        q_meas = _leg(q[..., None], side)[..., 0]
+        q_prev = torch.where(g_state.liftoff[:, None], q_meas, _leg(state.q_des[..., None], side)[..., 0])
+        q_des = q_prev + qd_sw * dt
+        lo, hi = _leg(self.q_low[None, :, None].expand(B, 12, 1), side)[..., 0], _leg(
+            self.q_high[None, :, None].expand(B, 12, 1), side)[..., 0]
+        q_des = torch.maximum(torch.minimum(q_des, hi), lo)
+
+        gravity_torso = (R.transpose(1, 2) @ torch.tensor([0.0, 0.0, -GRAVITY], dtype=dtype)[:, None])[..., 0]
+        tau_g = _leg(kin.gravity_torques(gravity_torso)[..., None], side)[..., 0]
+        kp = torch.full((B, 6), p.swing_kp, dtype=dtype)
+        kd = torch.full((B, 6), p.swing_kd, dtype=dtype)
+        kp[:, ANKLE_Y:], kd[:, ANKLE_Y:] = p.swing_ankle_kp, p.swing_ankle_kd
+        tau = tau_g.clone()
+        reflex = g_state.reflex_t > 0
+        kp[:, KNEE] = torch.where(reflex, torch.zeros_like(kp[:, KNEE]), kp[:, KNEE])
+        tau[:, KNEE] = torch.where(reflex, tau[:, KNEE] + p.reflex_knee_nm, tau[:, KNEE])
+        cmd = {"q": q_des, "qd": qd_sw, "tau": tau, "kp": kp, "kd": kd}
+        return cmd, target, q_des, xf_now
+
+
+def joint_index(name: str) -> int:
+    return JOINT_NAMES.index(name)
