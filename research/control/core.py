@@ -261,6 +261,7 @@ class CoreController:
         reaction = -(swing_tau_est[:, :3, None] * swing_axes).sum(1)  # torque on torso from swing hip
         use_reaction = (single & torch.tensor(p.swing_reaction_compensation))[:, None]
         torso_torque = pend.torso_torque_world - torch.where(use_reaction, reaction, torch.zeros_like(reaction))
+        torso_torque = torso_torque + self._offset_gravity_torque(kin, R, pos, com, stance, torso_z)
         stance_axes = _leg(axes_w, stance)[:, :3]  # (B, 3 joints, 3)
         hip_tau = -torch.linalg.solve(stance_axes.transpose(1, 2), torso_torque)
 
@@ -307,6 +308,23 @@ class CoreController:
         return action, new_state, raw
 
     # ---- pieces ---------------------------------------------------------------------------------
+    def _offset_gravity_torque(self, kin, R, pos, com, stance, torso_z):
+        """(B, 3) world torque the stance hip must add on the upper body: the moment of gravity
+        about the hip due to the upper body's COM lying off the pendulum's axis (the swing leg
+        and the hip offset put it ~0.1 m to the side), which the double pendulum does not see."""
+        hip_idx = stance * 6 + HIP_Z
+        m_leg = kin.subtree_mass.gather(1, hip_idx[:, None])[:, 0]
+        c_leg = pos + (R @ kin.subtree_com[torch.arange(self.batch), hip_idx][..., None])[..., 0]
+        hip = pos + (R @ kin.joint_pos[torch.arange(self.batch), hip_idx][..., None])[..., 0]
+        total = self.kin.total_mass
+        m_up = total - m_leg
+        c_up = (total[:, None] * com - m_leg[:, None] * c_leg) / m_up[:, None]
+        c_model = hip + self.pendulum.upper_com[:, None] * torso_z
+        weight = torch.zeros_like(c_up)
+        weight[:, 2] = -GRAVITY * m_up
+        return -torch.linalg.cross(c_up - c_model, weight)
+
+
     def _ankle_level_torque(self, kin, R, side, axes_w):
         """(B, 2) ankle (y, x) torque directions that rotate the foot's sole normal back to vertical."""
         foot_R = R @ kin.foot_rot.gather(1, side[:, None, None, None].expand(-1, 1, 3, 3))[:, 0]
