@@ -94,6 +94,7 @@ def bench_env(num_envs: int = 64, seconds: float = 20.0, threads: int = 2, heigh
     physics_steps_per_s = raw_steps / raw_time
     env_steps_per_s = env_steps / env_time
     fell = int((ph.qpos[:, 2] < 0.6 * env.scale).sum())
+    controller = _bench_controller(env, td, seconds=min(5.0, seconds / 4))
     env.close()
     return {
         "num_envs": num_envs,
@@ -104,5 +105,24 @@ def bench_env(num_envs: int = 64, seconds: float = 20.0, threads: int = 2, heigh
         "env_vs_physics": round(env_steps_per_s * ph.substeps / physics_steps_per_s, 4),
         "realtime_factor": round(env_steps_per_s / 50.0, 1),
         "fallen_during_bench": fell,
+        "controller_ms_per_step": controller["ms_per_step"],
+        "env_plus_controller_vs_physics": round(
+            num_envs * ph.substeps / physics_steps_per_s * 1e3
+            / (1e3 * num_envs / env_steps_per_s + controller["ms_per_step"]), 4),
         "peak_rss_mb": round(_peak_rss_mb(), 1),
     }
+
+
+def _bench_controller(env, td, seconds: float) -> dict:
+    """Milliseconds per control tick of the core controller for the env's whole batch."""
+    from research.control.core import CoreController
+
+    ctrl = CoreController(env.heights)
+    obs = env.reset()
+    state = ctrl.initial_state(obs)
+    ctrl(obs, state)  # warm-up
+    ticks, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds or ticks < 3:
+        _, state, _ = ctrl(obs, state)
+        ticks += 1
+    return {"ms_per_step": round(1e3 * (time.perf_counter() - t0) / ticks, 3)}

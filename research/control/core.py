@@ -84,6 +84,8 @@ class CoreParams:
     """Peak swing foot lift above the straight line from liftoff to target."""
     touchdown_depth_m: float = 0.02
     """The swing trajectory ends this far below the ground so that the foot lands."""
+    descent_speed_mps: float = 0.4
+    """After the nominal swing time, the foot target keeps descending at this speed."""
     foot_feedback_per_s: float = 12.0
     """Task-space feedback on the swing foot position (1/s)."""
     foot_orientation_per_s: float = 8.0
@@ -94,6 +96,8 @@ class CoreParams:
     """Lateral orbital energy (J/kg): negative, so the COM does not cross the stance foot."""
     reflex_knee_nm: float = 40.0
     """Reflexive knee-flexion torque after a premature contact."""
+    ik_damping: float = 0.05
+    """Damped least squares of Eq. 26: keeps the joint rates bounded near the straight knee."""
     max_joint_speed: float = 8.0
     """Clamp on the swing joint velocities from Eq. 26 (rad/s)."""
     swing_reaction_compensation: bool = True
@@ -359,23 +363,31 @@ class CoreController:
         traj = traj.clone()
         traj[:, 2] = traj[:, 2] + p.clearance_m * lift
         vel[:, 2] = vel[:, 2] + p.clearance_m * torch.pi / p.gait.swing_s * torch.cos(torch.pi * s) * (s < 1)
-        late = g_state.t_phase > p.gait.max_swing_fraction * p.gait.swing_s
-        vel[:, 2] = torch.where(late, torch.full_like(vel[:, 2], -0.3), vel[:, 2])
-        foot_vel = vel + p.foot_feedback_per_s * (traj - xf_now)
+        # Past the nominal swing the foot keeps descending until it touches down.
+        overdue = (g_state.t_phase - p.gait.swing_s).clamp(min=0.0)
+        traj[:, 2] = traj[:, 2] - p.descent_speed_mps * overdue
+        vel[:, 2] = torch.where(overdue > 0, torch.full_like(vel[:, 2], -p.descent_speed_mps), vel[:, 2])
+        # Closed-loop IK on the integrated targets (no wind-up): the feedback and Eq. 26's
+        # Jacobians are evaluated at the commanded swing pose, the stance leg as measured.
+        q_meas = _leg(q[..., None], side)[..., 0]
+        q_prev = torch.where(g_state.liftoff[:, None], q_meas, _leg(state.q_des[..., None], side)[..., 0])
+        q_model = _assemble(_leg(q[..., None], g_state.stance)[..., 0], q_prev, g_state.stance)
+        kin_des = self.kin(q_model)
+        com_des = com + (R @ (kin_des.com - kin.com)[..., None])[..., 0]
+        xf_model = sw.foot_position_rel_com(kin_des, R, com_des[:, 2], side)
+        foot_vel = vel + p.foot_feedback_per_s * (traj - xf_model)
 
         # Foot orientation: level, toes along the heading.
-        foot_R = R @ kin.foot_rot.gather(1, side[:, None, None, None].expand(-1, 1, 3, 3))[:, 0]
+        foot_R = R @ kin_des.foot_rot.gather(1, side[:, None, None, None].expand(-1, 1, 3, 3))[:, 0]
         heading = torch.zeros(B, 3, 3, dtype=dtype)
         heading[:, 0, 0], heading[:, 0, 1], heading[:, 1, 0], heading[:, 1, 1] = cy, -sy, sy, cy
         heading[:, 2, 2] = 1.0
         orient_err = 0.5 * torch.linalg.cross(foot_R, heading, dim=1).sum(-1)
         R_dot = _skew(w_world) @ R
         com_z_rate = com_vel[:, 2]
-        qd_sw = sw.swing_joint_velocities(kin, R, R_dot, qd, side, foot_vel, com_z_rate,
-                                          p.foot_orientation_per_s * orient_err)
+        qd_sw = sw.swing_joint_velocities(kin_des, R, R_dot, qd, side, foot_vel, com_z_rate,
+                                          p.foot_orientation_per_s * orient_err, damping=p.ik_damping)
         qd_sw = qd_sw.clamp(-p.max_joint_speed, p.max_joint_speed)
-        q_meas = _leg(q[..., None], side)[..., 0]
-        q_prev = torch.where(g_state.liftoff[:, None], q_meas, _leg(state.q_des[..., None], side)[..., 0])
         q_des = q_prev + qd_sw * dt
         lo, hi = _leg(self.q_low[None, :, None].expand(B, 12, 1), side)[..., 0], _leg(
             self.q_high[None, :, None].expand(B, 12, 1), side)[..., 0]

@@ -34,8 +34,6 @@ class GaitParams:
     """Nominal swing duration."""
     min_swing_fraction: float = 0.55
     """A touchdown before this fraction of ``swing_s`` is premature."""
-    max_swing_fraction: float = 1.6
-    """Past this fraction of ``swing_s`` without touchdown the foot is pressed down."""
     ds_base_s: float = 0.06
     """Double-support duration at zero speed."""
     ds_per_speed_s: float = 0.04

@@ -23,7 +23,7 @@ differentiable (torch.func transforms inside ``vmap``).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import astuple, dataclass
+from dataclasses import astuple, dataclass, fields
 from math import pi
 
 import torch
@@ -150,18 +150,45 @@ def _rot_y(a: torch.Tensor) -> torch.Tensor:
     return torch.stack([c, zero, s, zero, one, zero, -s, zero, c], -1).reshape(*a.shape, 3, 3)
 
 
+Columns = tuple[torch.Tensor, torch.Tensor, torch.Tensor]
+"""A frame as its x, y, z axes in the world, each (3, ...) (component first)."""
+
+_JOINT_AXES = (0, 1, 0, 1)
+"""The local axis (0: x, 1: y) of each joint of q."""
+
+
+def _frame_columns(angles: torch.Tensor) -> tuple[Columns, Columns, Columns]:
+    """Leg frame R1, frame after the hip-x joint R1 R_x(q2), upper-body frame R2, as Columns,
+    from angles (4, ...) (q with the joint index first, rad).
+
+    Each joint multiplies the frame on the right by its rotation, which mixes the two
+    columns other than its axis. Keeping the 3-vector components first makes every op
+    elementwise over the batch, several times faster on the CPU than broadcasting over
+    trailing 3 x 3 blocks, and so are the autograd passes of ``_stance_terms``.
+    """
+    cos, sin = angles.cos().unbind(0), angles.sin().unbind(0)
+    eye = torch.eye(3, dtype=angles.dtype, device=angles.device).reshape(3, 3, *[1] * (angles.dim() - 1))
+    x, y, z = eye.expand(3, 3, *angles.shape[1:]).unbind(1)
+    frames = []
+    for c, s, axis in zip(cos, sin, _JOINT_AXES):
+        if axis == 0:
+            y, z = c * y + s * z, c * z - s * y
+        else:
+            x, z = c * x - s * z, s * x + c * z
+        frames.append((x, y, z))
+    return frames[1], frames[2], frames[3]
+
+
 def _frames(q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Leg frame R1, frame after the hip-x joint R1 R_x(q2), upper-body frame R2, each (..., 3, 3)
     (link -> world), from q (..., 4) (rad)."""
-    leg = _rot_x(q[..., 0]) @ _rot_y(q[..., 1])
-    hip_x = leg @ _rot_x(q[..., 2])
-    return leg, hip_x, hip_x @ _rot_y(q[..., 3])
+    return tuple(torch.stack(columns, dim=-1).movedim(0, -2) for columns in _frame_columns(q.movedim(-1, 0)))
 
 
 def tilt_vector(q: torch.Tensor) -> torch.Tensor:
     """Eq. 3: the torso's z axis in the world, k' = R_ankle_x R_ankle_y R_hip_x R_hip_y k, (B, 3),
     from q (B, 4) (rad)."""
-    return _frames(q)[2][..., 2]
+    return _frame_columns(q.movedim(-1, 0))[2][2].movedim(0, -1)
 
 
 def torso_angle(q: torch.Tensor) -> torch.Tensor:
@@ -183,54 +210,61 @@ def tilt_y(q: torch.Tensor) -> torch.Tensor:
     return tilt_vector(q)[..., 1]
 
 
-def _tilt_xy(q: torch.Tensor) -> torch.Tensor:
-    """(X, Y) of Eq. 8 for one env, (2,)."""
-    return tilt_vector(q)[:2]
+def _link_coms(frames: tuple[Columns, ...], p: tuple[torch.Tensor, ...]) -> tuple[torch.Tensor, torch.Tensor]:
+    """World positions (m) of the leg and the upper-body COMs, each (3, ...), from
+    ``_frame_columns``.
 
-
-def _link_coms(q: torch.Tensor, p: tuple[torch.Tensor, ...]) -> torch.Tensor:
-    """(2, 3) world positions (m) of the leg and upper-body COMs for one env; ``p`` is
-    ``astuple(PendulumParams)`` of that env."""
-    leg, _, upper = _frames(q)
-    _, leg_length, leg_com, _, _, _, upper_com, _ = p
-    hip = leg_length * leg[:, 2]
-    return torch.stack([leg_com * leg[:, 2], hip + upper_com * upper[:, 2]])
-
-
-def _link_velocities(q: torch.Tensor, qd: torch.Tensor, p: tuple[torch.Tensor, ...]):
-    """Rigid-body velocities of one env: COM velocities (2, 3) (m/s, world) of the leg and the
-    upper body, and their angular velocities (2, 3) (rad/s), each in its own link frame.
-
-    The angular velocities are the joint rates times their world axes; a COM at r on a link
-    moves as omega x r about the link's (moving) joint. Writing the velocities this way
-    rather than as a jvp of the COM positions is exact and keeps one transform out of the
-    third-order derivatives of ``_dynamics_one`` (about 3x faster).
+    ``p`` is the PendulumParams fields in order, each (upper_inertia: its last dim aside)
+    broadcasting against the batch shape ``...`` (one env under ``vmap``: scalars).
     """
-    leg, hip_x, upper = _frames(q)
+    leg, _, upper = frames
     _, leg_length, leg_com, _, _, _, upper_com, _ = p
-    e_x, e_y = torch.eye(3, dtype=q.dtype, device=q.device)[:2]
-    omega_leg = qd[0] * e_x + qd[1] * (_rot_x(q[0]) @ e_y)
-    omega_upper = omega_leg + qd[2] * (leg @ e_x) + qd[3] * (hip_x @ e_y)
-    hip_velocity = torch.linalg.cross(omega_leg, leg_length * leg[:, 2])
-    com_velocity = torch.stack([torch.linalg.cross(omega_leg, leg_com * leg[:, 2]),
-                                hip_velocity + torch.linalg.cross(omega_upper, upper_com * upper[:, 2])])
-    return com_velocity, torch.stack([leg.T @ omega_leg, upper.T @ omega_upper])
+    return leg_com * leg[2], leg_length * leg[2] + upper_com * upper[2]
 
 
-def _kinetic_energy(q: torch.Tensor, qd: torch.Tensor, p: tuple[torch.Tensor, ...]) -> torch.Tensor:
-    """T of Eq. 1 for one env (J): each link's COM translation plus its rotation with the
-    link-frame inertia tensor (diag(I, I, I_axial) for the leg, diag(upper_inertia) above)."""
-    leg_mass, _, _, leg_inertia, leg_inertia_axial, upper_mass, _, upper_inertia = p
-    com_velocity, omega = _link_velocities(q, qd, p)
-    inertia = torch.stack([torch.stack([leg_inertia, leg_inertia, leg_inertia_axial]), upper_inertia])
-    translation = leg_mass * com_velocity[0].dot(com_velocity[0]) + upper_mass * com_velocity[1].dot(com_velocity[1])
-    return 0.5 * (translation + (inertia * omega**2).sum())
+def _in_frame(frame: Columns, v: torch.Tensor) -> torch.Tensor:
+    """(3, ...) components in ``frame`` of the world vector v (3, ...): R^T v."""
+    return (torch.stack(frame) * v).sum(1)
 
 
-def _potential_energy(q: torch.Tensor, p: tuple[torch.Tensor, ...]) -> torch.Tensor:
-    """V of Eq. 1 for one env (J): gravity on both COMs, zero at the ankle height."""
-    heights = _link_coms(q, p)[:, 2]
-    return GRAVITY_M_S2 * (p[0] * heights[0] + p[5] * heights[1])
+def _kinetic_energy(frames: tuple[Columns, ...], qd: torch.Tensor, p: tuple[torch.Tensor, ...]) -> torch.Tensor:
+    """T of Eq. 1 (J), shape ``...``, from ``_frame_columns`` and qd (4, ...) (rad/s, joint
+    index first): each link's COM translation plus its rotation with the link-frame inertia
+    tensor (diag(I, I, I_axial) for the leg, diag(upper_inertia) above); ``p`` as in
+    ``_link_coms``.
+
+    The angular velocities are the joint rates times their world axes (e_x; R_x(q0) e_y =
+    R1 e_y; R1 e_x; R1 R_x(q2) e_y = R2 e_y); a COM at r on a link moves as omega x r about
+    the link's (moving) joint. Writing the velocities this way rather than as a jvp of the
+    COM positions is exact and keeps one transform out of the derivatives of T.
+    """
+    leg_mass, leg_length, leg_com, leg_inertia, leg_inertia_axial, upper_mass, upper_com, upper_inertia = p
+    leg, _, upper = frames
+    ankle_x_rate, ankle_y_rate, hip_x_rate, hip_y_rate = qd.unbind(0)
+    zero = torch.zeros_like(ankle_x_rate)
+    omega_leg = torch.stack([ankle_x_rate, zero, zero]) + ankle_y_rate * leg[1]
+    omega_upper = omega_leg + hip_x_rate * leg[0] + hip_y_rate * upper[1]
+    leg_swing = torch.linalg.cross(omega_leg, leg[2], dim=0)  # velocity of the point leg[2] on the leg
+    leg_velocity = leg_com * leg_swing
+    upper_velocity = leg_length * leg_swing + upper_com * torch.linalg.cross(omega_upper, upper[2], dim=0)
+    leg_spin = _in_frame(leg, omega_leg).square().unbind(0)
+    upper_spin = _in_frame(upper, omega_upper).square().unbind(0)
+    rotation = (leg_inertia * (leg_spin[0] + leg_spin[1]) + leg_inertia_axial * leg_spin[2]
+                + sum(inertia * spin for inertia, spin in zip(upper_inertia.unbind(-1), upper_spin)))
+    translation = leg_mass * leg_velocity.square().sum(0) + upper_mass * upper_velocity.square().sum(0)
+    return 0.5 * (translation + rotation)
+
+
+def _com(frames: tuple[Columns, ...], p: tuple[torch.Tensor, ...]) -> torch.Tensor:
+    """(3, ...) world position of the whole pendulum's COM (m); ``p`` as in ``_link_coms``."""
+    leg_com, upper_com = _link_coms(frames, p)
+    return (p[0] * leg_com + p[5] * upper_com) / (p[0] + p[5])
+
+
+def _potential_energy(com: torch.Tensor, p: tuple[torch.Tensor, ...]) -> torch.Tensor:
+    """V of Eq. 1 (J), shape ``...``, from the COM (3, ...) (m): gravity on both links, zero at
+    the ankle height."""
+    return GRAVITY_M_S2 * (p[0] + p[5]) * com[2]
 
 
 def _dynamics_one(q: torch.Tensor, qd: torch.Tensor, p: tuple[torch.Tensor, ...]):
@@ -238,13 +272,13 @@ def _dynamics_one(q: torch.Tensor, qd: torch.Tensor, p: tuple[torch.Tensor, ...]
 
     def inertia_matrix(q_):
         # T is quadratic in qd, so its Hessian in qd is the same at every qd.
-        mass_matrix = hessian(_kinetic_energy, argnums=1)(q_, torch.zeros_like(qd), p)
+        mass_matrix = hessian(lambda qd_: _kinetic_energy(_frame_columns(q_), qd_, p))(torch.zeros_like(qd))
         return mass_matrix, mass_matrix
 
     dD, D = jacfwd(inertia_matrix, has_aux=True)(q)  # dD[i, j, k] = dD_ij / dq_k
     christoffel = 0.5 * (dD + dD.transpose(1, 2) - dD.permute(2, 0, 1))
     C = christoffel @ qd
-    G = grad(_potential_energy)(q, p)
+    G = grad(lambda q_: _potential_energy(_com(_frame_columns(q_), p), p))(q)
     return D, C, G
 
 
@@ -302,18 +336,103 @@ class StanceGains:
         return cls(kp_x=kp, kv_x=kv, kp_y=kp, kv_y=kv)
 
 
-def _constrained_accelerations(q, qd, D, C, G, gains: StanceGains) -> torch.Tensor:
-    """Eq. 10 from precomputed D, C, G; shapes as in ``stance_accelerations``."""
-    jac = vmap(jacfwd(_tilt_xy))(q)  # (B, 2, 4)
-    hess = vmap(hessian(_tilt_xy))(q)  # (B, 2, 4, 4)
-    xy = tilt_vector(q)[:, :2]
-    xy_rate = (jac @ qd.unsqueeze(-1)).squeeze(-1)
-    curvature = torch.einsum("bi,bnij,bj->bn", qd, hess, qd)
-    kp = torch.tensor([gains.kp_x, gains.kp_y], dtype=q.dtype, device=q.device)
-    kv = torch.tensor([gains.kv_x, gains.kv_y], dtype=q.dtype, device=q.device)
-    lhs = torch.cat([D[:, :2], jac], dim=1)
-    rhs = torch.cat([-(C[:, :2] @ qd.unsqueeze(-1)).squeeze(-1) - G[:, :2],
-                     -kp * xy - kv * xy_rate - curvature], dim=1)
+@dataclass(frozen=True)
+class _StanceTerms:
+    """Everything Eqs. 2, 8, 10 and the ground reaction force need at one (q, qd), B envs."""
+
+    D: torch.Tensor
+    """(B, 4, 4) inertia matrix of Eq. 2 (kg m^2)."""
+    bias_force: torch.Tensor
+    """(B, 4) C qd + G of Eq. 2 (N m)."""
+    tilt_xy: torch.Tensor
+    """(B, 2) X, Y of Eq. 8."""
+    tilt_jacobian: torch.Tensor
+    """(B, 2, 4) dX/dq, dY/dq (1/rad)."""
+    tilt_curvature: torch.Tensor
+    """(B, 2) qd^T (d^2X/dq^2) qd, qd^T (d^2Y/dq^2) qd (1/s^2)."""
+    com_jacobian: torch.Tensor
+    """(B, 3, 4) J_com of the pendulum COM (m/rad, world)."""
+    com_bias: torch.Tensor
+    """(B, 3) (dJ_com/dt) qd = qd^T (d^2 com/dq^2) qd (m/s^2, world)."""
+
+
+_ENERGY, _POTENTIAL, _TILT_X, _TILT_Y, _COM_X, _COM_Y, _COM_Z = range(7)
+_COPY_SCALAR = (_ENERGY,) * 4 + (_POTENTIAL, _TILT_X, _TILT_Y, _COM_X, _COM_Y, _COM_Z)
+"""The scalar that each copy of the batch differentiates in ``_stance_terms``: copy i < 4
+gives row i of D and of dp/dq."""
+_FIRST_CURVED_COPY = 5
+"""Copies from here on (X, Y, the COM) contribute their curvature qd^T (d^2 s/dq^2) qd."""
+
+
+def _shallow_tuple(obj) -> tuple[torch.Tensor, ...]:
+    """A dataclass's fields in order, without ``astuple``'s deep copy."""
+    return tuple(getattr(obj, f.name) for f in fields(obj))
+
+
+def _requires_grad(*tensors: torch.Tensor) -> bool:
+    """Whether an output should carry the autograd graph of its inputs."""
+    return torch.is_grad_enabled() and any(t.requires_grad for t in tensors)
+
+
+def _stance_terms(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams) -> _StanceTerms:
+    """D, C qd + G of Eq. 2 by automatic differentiation of L = T - V (Eq. 1), the X, Y terms of
+    Eq. 8 and the COM Jacobian and bias, from q, qd (B, 4) (rad, rad/s): two batched
+    reverse-mode passes.
+
+    The envs are independent, so the gradient of a sum over the batch is every env's own
+    gradient. The batch is replicated into ``len(_COPY_SCALAR)`` copies that each
+    differentiate one scalar (T, V, X, Y or a COM coordinate), so the two passes give all
+    rows at once:
+
+    - first pass: p = dT/dqd (copies 0-3), dT/dq (copy 0), G = dV/dq, dX/dq, dY/dq, J_com;
+    - second pass: copy i < 4 differentiates p_i, giving row i of D = dp/dqd and of dp/dq;
+      the X, Y, COM copies differentiate (ds/dq) qd, giving (d^2s/dq^2) qd (qd held fixed).
+
+    Lagrange's equation d/dt(dT/dqd) - dT/dq + dV/dq = Q with d/dt p = D qdd + (dp/dq) qd
+    gives C qd = (dp/dq) qd - dT/dq, the same vector as the Christoffel form of ``dynamics``.
+
+    Works under ``torch.no_grad``; the terms carry the graph back to q, qd and params only
+    where grad is enabled and one of them requires it.
+    """
+    p = _shallow_tuple(params)
+    differentiable = _requires_grad(q, qd, *p)
+    if not differentiable:
+        q, qd, p = q.detach(), qd.detach(), tuple(t.detach() for t in p)
+    copies = len(_COPY_SCALAR)
+    select = torch.eye(7, dtype=q.dtype, device=q.device)[:, list(_COPY_SCALAR)].unsqueeze(-1)  # (7, copies, 1)
+    with torch.enable_grad():
+        # (4, copies, B): joint index first, as _frame_columns and _kinetic_energy take it.
+        q_copies, qd_copies = (x.T.unsqueeze(1).repeat(1, copies, 1) for x in (q, qd))
+        for x in (q_copies, qd_copies):
+            if not x.requires_grad:
+                x.requires_grad_()
+        frames = _frame_columns(q_copies)
+        tilt, com = frames[2][2], _com(frames, p)
+        scalars = torch.stack([_kinetic_energy(frames, qd_copies, p), _potential_energy(com, p),
+                               tilt[0], tilt[1], com[0], com[1], com[2]])  # (7, copies, B)
+        dq, dqd = torch.autograd.grad((scalars * select).sum(), (q_copies, qd_copies), create_graph=True)
+        momentum_rows = dqd[:, :4].diagonal(dim1=0, dim2=1)  # (B, 4): p_i from copy i
+        curved = _FIRST_CURVED_COPY
+        second = momentum_rows.sum() + (dq[:, curved:] * qd_copies[:, curved:]).sum()
+        ddq, ddqd = torch.autograd.grad(second, (q_copies, qd_copies), create_graph=differentiable)
+    rows = lambda x: x.permute(2, 1, 0)  # noqa: E731  (4, copies, B) -> (B, copies, 4): row c from copy c
+    momentum_rate = (rows(ddq[:, :4]) @ qd.unsqueeze(-1)).squeeze(-1)  # (dp/dq) qd
+    curvature = (ddq[:, curved:] * qd.T.unsqueeze(1)).sum(0).T  # (B, 5): qd^T (d^2s/dq^2) qd
+    terms = _StanceTerms(D=rows(ddqd[:, :4]), bias_force=momentum_rate - dq[:, 0].T + dq[:, 4].T,
+                         tilt_xy=tilt[:2, 0].T, tilt_jacobian=rows(dq[:, 5:7]), tilt_curvature=curvature[:, :2],
+                         com_jacobian=rows(dq[:, 7:]), com_bias=curvature[:, 2:])
+    if differentiable:
+        return terms
+    return _StanceTerms(*(t.detach() for t in _shallow_tuple(terms)))
+
+
+def _constrained_accelerations(qd: torch.Tensor, terms: _StanceTerms, gains: StanceGains) -> torch.Tensor:
+    """Eq. 10 from precomputed terms; shapes as in ``stance_accelerations``."""
+    kp = torch.tensor([gains.kp_x, gains.kp_y], dtype=qd.dtype, device=qd.device)
+    kv = torch.tensor([gains.kv_x, gains.kv_y], dtype=qd.dtype, device=qd.device)
+    xy_rate = (terms.tilt_jacobian @ qd.unsqueeze(-1)).squeeze(-1)
+    lhs = torch.cat([terms.D[:, :2], terms.tilt_jacobian], dim=1)
+    rhs = torch.cat([-terms.bias_force[:, :2], -kp * terms.tilt_xy - kv * xy_rate - terms.tilt_curvature], dim=1)
     return torch.linalg.solve(lhs, rhs)
 
 
@@ -328,42 +447,21 @@ def stance_accelerations(q: torch.Tensor, qd: torch.Tensor, params: PendulumPara
     Args:
         q, qd: (B, 4) joint angles (rad) and rates (rad/s).
     """
-    D, C, G = dynamics(q, qd, params)
-    return _constrained_accelerations(q, qd, D, C, G, gains)
-
-
-def _free_accelerations(qd, D, C, G) -> torch.Tensor:
-    """qdd0 = D^-1 (-C qd - G), (B, 4), from precomputed D, C, G."""
-    return torch.linalg.solve(D, -(C @ qd.unsqueeze(-1)).squeeze(-1) - G)
+    return _constrained_accelerations(qd, _stance_terms(q, qd, params), gains)
 
 
 def zero_torque_accelerations(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams) -> torch.Tensor:
     """Joint accelerations (B, 4) (rad/s^2) with no torque at any joint, qdd0 = D^-1 (-C qd - G)
     (Eq. 2 with Q = 0): the target of the decay loop of Eq. 14."""
-    D, C, G = dynamics(q, qd, params)
-    return _free_accelerations(qd, D, C, G)
+    terms = _stance_terms(q, qd, params)
+    return torch.linalg.solve(terms.D, -terms.bias_force)
 
 
-def _com(q: torch.Tensor, p: tuple[torch.Tensor, ...]) -> torch.Tensor:
-    """(3,) world position of the whole pendulum's COM (m), one env."""
-    coms = _link_coms(q, p)
-    return (p[0] * coms[0] + p[5] * coms[1]) / (p[0] + p[5])
-
-
-def _com_jacobian_and_bias(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams):
-    """J_com (B, 3, 4) (m/rad) and dJ_com/dt qd (B, 3) (m/s^2) of the pendulum COM."""
-
-    def one(q_, qd_, p):
-        velocity = lambda x: jvp(lambda y: _com(y, p), (x,), (qd_,))[1]  # noqa: E731  J_com(x) qd
-        return jacfwd(_com)(q_, p), jvp(velocity, (q_,), (qd_,))[1]
-
-    return vmap(one)(q, qd, astuple(params))
-
-
-def _grf(J, bias, qdd, total_mass) -> torch.Tensor:
-    """F = M (J qdd + Jdot qd + g e_z), (B, 3) (N)."""
+def _grf(terms: _StanceTerms, qdd: torch.Tensor, total_mass: torch.Tensor) -> torch.Tensor:
+    """F = M (J_com qdd + Jdot_com qd + g e_z), (..., B, 3) (N), from qdd (..., B, 4)."""
     gravity = torch.tensor([0.0, 0.0, GRAVITY_M_S2], dtype=qdd.dtype, device=qdd.device)
-    return total_mass.unsqueeze(-1) * ((J @ qdd.unsqueeze(-1)).squeeze(-1) + bias + gravity)
+    com_acceleration = (terms.com_jacobian @ qdd.unsqueeze(-1)).squeeze(-1) + terms.com_bias
+    return total_mass.unsqueeze(-1) * (com_acceleration + gravity)
 
 
 def ground_reaction_force(q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor, params: PendulumParams) -> torch.Tensor:
@@ -373,14 +471,13 @@ def ground_reaction_force(q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor, 
     The stance foot is not part of the pendulum; being at rest it adds only its weight to F_z
     at the sole.
     """
-    J, bias = _com_jacobian_and_bias(q, qd, params)
-    return _grf(J, bias, qdd, params.leg_mass + params.upper_mass)
+    return _grf(_stance_terms(q, qd, params), qdd, params.leg_mass + params.upper_mass)
 
 
 def _in_friction_cone(force: torch.Tensor, mu: float) -> torch.Tensor:
-    """Eq. 11: F_x^2 + F_y^2 < mu^2 F_z^2 and F_z > 0, (B,) bool, from force (B, 3) (N)."""
-    fz = force[:, 2]
-    return (force[:, :2].square().sum(-1) < mu * mu * fz * fz) & (fz > 0)
+    """Eq. 11: F_x^2 + F_y^2 < mu^2 F_z^2 and F_z > 0, (...,) bool, from force (..., 3) (N)."""
+    fz = force[..., 2]
+    return (force[..., :2].square().sum(-1) < mu * mu * fz * fz) & (fz > 0)
 
 
 @dataclass(frozen=True)
@@ -410,10 +507,11 @@ def _torso_torque_world(q: torch.Tensor, hip_torque: torch.Tensor) -> torch.Tens
     return torch.linalg.solve(axes, rhs)
 
 
+@torch.no_grad()
 def stance_torques(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams, gains: StanceGains,
                    mu: float = 0.8, clip: bool = True, decay: float = 0.5, max_iters: int = 20) -> StanceOutput:
     """The stance-leg core controller: Eq. 10 for qdd, Eq. 2 for the torques, Eq. 11/14 for
-    the friction cone.
+    the friction cone. Runs with or without grad enabled; the outputs carry no graph.
 
     ``clip=False`` ("raw-core") returns the Eq. 10 solution as is. ``clip=True``
     ("core-clipped") runs the decay loop of Eq. 14 on the envs whose ground reaction force
@@ -424,6 +522,10 @@ def stance_torques(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams, ga
     torque and Q is affine in qdd, so the ankle stays unactuated throughout; the X, Y
     tracking of Eq. 9 is what is given up.
 
+    The loop is evaluated in closed form: after n steps qdd = qdd0 + (1 - decay)^n (qdd - qdd0),
+    and the force is affine in qdd, so every n in 0..max_iters is tested at once and each env
+    keeps the first n inside the cone (max_iters where there is none).
+
     Args:
         q, qd: (B, 4) joint angles (rad) and rates (rad/s).
         params: PendulumParams of B envs.
@@ -433,23 +535,20 @@ def stance_torques(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams, ga
         decay: lambda of Eq. 14, in (0, 1).
         max_iters: bound on the decay steps.
     """
-    D, C, G = dynamics(q, qd, params)
-    qdd = _constrained_accelerations(q, qd, D, C, G, gains)
-    J, bias = _com_jacobian_and_bias(q, qd, params)
+    terms = _stance_terms(q, qd, params)
+    qdd = _constrained_accelerations(qd, terms, gains)
     total_mass = params.leg_mass + params.upper_mass
-    grf = _grf(J, bias, qdd, total_mass)
     iterations = torch.zeros(q.shape[0], dtype=torch.int64, device=q.device)
     if clip:
-        qdd0 = _free_accelerations(qd, D, C, G)
-        for _ in range(max_iters):
-            violated = ~_in_friction_cone(grf, mu)
-            if not bool(violated.any()):
-                break
-            qdd = torch.where(violated.unsqueeze(-1), qdd - decay * (qdd - qdd0), qdd)
-            grf = _grf(J, bias, qdd, total_mass)
-            iterations = iterations + violated
-    torque = (D @ qdd.unsqueeze(-1) + C @ qd.unsqueeze(-1)).squeeze(-1) + G
-    return StanceOutput(torque=torque, qdd=qdd, grf=grf, iterations=iterations,
+        qdd0 = torch.linalg.solve(terms.D, -terms.bias_force)
+        steps = torch.arange(max_iters + 1, device=q.device)
+        shrink = 1 - (1 - decay) ** steps.to(q.dtype)  # fraction of the way to qdd0 after n steps
+        candidates = qdd - shrink[:, None, None] * (qdd - qdd0)  # (max_iters + 1, B, 4)
+        inside = _in_friction_cone(_grf(terms, candidates, total_mass), mu)  # (max_iters + 1, B)
+        iterations = torch.where(inside.any(0), inside.long().argmax(0), max_iters)
+        qdd = candidates[iterations, torch.arange(q.shape[0], device=q.device)]
+    torque = (terms.D @ qdd.unsqueeze(-1)).squeeze(-1) + terms.bias_force
+    return StanceOutput(torque=torque, qdd=qdd, grf=_grf(terms, qdd, total_mass), iterations=iterations,
                         torso_torque_world=_torso_torque_world(q, torque[:, 2:]))
 
 
