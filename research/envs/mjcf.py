@@ -129,7 +129,12 @@ EXO = "0.35 0.38 0.42 1"
 PACK = "0.15 0.2 0.3 1"
 # Collision bits: 1 ground, 2 left leg, 4 right leg, 8 torso. Legs touch the ground and the
 # other leg; the torso touches only the ground (it meets the thighs at the hips by design).
+# The exoskeleton boxes touch the other leg but not the ground: at full segment length and
+# 5 cm in front of the shank, the exo shank box reaches down to the ankle and its front
+# edge would dig into the ground whenever the shank leans forward in stance, where a real
+# exoskeleton's shank link ends above the ankle joint.
 _LEG_BITS = {"left": (2, 1 | 4), "right": (4, 1 | 2)}
+_EXO_BITS = {"left": (2, 4), "right": (4, 2)}
 
 
 def _leg(spec: BodySpec, side: str) -> str:
@@ -140,6 +145,7 @@ def _leg(spec: BodySpec, side: str) -> str:
     foot = s["foot"]
     foot_fwd = 0.25 * foot.size_m[0]
     contype, conaff = _LEG_BITS[side]
+    exo_type, exo_aff = _EXO_BITS[side]
     light = (
         f'<inertial pos="0 0 0" mass="{LIGHT_LINK_MASS_KG}" '
         f'diaginertia="{_v((LIGHT_LINK_INERTIA,) * 3)}"/>'
@@ -166,13 +172,13 @@ def _leg(spec: BodySpec, side: str) -> str:
           {joint(jx)}
           {_box(f"{side}_thigh", s["thigh"].size_m, (0, 0, -thigh_len / 2), s["thigh"].mass_kg, SKIN, contype, conaff)}
           <body name="{side}_exo_thigh" pos="{_v((exo_thigh.offset_m[0], 0, -thigh_len / 2))}">
-            {_box(f"{side}_exo_thigh", exo_thigh.size_m, (0, 0, 0), exo_thigh.mass_kg, EXO, contype, conaff)}
+            {_box(f"{side}_exo_thigh", exo_thigh.size_m, (0, 0, 0), exo_thigh.mass_kg, EXO, exo_type, exo_aff)}
           </body>
           <body name="{side}_shank" pos="0 0 {-thigh_len:.17g}">
             {joint(jk)}
             {_box(f"{side}_shank", s["shank"].size_m, (0, 0, -shank_len / 2), s["shank"].mass_kg, SKIN, contype, conaff)}
             <body name="{side}_exo_shank" pos="{_v((exo_shank.offset_m[0], 0, -shank_len / 2))}">
-              {_box(f"{side}_exo_shank", exo_shank.size_m, (0, 0, 0), exo_shank.mass_kg, EXO, contype, conaff)}
+              {_box(f"{side}_exo_shank", exo_shank.size_m, (0, 0, 0), exo_shank.mass_kg, EXO, exo_type, exo_aff)}
             </body>
             <body name="{side}_ankle_y_link" pos="0 0 {-shank_len:.17g}">
               {light}{joint(jay)}

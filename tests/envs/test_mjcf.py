@@ -91,3 +91,15 @@ def test_kinematic_variant_has_no_free_joint_and_same_bodies():
     sim = load_model(1.8)
     assert kin.nq == 12 and sim.nq == 19
     np.testing.assert_allclose(kin.body_mass, sim.body_mass)
+
+
+def test_exoskeleton_boxes_touch_the_other_leg_but_not_the_ground():
+    model = load_model(1.8)
+    floor = model.geom("floor")
+    for side, other in (("left", "right"), ("right", "left")):
+        exo = model.geom(f"{side}_exo_shank")
+        assert not (floor.contype & exo.conaffinity or exo.contype & floor.conaffinity)
+        leg = model.geom(f"{other}_shank")
+        assert exo.contype & leg.conaffinity or leg.contype & exo.conaffinity
+        foot = model.geom(f"{side}_foot")
+        assert foot.contype & floor.conaffinity or floor.contype & foot.conaffinity
