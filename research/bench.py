@@ -51,7 +51,6 @@ def bench_env(num_envs: int = 64, seconds: float = 20.0, threads: int = 2, heigh
     env_vs_physics: env_steps_per_s * substeps / physics_steps_per_s (1.0 = no overhead).
     """
     import mujoco
-    from mujoco import rollout
 
     from research.envs.exo_env import EnvConfig, ExoBipedEnv
     from research.envs.physics import CONTROL_SPEC

@@ -37,7 +37,7 @@ from research.control import stance as st
 from research.control import swing as sw
 from research.envs.body import body_spec
 from research.envs.kinematics import Kinematics
-from research.envs.mjcf import JOINT_NAMES, JOINTS
+from research.envs.mjcf import JOINTS
 
 GRAVITY = 9.81
 PARAMS_DIR = Path(__file__).with_name("params")
@@ -269,7 +269,7 @@ class CoreController:
         stance_axes = _leg(axes_w, stance)[:, :3]  # (B, 3 joints, 3)
         hip_tau = -torch.linalg.solve(stance_axes.transpose(1, 2), torso_torque)
 
-        q_st, qd_st = _leg(q[..., None], stance)[..., 0], _leg(qd[..., None], stance)[..., 0]
+        q_st = _leg(q[..., None], stance)[..., 0]
         zeros6 = torch.zeros(B, 6, dtype=dtype)
         st_q, st_qd, st_tau = q_st.clone(), zeros6.clone(), zeros6.clone()
         st_kp, st_kd = zeros6.clone(), zeros6.clone()
@@ -405,6 +405,3 @@ class CoreController:
         cmd = {"q": q_des, "qd": qd_sw, "tau": tau, "kp": kp, "kd": kd}
         return cmd, target, q_des, xf_now
 
-
-def joint_index(name: str) -> int:
-    return JOINT_NAMES.index(name)

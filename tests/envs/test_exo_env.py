@@ -153,7 +153,7 @@ def test_nan_in_one_env_is_flagged_and_reset_and_others_are_untouched():
     for k, a in enumerate(actions):
         if k == 4:
             poisoned.physics.qvel[2, 7] = np.nan
-        out_r = reference.step(td_r.update(a))["next"]
+        reference.step(td_r.update(a))
         out_p = poisoned.step(td_p.update(a.clone()))["next"]
         if k == 4:
             assert out_p["unstable"][:, 0].tolist() == [False, False, True, False]
