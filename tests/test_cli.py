@@ -59,3 +59,28 @@ def test_reproduce_quick(tmp_path):
     r = run("paper_figures/reproduce.py", "--quick", "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "fig_1_statures.png").exists() and (tmp_path / "exo_biped_1.8m.xml").exists()
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["walk", "--controller", "pid"], "unknown controller 'pid'"),
+        (["walk", "--height", "2.5"], "supported range"),
+        (["push", "--force", "-300"], "must be >= 0"),
+        (["push", "--force", "300", "--direction", "nan"], "must be finite"),
+    ],
+)
+def test_walk_and_push_reject_bad_input(args, message):
+    r = run("-m", "research.cli", *args)
+    assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr
+
+
+def test_walk_runs_and_reports_the_gait_metrics(tmp_path):
+    log = tmp_path / "walk.csv"
+    r = run("-m", "research.cli", "walk", "--seconds", "0.4", "--seeds", "2", "--log", str(log), "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["controller"] == "core-clipped" and out["seeds"] == 2 and len(out["fell_at_s"]) == 2
+    header = log.read_text().splitlines()[0].split(",")
+    assert header[:8] == ["seed", "t", "torso_x", "torso_y", "torso_z", "com_x", "com_y", "com_z"]
+    assert len(log.read_text().splitlines()) == 1 + 2 * 20
