@@ -48,7 +48,12 @@ HIP_Z, HIP_Y, HIP_X, KNEE, ANKLE_Y, ANKLE_X = range(6)
 
 @dataclass(frozen=True)
 class CoreParams:
-    """Free parameters of the core controller beyond the paper's equations (SI units)."""
+    """Free parameters of the core controller beyond the paper's equations (SI units).
+
+    The defaults are hand-set from short trials on the 1.8 m model; they do not yet give a
+    stable gait (the biped takes two to three steps and falls). No CMA-ES tuning has been
+    run; ``params/core_1.8m.json``, when committed, overrides them.
+    """
 
     gait: gait.GaitParams = field(default_factory=gait.GaitParams)
     """Phase timing."""
@@ -66,10 +71,10 @@ class CoreParams:
     """Extra damping on the torque-controlled stance hips (N m s/rad)."""
     hip_yaw_kp: float = 300.0
     hip_yaw_kd: float = 20.0
-    stance_knee_rad: float = 0.12
+    stance_knee_rad: float = 0.10
     """Stance knee target: slightly flexed."""
-    stance_knee_kp: float = 250.0
-    stance_knee_kd: float = 40.0
+    stance_knee_kp: float = 500.0
+    stance_knee_kd: float = 150.0
     """A soft, heavily damped stance knee (a stiff one hops)."""
     ankle_level_kp: float = 80.0
     """Correction: ankle torque per rad of foot tilt from level (zero when flat)."""
@@ -82,21 +87,21 @@ class CoreParams:
     trailing_kd: float = 30.0
     clearance_m: float = 0.07
     """Peak swing foot lift above the straight line from liftoff to target."""
-    touchdown_depth_m: float = 0.02
+    touchdown_depth_m: float = 0.0
     """The swing trajectory ends this far below the ground so that the foot lands."""
     descent_speed_mps: float = 0.4
     """After the nominal swing time, the foot target keeps descending at this speed."""
-    foot_feedback_per_s: float = 12.0
+    foot_feedback_per_s: float = 15.0
     """Task-space feedback on the swing foot position (1/s)."""
     foot_orientation_per_s: float = 8.0
     """Feedback keeping the swing foot level and pointing along the heading (1/s)."""
     midstance_speed_ratio: float = 0.85
     """Forward orbital energy: that of a LIPM passing the stance foot at this fraction of the command."""
-    lateral_energy: float = -0.02
+    lateral_energy: float = -0.08
     """Lateral orbital energy (J/kg): negative, so the COM does not cross the stance foot."""
     reflex_knee_nm: float = 40.0
     """Reflexive knee-flexion torque after a premature contact."""
-    ik_damping: float = 0.05
+    ik_damping: float = 0.01
     """Damped least squares of Eq. 26: keeps the joint rates bounded near the straight knee."""
     max_joint_speed: float = 8.0
     """Clamp on the swing joint velocities from Eq. 26 (rad/s)."""

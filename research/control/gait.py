@@ -30,7 +30,7 @@ LEFT, RIGHT = 0, 1
 class GaitParams:
     """Timing of the gait phases (s)."""
 
-    swing_s: float = 0.40
+    swing_s: float = 0.32
     """Nominal swing duration."""
     min_swing_fraction: float = 0.55
     """A touchdown before this fraction of ``swing_s`` is premature."""
