@@ -261,7 +261,7 @@ class CoreController:
         axes_w = axes_w[..., 0]
 
         # Swing leg command first: its hip reaction on the torso is cancelled by the stance hip.
-        swing_cmd, xf_target, q_des_swing, xf_now = self._swing(obs, state, g_state, kin, R, w_world, com, com_vel,
+        swing_cmd, xf_target, q_des_swing, xf_now, xf_traj, xf_model = self._swing(obs, state, g_state, kin, R, w_world, com, com_vel,
                                                                  q, qd, yaw, cy, sy, q_p)
         swing_tau_est = (swing_cmd["kp"] * (swing_cmd["q"] - _leg(q[..., None], swing_side)[..., 0])
                          + swing_cmd["kd"] * (swing_cmd["qd"] - _leg(qd[..., None], swing_side)[..., 0])
@@ -312,6 +312,7 @@ class CoreController:
             "kp": cmd["kp"].to(f32), "kd": cmd["kd"].to(f32),
         }, batch_size=[B])
         raw = {"stance_pendulum_torque": pend.torque, "stance_hip_torque": hip_tau, "foot_target": xf_target,
+               "swing_foot": xf_now, "swing_foot_traj": xf_traj, "swing_foot_model": xf_model,
                "grf": pend.grf, "clip_iterations": pend.iterations, "torso_angle_P": st.torso_angle(q_p),
                "phase": g_state.phase, "stance": stance, "touchdown": g_state.touchdown}
         return action, new_state, raw
@@ -408,5 +409,5 @@ class CoreController:
         kp[:, KNEE] = torch.where(reflex, torch.zeros_like(kp[:, KNEE]), kp[:, KNEE])
         tau[:, KNEE] = torch.where(reflex, tau[:, KNEE] + p.reflex_knee_nm, tau[:, KNEE])
         cmd = {"q": q_des, "qd": qd_sw, "tau": tau, "kp": kp, "kd": kd}
-        return cmd, target, q_des, xf_now
+        return cmd, target, q_des, xf_now, traj, xf_model
 
