@@ -17,17 +17,23 @@ right-handed ones, not the biped's joint sign conventions: ``pendulum_state`` ma
 directions into this q.
 
 Every function is batched over a leading dimension B, works in float32 and float64 and is
-differentiable (torch.func transforms inside ``vmap``).
+differentiable (``stance_torques`` aside, which returns plain values). The controller's hot path
+(``stance_torques``, ``stance_accelerations``, ``zero_torque_accelerations``,
+``ground_reaction_force``) differentiates T, V, X, Y and the COM by batched reverse-mode
+autograd (``_stance_terms``, ~3 ms for B = 64 on a 2-core CPU); ``dynamics`` gives the full
+matrices (torch.func transforms inside ``vmap``, ~0.1 s a call) and is the reference the tests
+hold the hot path to.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import astuple, dataclass, fields
+from functools import wraps
 from math import pi
 
 import torch
-from torch.func import grad, hessian, jacfwd, jvp, vmap
+from torch.func import grad, hessian, jacfwd, vmap
 
 from research.envs.body import ANKLE_TO_FOOT_CENTRE_FRACTION, body_spec
 
@@ -154,29 +160,34 @@ Columns = tuple[torch.Tensor, torch.Tensor, torch.Tensor]
 """A frame as its x, y, z axes in the world, each (3, ...) (component first)."""
 
 _JOINT_AXES = (0, 1, 0, 1)
-"""The local axis (0: x, 1: y) of each joint of q."""
+"""The local axis (0: x, 1: y) of each joint of q; the first is the world x axis."""
+
+
+def _times_rotation(frame: Columns, c: torch.Tensor, s: torch.Tensor, axis: int) -> Columns:
+    """The frame times R_axis(a) (cos a = c, sin a = s; axis 0: x, 1: y), which mixes the two
+    columns other than the axis."""
+    x, y, z = frame
+    if axis == 0:
+        return x, c * y + s * z, c * z - s * y
+    return c * x - s * z, y, s * x + c * z
 
 
 def _frame_columns(angles: torch.Tensor) -> tuple[Columns, Columns, Columns]:
     """Leg frame R1, frame after the hip-x joint R1 R_x(q2), upper-body frame R2, as Columns,
     from angles (4, ...) (q with the joint index first, rad).
 
-    Each joint multiplies the frame on the right by its rotation, which mixes the two
-    columns other than its axis. Keeping the 3-vector components first makes every op
-    elementwise over the batch, several times faster on the CPU than broadcasting over
-    trailing 3 x 3 blocks, and so are the autograd passes of ``_stance_terms``.
+    Keeping the 3-vector components first makes every op elementwise over the batch,
+    several times faster on the CPU than broadcasting over trailing 3 x 3 blocks, and so are
+    the autograd passes of ``_stance_terms``.
     """
     cos, sin = angles.cos().unbind(0), angles.sin().unbind(0)
-    eye = torch.eye(3, dtype=angles.dtype, device=angles.device).reshape(3, 3, *[1] * (angles.dim() - 1))
-    x, y, z = eye.expand(3, 3, *angles.shape[1:]).unbind(1)
+    one, zero = torch.ones_like(cos[0]), torch.zeros_like(cos[0])
+    frame = torch.stack([one, zero, zero]), torch.stack([zero, cos[0], sin[0]]), torch.stack([zero, -sin[0], cos[0]])
     frames = []
-    for c, s, axis in zip(cos, sin, _JOINT_AXES):
-        if axis == 0:
-            y, z = c * y + s * z, c * z - s * y
-        else:
-            x, z = c * x - s * z, s * x + c * z
-        frames.append((x, y, z))
-    return frames[1], frames[2], frames[3]
+    for c, s, axis in zip(cos[1:], sin[1:], _JOINT_AXES[1:]):
+        frame = _times_rotation(frame, c, s, axis)
+        frames.append(frame)
+    return frames[0], frames[1], frames[2]
 
 
 def _frames(q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -222,16 +233,11 @@ def _link_coms(frames: tuple[Columns, ...], p: tuple[torch.Tensor, ...]) -> tupl
     return leg_com * leg[2], leg_length * leg[2] + upper_com * upper[2]
 
 
-def _in_frame(frame: Columns, v: torch.Tensor) -> torch.Tensor:
-    """(3, ...) components in ``frame`` of the world vector v (3, ...): R^T v."""
-    return (torch.stack(frame) * v).sum(1)
-
-
 def _kinetic_energy(frames: tuple[Columns, ...], qd: torch.Tensor, p: tuple[torch.Tensor, ...]) -> torch.Tensor:
     """T of Eq. 1 (J), shape ``...``, from ``_frame_columns`` and qd (4, ...) (rad/s, joint
     index first): each link's COM translation plus its rotation with the link-frame inertia
-    tensor (diag(I, I, I_axial) for the leg, diag(upper_inertia) above); ``p`` as in
-    ``_link_coms``.
+    tensor (diag(I, I, I_axial) for the leg, diag(upper_inertia) above). ``p`` as in
+    ``_link_coms``, but every field of the batch shape ``...`` (upper_inertia (..., 3)).
 
     The angular velocities are the joint rates times their world axes (e_x; R_x(q0) e_y =
     R1 e_y; R1 e_x; R1 R_x(q2) e_y = R2 e_y); a COM at r on a link moves as omega x r about
@@ -245,14 +251,14 @@ def _kinetic_energy(frames: tuple[Columns, ...], qd: torch.Tensor, p: tuple[torc
     omega_leg = torch.stack([ankle_x_rate, zero, zero]) + ankle_y_rate * leg[1]
     omega_upper = omega_leg + hip_x_rate * leg[0] + hip_y_rate * upper[1]
     leg_swing = torch.linalg.cross(omega_leg, leg[2], dim=0)  # velocity of the point leg[2] on the leg
-    leg_velocity = leg_com * leg_swing
-    upper_velocity = leg_length * leg_swing + upper_com * torch.linalg.cross(omega_upper, upper[2], dim=0)
-    leg_spin = _in_frame(leg, omega_leg).square().unbind(0)
-    upper_spin = _in_frame(upper, omega_upper).square().unbind(0)
-    rotation = (leg_inertia * (leg_spin[0] + leg_spin[1]) + leg_inertia_axial * leg_spin[2]
-                + sum(inertia * spin for inertia, spin in zip(upper_inertia.unbind(-1), upper_spin)))
-    translation = leg_mass * leg_velocity.square().sum(0) + upper_mass * upper_velocity.square().sum(0)
-    return 0.5 * (translation + rotation)
+    upper_swing = torch.linalg.cross(omega_upper, upper[2], dim=0)
+    velocity = torch.stack([leg_com * leg_swing, leg_length * leg_swing + upper_com * upper_swing])  # (2, 3, ...)
+    # Angular velocity components about the six link axes (leg x, y, z; upper x, y, z), (6, ...).
+    spin = torch.stack([(axis * omega).sum(0) for axes, omega in ((leg, omega_leg), (upper, omega_upper))
+                        for axis in axes])
+    inertia = torch.stack([leg_inertia, leg_inertia, leg_inertia_axial, *upper_inertia.unbind(-1)])
+    mass = torch.stack([leg_mass, upper_mass])
+    return 0.5 * ((mass * velocity.square().sum(1)).sum(0) + (inertia * spin.square()).sum(0))
 
 
 def _com(frames: tuple[Columns, ...], p: tuple[torch.Tensor, ...]) -> torch.Tensor:
@@ -283,7 +289,8 @@ def _dynamics_one(q: torch.Tensor, qd: torch.Tensor, p: tuple[torch.Tensor, ...]
 
 
 def dynamics(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams):
-    """Eq. 2, D qdd + C qd + G = Q, derived by automatic differentiation of L = T - V (Eq. 1).
+    """Eq. 2, D qdd + C qd + G = Q, derived by automatic differentiation of L = T - V (Eq. 1):
+    the full matrices, for reference and tests (the controller uses ``_stance_terms``).
 
     T is the exact rigid-body kinetic energy of the two links. D = d^2T/dqd^2; C is the
     Christoffel form, C_ij = sum_k c_ijk qd_k with c_ijk = (dD_ij/dq_k + dD_ik/dq_j - dD_jk/dq_i)/2,
@@ -356,12 +363,33 @@ class _StanceTerms:
     """(B, 3) (dJ_com/dt) qd = qd^T (d^2 com/dq^2) qd (m/s^2, world)."""
 
 
-_ENERGY, _POTENTIAL, _TILT_X, _TILT_Y, _COM_X, _COM_Y, _COM_Z = range(7)
-_COPY_SCALAR = (_ENERGY,) * 4 + (_POTENTIAL, _TILT_X, _TILT_Y, _COM_X, _COM_Y, _COM_Z)
-"""The scalar that each copy of the batch differentiates in ``_stance_terms``: copy i < 4
-gives row i of D and of dp/dq."""
-_FIRST_CURVED_COPY = 5
-"""Copies from here on (X, Y, the COM) contribute their curvature qd^T (d^2 s/dq^2) qd."""
+_KINETIC_COPIES = 4
+"""Copies of the batch in ``_stance_terms`` that differentiate T: copy i gives row i of D and
+of dp/dq."""
+_POSITION_COPIES = 6
+"""Copies after those, differentiating X, Y, the COM's x, y, z and V (functions of q alone)."""
+_CURVED_COPIES = 5
+"""The first position copies, whose curvature qd^T (d^2 s/dq^2) qd is needed (all but V)."""
+
+
+def _single_threaded(function: Callable) -> Callable:
+    """Runs ``function`` with one intra-op thread (the caller's setting is restored after).
+
+    The hot path's tensors are far too small to gain from threads, but at B = 64 some ops
+    (sin, cos, the LU solves) pass ATen's parallel grain and wake the thread pool, which on a
+    loaded 2-core machine has been seen to stall a call from ~3 ms to ~90 ms.
+    """
+
+    @wraps(function)
+    def wrapper(*args, **kwargs):
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            return function(*args, **kwargs)
+        finally:
+            torch.set_num_threads(threads)
+
+    return wrapper
 
 
 def _shallow_tuple(obj) -> tuple[torch.Tensor, ...]:
@@ -375,21 +403,23 @@ def _requires_grad(*tensors: torch.Tensor) -> bool:
 
 
 def _stance_terms(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams) -> _StanceTerms:
-    """D, C qd + G of Eq. 2 by automatic differentiation of L = T - V (Eq. 1), the X, Y terms of
-    Eq. 8 and the COM Jacobian and bias, from q, qd (B, 4) (rad, rad/s): two batched
-    reverse-mode passes.
+    """D and C qd + G of Eq. 2 by automatic differentiation of T and V (Eq. 1), the X, Y terms
+    of Eq. 8 and the COM Jacobian and bias, from q, qd (B, 4) (rad, rad/s), by batched
+    reverse-mode autograd (no vmap).
 
     The envs are independent, so the gradient of a sum over the batch is every env's own
-    gradient. The batch is replicated into ``len(_COPY_SCALAR)`` copies that each
-    differentiate one scalar (T, V, X, Y or a COM coordinate), so the two passes give all
-    rows at once:
+    gradient. The batch is replicated into copies (a leading dim) that each differentiate one
+    scalar, so that three passes give all rows at once:
 
-    - first pass: p = dT/dqd (copies 0-3), dT/dq (copy 0), G = dV/dq, dX/dq, dY/dq, J_com;
-    - second pass: copy i < 4 differentiates p_i, giving row i of D = dp/dqd and of dp/dq;
-      the X, Y, COM copies differentiate (ds/dq) qd, giving (d^2s/dq^2) qd (qd held fixed).
+    - p = dT/dqd in copies 0-3 (``_KINETIC_COPIES``);
+    - dX/dq, dY/dq, J_com and G = dV/dq in one copy each (``_POSITION_COPIES``);
+    - then copy i < 4 differentiates p_i, giving row i of D = dp/dqd and of dp/dq, and the X, Y
+      and COM copies differentiate (ds/dq) qd, giving (d^2s/dq^2) qd (qd held fixed).
 
-    Lagrange's equation d/dt(dT/dqd) - dT/dq + dV/dq = Q with d/dt p = D qdd + (dp/dq) qd
-    gives C qd = (dp/dq) qd - dT/dq, the same vector as the Christoffel form of ``dynamics``.
+    Lagrange's equation (Eq. 1) with d/dt p = D qdd + (dp/dq) qd gives
+    C qd = (dp/dq) qd - dT/dq, and as T = qd^T D(q) qd / 2, dT/dq = qd^T (dp/dq) / 2, so T
+    is differentiated with respect to q only through p, which keeps the last pass short.
+    The result equals the Christoffel form of ``dynamics`` (tested).
 
     Works under ``torch.no_grad``; the terms carry the graph back to q, qd and params only
     where grad is enabled and one of them requires it.
@@ -398,29 +428,40 @@ def _stance_terms(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams) -> 
     differentiable = _requires_grad(q, qd, *p)
     if not differentiable:
         q, qd, p = q.detach(), qd.detach(), tuple(t.detach() for t in p)
-    copies = len(_COPY_SCALAR)
-    select = torch.eye(7, dtype=q.dtype, device=q.device)[:, list(_COPY_SCALAR)].unsqueeze(-1)  # (7, copies, 1)
+    n_kinetic, n_position = _KINETIC_COPIES, _POSITION_COPIES
+    kinetic_p = tuple(t.expand(n_kinetic, *t.shape) for t in p)  # the batch shape (n_kinetic, B)
+    select = torch.eye(n_position, dtype=q.dtype, device=q.device).unsqueeze(-1)  # scalar c from copy c
+    momentum_select = torch.eye(4, dtype=q.dtype, device=q.device).unsqueeze(-1)  # p_i from copy i
+    rates = qd.T.unsqueeze(1)  # (4, 1, B)
+    curvature_weight = torch.zeros(4, n_kinetic + n_position, q.shape[0], dtype=q.dtype, device=q.device)
+    curvature_weight[:, n_kinetic:n_kinetic + _CURVED_COPIES] = rates
     with torch.enable_grad():
-        # (4, copies, B): joint index first, as _frame_columns and _kinetic_energy take it.
-        q_copies, qd_copies = (x.T.unsqueeze(1).repeat(1, copies, 1) for x in (q, qd))
+        # Joint index first, as _frame_columns and _kinetic_energy take it: q (4, copies, B),
+        # qd (4, n_kinetic, B).
+        q_copies = q.T.unsqueeze(1).repeat(1, n_kinetic + n_position, 1)
+        qd_copies = qd.T.unsqueeze(1).repeat(1, n_kinetic, 1)
         for x in (q_copies, qd_copies):
             if not x.requires_grad:
                 x.requires_grad_()
         frames = _frame_columns(q_copies)
-        tilt, com = frames[2][2], _com(frames, p)
-        scalars = torch.stack([_kinetic_energy(frames, qd_copies, p), _potential_energy(com, p),
-                               tilt[0], tilt[1], com[0], com[1], com[2]])  # (7, copies, B)
-        dq, dqd = torch.autograd.grad((scalars * select).sum(), (q_copies, qd_copies), create_graph=True)
-        momentum_rows = dqd[:, :4].diagonal(dim1=0, dim2=1)  # (B, 4): p_i from copy i
-        curved = _FIRST_CURVED_COPY
-        second = momentum_rows.sum() + (dq[:, curved:] * qd_copies[:, curved:]).sum()
+        kinetic_frames = tuple(tuple(column[:, :n_kinetic] for column in frame) for frame in frames)
+        tilt, com = frames[2][2][:, n_kinetic:], _com(frames, p)[:, n_kinetic:]
+        tilt_x, tilt_y, _ = tilt.unbind(0)
+        positions = torch.stack([tilt_x, tilt_y, *com.unbind(0), _potential_energy(com, p)])
+        momentum, = torch.autograd.grad(_kinetic_energy(kinetic_frames, qd_copies, kinetic_p).sum(), qd_copies,
+                                        create_graph=True)
+        dq, = torch.autograd.grad((positions * select).sum(), q_copies, create_graph=True)
+        second = (momentum * momentum_select).sum() + (dq * curvature_weight).sum()
         ddq, ddqd = torch.autograd.grad(second, (q_copies, qd_copies), create_graph=differentiable)
     rows = lambda x: x.permute(2, 1, 0)  # noqa: E731  (4, copies, B) -> (B, copies, 4): row c from copy c
-    momentum_rate = (rows(ddq[:, :4]) @ qd.unsqueeze(-1)).squeeze(-1)  # (dp/dq) qd
-    curvature = (ddq[:, curved:] * qd.T.unsqueeze(1)).sum(0).T  # (B, 5): qd^T (d^2s/dq^2) qd
-    terms = _StanceTerms(D=rows(ddqd[:, :4]), bias_force=momentum_rate - dq[:, 0].T + dq[:, 4].T,
-                         tilt_xy=tilt[:2, 0].T, tilt_jacobian=rows(dq[:, 5:7]), tilt_curvature=curvature[:, :2],
-                         com_jacobian=rows(dq[:, 7:]), com_bias=curvature[:, 2:])
+    momentum_jacobian = rows(ddq[:, :n_kinetic])  # dp/dq
+    momentum_rate = (momentum_jacobian @ qd.unsqueeze(-1)).squeeze(-1)  # (dp/dq) qd
+    kinetic_q = 0.5 * (qd.unsqueeze(-2) @ momentum_jacobian).squeeze(-2)  # dT/dq
+    jacobian = rows(dq[:, n_kinetic:])  # (B, 6, 4): X, Y, com, V
+    curvature = (ddq[:, n_kinetic:n_kinetic + _CURVED_COPIES] * rates).sum(0).T  # (B, 5)
+    terms = _StanceTerms(D=rows(ddqd), bias_force=momentum_rate - kinetic_q + jacobian[:, 5],
+                         tilt_xy=tilt[:2, 0].T, tilt_jacobian=jacobian[:, :2], tilt_curvature=curvature[:, :2],
+                         com_jacobian=jacobian[:, 2:5], com_bias=curvature[:, 2:])
     if differentiable:
         return terms
     return _StanceTerms(*(t.detach() for t in _shallow_tuple(terms)))
@@ -436,6 +477,7 @@ def _constrained_accelerations(qd: torch.Tensor, terms: _StanceTerms, gains: Sta
     return torch.linalg.solve(lhs, rhs)
 
 
+@_single_threaded
 def stance_accelerations(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams, gains: StanceGains) -> torch.Tensor:
     """Eq. 10: joint accelerations qdd (B, 4) (rad/s^2) with zero ankle torque and the torso
     axis's X, Y following Eq. 9.
@@ -450,6 +492,7 @@ def stance_accelerations(q: torch.Tensor, qd: torch.Tensor, params: PendulumPara
     return _constrained_accelerations(qd, _stance_terms(q, qd, params), gains)
 
 
+@_single_threaded
 def zero_torque_accelerations(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams) -> torch.Tensor:
     """Joint accelerations (B, 4) (rad/s^2) with no torque at any joint, qdd0 = D^-1 (-C qd - G)
     (Eq. 2 with Q = 0): the target of the decay loop of Eq. 14."""
@@ -464,6 +507,7 @@ def _grf(terms: _StanceTerms, qdd: torch.Tensor, total_mass: torch.Tensor) -> to
     return total_mass.unsqueeze(-1) * (com_acceleration + gravity)
 
 
+@_single_threaded
 def ground_reaction_force(q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor, params: PendulumParams) -> torch.Tensor:
     """Force the ground exerts on the pendulum at the ankle, (B, 3) (N, world frame):
     F = M (a_com + [0, 0, g]), M = leg_mass + upper_mass, a_com = J_com qdd + (dJ_com/dt) qd.
@@ -500,13 +544,19 @@ class StanceOutput:
 def _torso_torque_world(q: torch.Tensor, hip_torque: torch.Tensor) -> torch.Tensor:
     """(B, 3) world torque tau with a_hx . tau = Q_hip_x, a_hy . tau = Q_hip_y, k' . tau = 0,
     where a_hx, a_hy are the hip joints' world axes; hip_torque (B, 2) (N m). Singular only
-    at hip_y = +-pi/2, where k' lies along a_hx."""
-    leg, hip_x, upper = _frames(q)
-    axes = torch.stack([leg[..., 0], hip_x[..., 1], upper[..., 2]], dim=1)
-    rhs = torch.cat([hip_torque, torch.zeros_like(hip_torque[:, :1])], dim=1)
-    return torch.linalg.solve(axes, rhs)
+    at hip_y = +-pi/2, where k' lies along a_hx.
+
+    Cramer's rule for the 3 x 3 system with rows a_hx, a_hy, k' (right-hand side
+    (Q_hip_x, Q_hip_y, 0)): tau = (Q_hip_x a_hy x k' + Q_hip_y k' x a_hx) / (a_hx . a_hy x k').
+    """
+    leg, hip_x, upper = _frame_columns(q.T)
+    a_hx, a_hy, k = leg[0].T, hip_x[1].T, upper[2].T
+    a_hy_cross_k, k_cross_a_hx = torch.linalg.cross(a_hy, k), torch.linalg.cross(k, a_hx)
+    determinant = (a_hx * a_hy_cross_k).sum(-1, keepdim=True)
+    return (hip_torque[:, :1] * a_hy_cross_k + hip_torque[:, 1:] * k_cross_a_hx) / determinant
 
 
+@_single_threaded
 @torch.no_grad()
 def stance_torques(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams, gains: StanceGains,
                    mu: float = 0.8, clip: bool = True, decay: float = 0.5, max_iters: int = 20) -> StanceOutput:
@@ -522,9 +572,10 @@ def stance_torques(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams, ga
     torque and Q is affine in qdd, so the ankle stays unactuated throughout; the X, Y
     tracking of Eq. 9 is what is given up.
 
-    The loop is evaluated in closed form: after n steps qdd = qdd0 + (1 - decay)^n (qdd - qdd0),
-    and the force is affine in qdd, so every n in 0..max_iters is tested at once and each env
-    keeps the first n inside the cone (max_iters where there is none).
+    The loop is evaluated in closed form, without recomputing the dynamics: after n steps
+    qdd = qdd0 + (1 - decay)^n (qdd - qdd0), and the force is affine in qdd, so every n in
+    0..max_iters is tested at once and each env keeps the first n inside the cone (max_iters
+    where there is none).
 
     Args:
         q, qd: (B, 4) joint angles (rad) and rates (rad/s).
@@ -538,17 +589,18 @@ def stance_torques(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams, ga
     terms = _stance_terms(q, qd, params)
     qdd = _constrained_accelerations(qd, terms, gains)
     total_mass = params.leg_mass + params.upper_mass
+    grf = _grf(terms, qdd, total_mass)
     iterations = torch.zeros(q.shape[0], dtype=torch.int64, device=q.device)
-    if clip:
+    if clip and not bool(_in_friction_cone(grf, mu).all()):
         qdd0 = torch.linalg.solve(terms.D, -terms.bias_force)
-        steps = torch.arange(max_iters + 1, device=q.device)
-        shrink = 1 - (1 - decay) ** steps.to(q.dtype)  # fraction of the way to qdd0 after n steps
-        candidates = qdd - shrink[:, None, None] * (qdd - qdd0)  # (max_iters + 1, B, 4)
-        inside = _in_friction_cone(_grf(terms, candidates, total_mass), mu)  # (max_iters + 1, B)
+        shrink = 1 - (1 - decay) ** torch.arange(max_iters + 1, dtype=q.dtype, device=q.device)  # after n steps
+        grf_steps = grf - shrink[:, None, None] * (grf - _grf(terms, qdd0, total_mass))  # (max_iters + 1, B, 3)
+        inside = _in_friction_cone(grf_steps, mu)  # (max_iters + 1, B)
         iterations = torch.where(inside.any(0), inside.long().argmax(0), max_iters)
-        qdd = candidates[iterations, torch.arange(q.shape[0], device=q.device)]
+        qdd = qdd - shrink[iterations].unsqueeze(-1) * (qdd - qdd0)
+        grf = _grf(terms, qdd, total_mass)
     torque = (terms.D @ qdd.unsqueeze(-1)).squeeze(-1) + terms.bias_force
-    return StanceOutput(torque=torque, qdd=qdd, grf=_grf(terms, qdd, total_mass), iterations=iterations,
+    return StanceOutput(torque=torque, qdd=qdd, grf=grf, iterations=iterations,
                         torso_torque_world=_torso_torque_world(q, torque[:, 2:]))
 
 

@@ -6,6 +6,7 @@ previous rotation, which is R_x R_y exactly, so no light intermediate bodies (an
 fudge) are needed and the match is to rounding error.
 """
 
+import time
 from dataclasses import astuple, fields
 
 import mujoco
@@ -17,6 +18,7 @@ from research.control.stance import (
     GRAVITY_M_S2,
     PendulumParams,
     StanceGains,
+    StanceOutput,
     dynamics,
     ground_reaction_force,
     pendulum_params,
@@ -324,3 +326,85 @@ def test_differentiable():
     q = torch.tensor([[0.05, -0.1, 0.2, 0.15]], dtype=torch.float64, requires_grad=True)
     qd = torch.tensor([[0.3, -0.2, 0.5, 0.1]], dtype=torch.float64, requires_grad=True)
     assert torch.autograd.gradcheck(lambda a, b: stance_accelerations(a, b, params, StanceGains()), (q, qd))
+
+
+def _reference_com(q, params):
+    """(B, 3) pendulum COM from tilt_vector alone: leg axis R_x(q0) R_y(q1) e_z, upper axis k'."""
+    zero = torch.zeros_like(q[:, 0])
+    leg_axis = tilt_vector(torch.stack([q[:, 0], q[:, 1], zero, zero], dim=-1))
+    m1, m2 = params.leg_mass.unsqueeze(-1), params.upper_mass.unsqueeze(-1)
+    leg_com = params.leg_com.unsqueeze(-1) * leg_axis
+    upper_com = params.leg_length.unsqueeze(-1) * leg_axis + params.upper_com.unsqueeze(-1) * tilt_vector(q)
+    return (m1 * leg_com + m2 * upper_com) / (m1 + m2)
+
+
+def _com_one(q, p):
+    """(3,) _reference_com of one env, q (4,), p its PendulumParams fields."""
+    return _reference_com(q.unsqueeze(0), PendulumParams(*(t.unsqueeze(0) for t in p)))[0]
+
+
+def test_hot_path_matches_the_full_matrix_reference():
+    """stance_accelerations, zero_torque_accelerations, ground_reaction_force and stance_torques
+    (batched reverse-mode autograd) against Eqs. 2, 8, 10 built from ``dynamics`` (full D, C, G
+    by torch.func) and torch.func Jacobians and Hessians of X, Y and the COM."""
+    rng = np.random.default_rng(6)
+    params = pendulum_params([1.3, 1.6, 1.8, 2.0, 2.3, 1.7, 1.9])
+    q, qd = _random_states(rng, 7)
+    q[0], qd[0] = 0.02, 0.0  # nearly upright and still: inside the friction cone
+    gains = StanceGains.from_poles(1.5, 1.2)
+    D, C, G = dynamics(q, qd, params)
+    bias = (C @ qd.unsqueeze(-1)).squeeze(-1) + G
+    xy = lambda x: tilt_vector(x)[:2]  # noqa: E731
+    J, H = torch.func.vmap(torch.func.jacfwd(xy))(q), torch.func.vmap(torch.func.hessian(xy))(q)
+    kp = torch.tensor([gains.kp_x, gains.kp_y], dtype=torch.float64)
+    kv = torch.tensor([gains.kv_x, gains.kv_y], dtype=torch.float64)
+    rhs = torch.cat([-bias[:, :2], -kp * tilt_vector(q)[:, :2] - kv * (J @ qd.unsqueeze(-1)).squeeze(-1)
+                     - torch.einsum("bi,bnij,bj->bn", qd, H, qd)], dim=1)
+    qdd = torch.linalg.solve(torch.cat([D[:, :2], J], dim=1), rhs)
+
+    def com_bias(x, rate, p):  # d^2/dt^2 com(x + rate t) at t = 0
+        return torch.func.jvp(lambda y: torch.func.jvp(lambda z: _com_one(z, p), (y,), (rate,))[1], (x,), (rate,))[1]
+
+    J_com = torch.func.vmap(torch.func.jacfwd(_com_one))(q, astuple(params))
+    total_mass = (params.leg_mass + params.upper_mass).unsqueeze(-1)
+    gravity = torch.tensor([0.0, 0.0, GRAVITY_M_S2], dtype=torch.float64)
+    grf = total_mass * ((J_com @ qdd.unsqueeze(-1)).squeeze(-1) + torch.func.vmap(com_bias)(q, qd, astuple(params))
+                        + gravity)
+
+    def close(fast, reference):
+        torch.testing.assert_close(fast, reference, rtol=1e-10, atol=1e-10 * reference.abs().max().item())
+
+    close(zero_torque_accelerations(q, qd, params), torch.linalg.solve(D, -bias))
+    close(stance_accelerations(q, qd, params, gains), qdd)
+    close(ground_reaction_force(q, qd, qdd, params), grf)
+    out = stance_torques(q, qd, params, gains)
+    assert bool((out.iterations > 0).any()) and bool((out.iterations == 0).any())  # both branches
+    close(out.torque, (D @ out.qdd.unsqueeze(-1)).squeeze(-1) + bias)
+    close(stance_torques(q, qd, params, gains, clip=False).torque, (D @ qdd.unsqueeze(-1)).squeeze(-1) + bias)
+
+
+def test_stance_torques_needs_no_grad_and_returns_no_graph():
+    params = pendulum_params([1.8] * 4)
+    q, qd = _random_states(np.random.default_rng(7), 4)
+    gains = StanceGains()
+    reference = stance_torques(q, qd, params, gains)
+    with torch.no_grad():
+        quiet = stance_torques(q, qd, params, gains)
+        qdd = stance_accelerations(q, qd, params, gains)
+    tracked = stance_torques(q.clone().requires_grad_(), qd.clone().requires_grad_(), params, gains)
+    for f in fields(StanceOutput):
+        for out in (quiet, tracked):
+            value = getattr(out, f.name)
+            assert not value.requires_grad and value.grad_fn is None, f.name
+            assert torch.equal(value, getattr(reference, f.name)), f.name
+    assert not qdd.requires_grad and torch.equal(qdd, stance_accelerations(q, qd, params, gains))
+    threads = torch.get_num_threads()
+    stance_torques(q, qd, params, gains)
+    assert torch.get_num_threads() == threads  # the single-threaded hot path restores the setting
+    # Per-call time of the 50 Hz tick at B = 64 (printed, not asserted).
+    params, (q, qd) = pendulum_params([1.8] * 64), _random_states(np.random.default_rng(8), 64)
+    stance_torques(q, qd, params, gains)
+    start = time.perf_counter()
+    for _ in range(20):
+        stance_torques(q, qd, params, gains)
+    print(f"stance_torques, B = 64: {(time.perf_counter() - start) / 20 * 1e3:.2f} ms per call")
