@@ -185,6 +185,14 @@ def cmd_push(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_tune_core(args: argparse.Namespace) -> int:
+    from research.control.tune import tune
+
+    result = tune(args.generations, args.popsize, args.seconds, args.seeds, budget_s=args.budget_s)
+    print(json.dumps(result, indent=2))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="research", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -229,6 +237,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=_positive_float, default=0.1, help="push duration, s (default 0.1)")
     p.add_argument("--after", type=_positive_float, default=5.0, help="walking time after the last push, s")
     p.set_defaults(func=cmd_push)
+
+    p = sub.add_parser("tune-core", help="CMA-ES on the core controller's free parameters (1.8 m model)")
+    p.add_argument("--generations", type=_positive_int, default=40)
+    p.add_argument("--popsize", type=_positive_int, default=12)
+    p.add_argument("--seconds", type=_positive_float, default=6.0, help="trial length per candidate")
+    p.add_argument("--seeds", type=_positive_int, default=4, help="trials per candidate")
+    p.add_argument("--budget-s", type=_positive_float, default=None, help="stop after this much wall time")
+    p.set_defaults(func=cmd_tune_core)
     return parser
 
 

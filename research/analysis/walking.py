@@ -19,7 +19,7 @@ initiated from rest). Metrics, all measured from the simulation:
 from __future__ import annotations
 
 import csv
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -44,19 +44,24 @@ class Push:
     phase_step_s: float = 0.07
 
 
-def make_controller(name: str, heights, params_path=None):
+def make_controller(name: str, heights, params_path=None, params=None):
+    """The named controller with the committed parameters, or with ``params`` (CoreParams) if given."""
+    if params is not None:
+        load_params(name)  # validates the name
+        return CoreController(heights, replace(params, clip=(name == "core-clipped")))
     return CoreController(heights, load_params(name, params_path))
 
 
 def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps: float = 1.0, seconds: float = 60.0,
              seeds: int = 10, push: Push | None = None, log_path: str | Path | None = None, settle_s: float = 5.0,
-             seed0: int = 0, params_path=None, video_path: str | Path | None = None, progress: bool = True) -> dict:
+             seed0: int = 0, params_path=None, video_path: str | Path | None = None, progress: bool = True,
+             params=None, stop_when_all_fell: bool = False) -> dict:
     """Walk ``seeds`` envs for ``seconds`` and return the metrics (see module docstring)."""
     n = seeds
     cfg = EnvConfig(num_envs=n, heights_m=(height_m,), target_speed_range_mps=(speed_mps, speed_mps),
                     init_forward_speed_mps=(speed_mps, speed_mps), max_forward_m=1e6, max_episode_steps=10**9)
     env = ExoBipedEnv(cfg, seed=seed0)
-    ctrl = make_controller(controller, [height_m] * n, params_path)
+    ctrl = make_controller(controller, [height_m] * n, params_path, params)
     obs = env.reset()
     state = ctrl.initial_state(obs)
     if push is not None:
@@ -111,6 +116,8 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
                              float(angle[i]), int(single[i]), int(stance[i])))
         if frames is not None and k % 2 == 0:
             frames.append(renderer.frame(0))
+        if stop_when_all_fell and not alive.any():
+            break
     env.close()
     if rows is not None:
         _write_csv(log_path, rows)

@@ -1,0 +1,124 @@
+"""CMA-ES tuning of the core controller's free parameters on the nominal 1.8 m model.
+
+The paper's equations fix the structure; gains, timings and the gait's shape parameters
+(``core.CoreParams``) are searched by CMA-ES (the ``cma`` package, as Song & Geyer 2015
+tuned their reflex controller). Nothing is tuned per test or per stature.
+
+Objective of a candidate (lower is better), from ``seeds`` walking trials of ``seconds`` at
+the commanded speed, launched at that speed:
+
+    cost = -mean(time before falling) / seconds + 0.5 * mean(|mean speed - command|)
+
+The best parameters so far are written to ``params/core_1.8m.json`` after every generation
+(the file ``core.load_params`` reads), and every evaluation to ``params/tuning_log.csv``.
+
+    .venv/bin/research tune-core --generations 40 --popsize 12 --seconds 6 --seeds 4
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+from dataclasses import asdict, replace
+from pathlib import Path
+
+import cma
+import numpy as np
+
+from research.analysis.walking import run_walk
+from research.control.core import PARAMS_DIR, CoreParams
+
+# name: (low, high, log-scale). ``gait.x`` entries live in CoreParams.gait.
+SEARCH_SPACE = {
+    "torso_freq_hz": (0.5, 3.0, False),
+    "torso_damping": (0.7, 2.0, False),
+    "stance_hip_kd": (0.0, 60.0, False),
+    "stance_knee_rad": (0.0, 0.3, False),
+    "stance_knee_kp": (100.0, 3000.0, True),
+    "stance_knee_kd": (10.0, 300.0, True),
+    "ankle_level_kp": (0.0, 400.0, False),
+    "hip_yaw_kp": (100.0, 1500.0, True),
+    "swing_kp": (300.0, 4000.0, True),
+    "swing_kd": (10.0, 200.0, True),
+    "clearance_m": (0.02, 0.12, False),
+    "touchdown_depth_m": (0.0, 0.03, False),
+    "foot_feedback_per_s": (2.0, 30.0, False),
+    "ik_damping": (0.003, 0.1, True),
+    "midstance_speed_ratio": (0.5, 1.1, False),
+    "lateral_energy": (-0.2, -0.005, False),
+    "gait.swing_s": (0.25, 0.5, False),
+    "gait.ds_base_s": (0.02, 0.2, False),
+}
+
+
+def _get(params: CoreParams, name: str) -> float:
+    if name.startswith("gait."):
+        return getattr(params.gait, name[5:])
+    return getattr(params, name)
+
+
+def encode(params: CoreParams) -> np.ndarray:
+    """Parameters -> the unit cube CMA-ES searches."""
+    x = []
+    for name, (lo, hi, log) in SEARCH_SPACE.items():
+        v = _get(params, name)
+        if log:
+            x.append((math.log(v) - math.log(lo)) / (math.log(hi) - math.log(lo)))
+        else:
+            x.append((v - lo) / (hi - lo))
+    return np.clip(np.array(x), 0.0, 1.0)
+
+
+def decode(x: np.ndarray, base: CoreParams) -> CoreParams:
+    """Unit cube -> parameters (values outside [0, 1] are clipped to the bounds)."""
+    top, gait = {}, {}
+    for xi, (name, (lo, hi, log)) in zip(np.clip(x, 0.0, 1.0), SEARCH_SPACE.items()):
+        v = math.exp(math.log(lo) + xi * (math.log(hi) - math.log(lo))) if log else lo + xi * (hi - lo)
+        (gait if name.startswith("gait.") else top)[name.removeprefix("gait.")] = float(v)
+    return replace(base, gait=replace(base.gait, **gait), **top)
+
+
+def evaluate(params: CoreParams, seconds: float, seeds: int, speed: float = 1.0, seed0: int = 0) -> tuple[float, dict]:
+    """The objective of one candidate (see module docstring) and the trial's summary."""
+    res = run_walk("core-clipped", 1.8, speed, seconds, seeds, settle_s=1.0, seed0=seed0, progress=False,
+                   params=params, stop_when_all_fell=True)
+    survive = np.array([seconds if f is None else f for f in res["fell_at_s"]])
+    speed_err = abs(res["mean_speed_mps"] - speed) if res.get("mean_speed_mps") is not None else 1.0
+    return float(-survive.mean() / seconds + 0.5 * speed_err), res
+
+
+def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: int = 4, sigma: float = 0.2,
+         seed: int = 0, out_dir: Path = PARAMS_DIR, budget_s: float | None = None) -> dict:
+    """Run CMA-ES from the current defaults; return the best cost and parameters."""
+    base = CoreParams()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    es = cma.CMAEvolutionStrategy(encode(base), sigma, {"popsize": popsize, "bounds": [0.0, 1.0], "seed": seed + 1,
+                                                         "verbose": -9})
+    best_cost, best = math.inf, base
+    log_path = out_dir / "tuning_log.csv"
+    t0 = time.time()
+    with log_path.open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["generation", "candidate", "cost", "mean_survival_s", "mean_speed_mps", *SEARCH_SPACE])
+        for gen in range(generations):
+            xs = es.ask()
+            costs = []
+            for k, x in enumerate(xs):
+                params = decode(x, base)
+                cost, res = evaluate(params, seconds, seeds, seed0=seed)
+                costs.append(cost)
+                surv = np.mean([seconds if v is None else v for v in res["fell_at_s"]])
+                writer.writerow([gen, k, round(cost, 5), round(float(surv), 3), res.get("mean_speed_mps"),
+                                 *[round(_get(params, n), 6) for n in SEARCH_SPACE]])
+                if cost < best_cost:
+                    best_cost, best = cost, params
+            es.tell(xs, costs)
+            f.flush()
+            (out_dir / "core_1.8m.json").write_text(json.dumps(asdict(best), indent=2))
+            print(f"generation {gen}: best cost {best_cost:.4f}, this generation {min(costs):.4f}, "
+                  f"{time.time() - t0:.0f} s", flush=True)
+            if budget_s is not None and time.time() - t0 > budget_s:
+                break
+    return {"best_cost": best_cost, "params": asdict(best), "generations": gen + 1}

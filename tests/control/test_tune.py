@@ -1,0 +1,28 @@
+"""The CMA-ES tuner's parameter encoding and objective."""
+
+import numpy as np
+import pytest
+
+from research.control.core import CoreParams
+from research.control.tune import SEARCH_SPACE, decode, encode, evaluate
+
+
+def test_encode_decode_round_trip_and_bounds():
+    base = CoreParams()
+    x = encode(base)
+    assert x.shape == (len(SEARCH_SPACE),) and (x >= 0).all() and (x <= 1).all()
+    back = decode(x, base)
+    for name, (lo, hi, _) in SEARCH_SPACE.items():
+        value = getattr(back.gait, name[5:]) if name.startswith("gait.") else getattr(back, name)
+        original = getattr(base.gait, name[5:]) if name.startswith("gait.") else getattr(base, name)
+        assert value == pytest.approx(np.clip(original, lo, hi), rel=1e-9), name
+    low = decode(np.full(len(SEARCH_SPACE), -3.0), base)
+    assert low.swing_kp == pytest.approx(SEARCH_SPACE["swing_kp"][0])
+    assert low.gait.swing_s == pytest.approx(SEARCH_SPACE["gait.swing_s"][0])
+
+
+def test_objective_counts_survival_time():
+    cost, res = evaluate(CoreParams(), seconds=0.3, seeds=2)
+    assert np.isfinite(cost) and res["falls"] == 0
+    # Nobody fell in 0.3 s, so the survival part is -1; the speed part is bounded by 0.5.
+    assert -1.0 <= cost <= -0.5
