@@ -2,8 +2,9 @@
 
     .venv/bin/python paper_figures/reproduce.py [--out paper_figures/figures] [--quick]
 
-Today this builds the nominal 1.8 m model, prints its summary, writes its MJCF and draws
-Figure 1 (the model at 1.4, 1.8 and 2.2 m). Each data figure joins here as it lands.
+Today this builds the nominal 1.8 m model, prints its summary, writes its MJCF, draws
+Figure 1 (the model at 1.4, 1.8 and 2.2 m) and Fig. 2 (torso angle in single support, from
+the committed walking log). Each data figure joins here as it lands.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent
+sys.path.insert(0, str(ROOT))  # the fig_<n>.py scripts beside this one
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -34,6 +36,10 @@ def main(argv: list[str] | None = None) -> int:
     heights = (1.8,) if args.quick else (1.4, 1.8, 2.2)
     fig = save_statures_figure(args.out / "fig_1_statures.png", heights_m=heights)
     print(f"wrote {args.out / 'exo_biped_1.8m.xml'} and {fig}")
+
+    import fig_2
+
+    print(f"wrote {fig_2.draw(args.out / 'fig_2.png')}")
     return 0
 
 

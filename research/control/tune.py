@@ -7,10 +7,16 @@ tuned their reflex controller). Nothing is tuned per test or per stature.
 Objective of a candidate (lower is better), from ``seeds`` walking trials of ``seconds`` at
 the commanded speed, launched at that speed:
 
-    cost = -mean(time before falling) / seconds + 0.5 * mean(|mean speed - command|)
+    cost = -mean(time before falling) / seconds + 0.5 * |mean speed - command|
+           + 1.0 * max(0, 0.45 m - mean step length)
 
-The best parameters so far are written to ``params/core_1.8m.json`` after every generation
-(the file ``core.load_params`` reads), and every evaluation to ``params/tuning_log.csv``.
+(the last term keeps the search away from the short, fast shuffle that a passive-ankle biped
+falls into; 0.45 m is the low end of a normal step at 1 m/s).
+
+The search starts from ``params/core_1.8m.json`` if it exists (so stages with longer trials
+can follow a first, short one), writes the best parameters so far back to it after every
+generation (the file ``core.load_params`` reads), and appends every evaluation to
+``params/tuning_log.csv``.
 
     .venv/bin/research tune-core --generations 40 --popsize 12 --seconds 6 --seeds 4
 """
@@ -28,7 +34,7 @@ import cma
 import numpy as np
 
 from research.analysis.walking import run_walk
-from research.control.core import PARAMS_DIR, CoreParams
+from research.control.core import PARAMS_DIR, CoreParams, load_params
 
 # name: (low, high, log-scale). ``gait.x`` entries live in CoreParams.gait.
 SEARCH_SPACE = {
@@ -51,6 +57,10 @@ SEARCH_SPACE = {
     "gait.swing_s": (0.25, 0.5, False),
     "gait.ds_base_s": (0.02, 0.2, False),
 }
+
+
+MIN_STEP_LENGTH_M = 0.45
+"""Steps shorter than this are penalized (m)."""
 
 
 def _get(params: CoreParams, name: str) -> float:
@@ -86,22 +96,27 @@ def evaluate(params: CoreParams, seconds: float, seeds: int, speed: float = 1.0,
                    params=params, stop_when_all_fell=True)
     survive = np.array([seconds if f is None else f for f in res["fell_at_s"]])
     speed_err = abs(res["mean_speed_mps"] - speed) if res.get("mean_speed_mps") is not None else 1.0
-    return float(-survive.mean() / seconds + 0.5 * speed_err), res
+    step = res.get("step_length_m")
+    short_steps = max(0.0, MIN_STEP_LENGTH_M - step) if step is not None else MIN_STEP_LENGTH_M
+    return float(-survive.mean() / seconds + 0.5 * speed_err + short_steps), res
 
 
 def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: int = 4, sigma: float = 0.2,
          seed: int = 0, out_dir: Path = PARAMS_DIR, budget_s: float | None = None) -> dict:
-    """Run CMA-ES from the current defaults; return the best cost and parameters."""
-    base = CoreParams()
+    """Run CMA-ES from the current parameter file (or the defaults); return the best cost and parameters."""
+    base = load_params("core-clipped", out_dir / "core_1.8m.json")
     out_dir.mkdir(parents=True, exist_ok=True)
     es = cma.CMAEvolutionStrategy(encode(base), sigma, {"popsize": popsize, "bounds": [0.0, 1.0], "seed": seed + 1,
                                                          "verbose": -9})
     best_cost, best = math.inf, base
     log_path = out_dir / "tuning_log.csv"
+    new_log = not log_path.exists()
     t0 = time.time()
-    with log_path.open("w", newline="") as f:
+    with log_path.open("a", newline="") as f:
         writer = csv.writer(f)
-        writer.writerow(["generation", "candidate", "cost", "mean_survival_s", "mean_speed_mps", *SEARCH_SPACE])
+        if new_log:
+            writer.writerow(["stage_seconds", "generation", "candidate", "cost", "mean_survival_s", "mean_speed_mps",
+                             *SEARCH_SPACE])
         for gen in range(generations):
             xs = es.ask()
             costs = []
@@ -110,7 +125,7 @@ def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: 
                 cost, res = evaluate(params, seconds, seeds, seed0=seed)
                 costs.append(cost)
                 surv = np.mean([seconds if v is None else v for v in res["fell_at_s"]])
-                writer.writerow([gen, k, round(cost, 5), round(float(surv), 3), res.get("mean_speed_mps"),
+                writer.writerow([seconds, gen, k, round(cost, 5), round(float(surv), 3), res.get("mean_speed_mps"),
                                  *[round(_get(params, n), 6) for n in SEARCH_SPACE]])
                 if cost < best_cost:
                     best_cost, best = cost, params

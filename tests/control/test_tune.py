@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from research.control.core import CoreParams
-from research.control.tune import SEARCH_SPACE, decode, encode, evaluate
+from research.control.tune import MIN_STEP_LENGTH_M, SEARCH_SPACE, decode, encode, evaluate
 
 
 def test_encode_decode_round_trip_and_bounds():
@@ -23,6 +23,6 @@ def test_encode_decode_round_trip_and_bounds():
 
 def test_objective_counts_survival_time():
     cost, res = evaluate(CoreParams(), seconds=0.3, seeds=2)
-    assert np.isfinite(cost) and res["falls"] == 0
-    # Nobody fell in 0.3 s, so the survival part is -1; the speed part is bounded by 0.5.
-    assert -1.0 <= cost <= -0.5
+    assert res["falls"] == 0 and "mean_speed_mps" not in res and "step_length_m" not in res
+    # Nobody fell in 0.3 s (survival part -1); too short to measure speed (+0.5) or steps (+0.45).
+    assert cost == pytest.approx(-1.0 + 0.5 + MIN_STEP_LENGTH_M)
