@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 DATA = Path(__file__).resolve().parent / "data" / "fig_2_walk_log.csv"
+FALL_HEIGHT_M = 0.6
 
 
 def load(path: Path = DATA) -> dict[str, np.ndarray]:
@@ -29,7 +30,13 @@ def load(path: Path = DATA) -> dict[str, np.ndarray]:
     cols = ("seed", "t", "torso_angle", "single_support", "torso_z")
     data = {c: np.array([float(r[c]) for r in rows]) for c in cols}
     first = data["seed"] == data["seed"].min()
-    return {c: v[first] for c, v in data.items()}
+    data = {c: v[first] for c, v in data.items()}
+    # Up to a fall (torso centre below 0.6 m, the env's criterion at 1.8 m), if there is one.
+    fallen = np.flatnonzero(data["torso_z"] < FALL_HEIGHT_M)
+    end = fallen[0] if fallen.size else len(data["t"])
+    data = {c: v[:end] for c, v in data.items()}
+    data["fell_at_s"] = float(data["t"][-1]) if fallen.size else None
+    return data
 
 
 def draw(out: Path, path: Path = DATA) -> Path:
@@ -45,7 +52,8 @@ def draw(out: Path, path: Path = DATA) -> Path:
     edges = np.flatnonzero(np.diff(np.r_[0, single.astype(int), 0]))
     for a, b in zip(edges[::2], edges[1::2]):
         ax1.axvspan(t[a], t[min(b, len(t) - 1)], color="0.85", lw=0)
-    ax1.set(xlabel="time (s)", ylabel="P (rad)", title="torso angle; grey: single-limb support")
+    fell = "" if d["fell_at_s"] is None else f" (fell at {d['fell_at_s']:.1f} s)"
+    ax1.set(xlabel="time (s)", ylabel="P (rad)", title=f"torso angle, core-clipped, 1.8 m, 1.0 m/s{fell}; grey: single support")
     starts, ends = edges[::2], edges[1::2]
     peaks = []
     for a, b in zip(starts, ends):
