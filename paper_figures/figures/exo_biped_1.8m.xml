@@ -36,13 +36,13 @@
           <joint name="left_hip_x" type="hinge" axis="1 0 0" range="-0.52359877559829882 0.78539816339744828" actuatorfrcrange="-200.0 200.0"/>
           <geom name="left_thigh" type="box" size="0.050000000000000003 0.050000000000000003 0.2205" pos="0 0 -0.2205" mass="7.5" rgba="0.87 0.72 0.62 1" contype="2" conaffinity="5" />
           <body name="left_exo_thigh" pos="0.050000000000000003 0 -0.2205">
-            <geom name="left_exo_thigh" type="box" size="0.050000000000000003 0.050000000000000003 0.2205" pos="0 0 0" mass="2" rgba="0.35 0.38 0.42 1" contype="2" conaffinity="5" />
+            <geom name="left_exo_thigh" type="box" size="0.050000000000000003 0.050000000000000003 0.2205" pos="0 0 0" mass="2" rgba="0.35 0.38 0.42 1" contype="2" conaffinity="4" />
           </body>
           <body name="left_shank" pos="0 0 -0.441">
             <joint name="left_knee" type="hinge" axis="0 1 0" range="0 2.3561944901923448" actuatorfrcrange="-200.0 200.0"/>
             <geom name="left_shank" type="box" size="0.050000000000000003 0.050000000000000003 0.20699999999999999" pos="0 0 -0.20699999999999999" mass="4.4874999999999998" rgba="0.87 0.72 0.62 1" contype="2" conaffinity="5" />
             <body name="left_exo_shank" pos="0.050000000000000003 0 -0.20699999999999999">
-              <geom name="left_exo_shank" type="box" size="0.050000000000000003 0.050000000000000003 0.20699999999999999" pos="0 0 0" mass="2" rgba="0.35 0.38 0.42 1" contype="2" conaffinity="5" />
+              <geom name="left_exo_shank" type="box" size="0.050000000000000003 0.050000000000000003 0.20699999999999999" pos="0 0 0" mass="2" rgba="0.35 0.38 0.42 1" contype="2" conaffinity="4" />
             </body>
             <body name="left_ankle_y_link" pos="0 0 -0.41399999999999998">
               <inertial pos="0 0 0" mass="0.001" diaginertia="9.9999999999999995e-07 9.9999999999999995e-07 9.9999999999999995e-07"/><joint name="left_ankle_y" type="hinge" axis="0 -1 0" range="-0.87266462599716477 0.3490658503988659" actuatorfrcrange="-150.0 150.0"/>
@@ -67,13 +67,13 @@
           <joint name="right_hip_x" type="hinge" axis="-1 0 -0" range="-0.52359877559829882 0.78539816339744828" actuatorfrcrange="-200.0 200.0"/>
           <geom name="right_thigh" type="box" size="0.050000000000000003 0.050000000000000003 0.2205" pos="0 0 -0.2205" mass="7.5" rgba="0.87 0.72 0.62 1" contype="4" conaffinity="3" />
           <body name="right_exo_thigh" pos="0.050000000000000003 0 -0.2205">
-            <geom name="right_exo_thigh" type="box" size="0.050000000000000003 0.050000000000000003 0.2205" pos="0 0 0" mass="2" rgba="0.35 0.38 0.42 1" contype="4" conaffinity="3" />
+            <geom name="right_exo_thigh" type="box" size="0.050000000000000003 0.050000000000000003 0.2205" pos="0 0 0" mass="2" rgba="0.35 0.38 0.42 1" contype="4" conaffinity="2" />
           </body>
           <body name="right_shank" pos="0 0 -0.441">
             <joint name="right_knee" type="hinge" axis="-0 1 -0" range="0 2.3561944901923448" actuatorfrcrange="-200.0 200.0"/>
             <geom name="right_shank" type="box" size="0.050000000000000003 0.050000000000000003 0.20699999999999999" pos="0 0 -0.20699999999999999" mass="4.4874999999999998" rgba="0.87 0.72 0.62 1" contype="4" conaffinity="3" />
             <body name="right_exo_shank" pos="0.050000000000000003 0 -0.20699999999999999">
-              <geom name="right_exo_shank" type="box" size="0.050000000000000003 0.050000000000000003 0.20699999999999999" pos="0 0 0" mass="2" rgba="0.35 0.38 0.42 1" contype="4" conaffinity="3" />
+              <geom name="right_exo_shank" type="box" size="0.050000000000000003 0.050000000000000003 0.20699999999999999" pos="0 0 0" mass="2" rgba="0.35 0.38 0.42 1" contype="4" conaffinity="2" />
             </body>
             <body name="right_ankle_y_link" pos="0 0 -0.41399999999999998">
               <inertial pos="0 0 0" mass="0.001" diaginertia="9.9999999999999995e-07 9.9999999999999995e-07 9.9999999999999995e-07"/><joint name="right_ankle_y" type="hinge" axis="-0 -1 -0" range="-0.87266462599716477 0.3490658503988659" actuatorfrcrange="-150.0 150.0"/>
@@ -92,42 +92,42 @@
     </body>
   </worldbody>
   <actuator>
-    <position name="left_hip_z_pos" joint="left_hip_z" kp="600.0" ctrlrange="-0.78539816339744828 0.78539816339744828"/>
-    <velocity name="left_hip_z_vel" joint="left_hip_z" kv="30.0" ctrlrange="-20 20"/>
-    <motor name="left_hip_z_tau" joint="left_hip_z" ctrlrange="-200.0 200.0"/>
-    <position name="left_hip_y_pos" joint="left_hip_y" kp="1000.0" ctrlrange="-0.52359877559829882 2.0943951023931953"/>
-    <velocity name="left_hip_y_vel" joint="left_hip_y" kv="50.0" ctrlrange="-20 20"/>
-    <motor name="left_hip_y_tau" joint="left_hip_y" ctrlrange="-200.0 200.0"/>
-    <position name="left_hip_x_pos" joint="left_hip_x" kp="1000.0" ctrlrange="-0.52359877559829882 0.78539816339744828"/>
-    <velocity name="left_hip_x_vel" joint="left_hip_x" kv="50.0" ctrlrange="-20 20"/>
-    <motor name="left_hip_x_tau" joint="left_hip_x" ctrlrange="-200.0 200.0"/>
-    <position name="left_knee_pos" joint="left_knee" kp="1000.0" ctrlrange="0 2.3561944901923448"/>
-    <velocity name="left_knee_vel" joint="left_knee" kv="50.0" ctrlrange="-20 20"/>
-    <motor name="left_knee_tau" joint="left_knee" ctrlrange="-200.0 200.0"/>
-    <position name="left_ankle_y_pos" joint="left_ankle_y" kp="400.0" ctrlrange="-0.87266462599716477 0.3490658503988659"/>
-    <velocity name="left_ankle_y_vel" joint="left_ankle_y" kv="20.0" ctrlrange="-20 20"/>
-    <motor name="left_ankle_y_tau" joint="left_ankle_y" ctrlrange="-150.0 150.0"/>
-    <position name="left_ankle_x_pos" joint="left_ankle_x" kp="400.0" ctrlrange="-0.26179938779914941 0.6108652381980153"/>
-    <velocity name="left_ankle_x_vel" joint="left_ankle_x" kv="20.0" ctrlrange="-20 20"/>
-    <motor name="left_ankle_x_tau" joint="left_ankle_x" ctrlrange="-150.0 150.0"/>
-    <position name="right_hip_z_pos" joint="right_hip_z" kp="600.0" ctrlrange="-0.78539816339744828 0.78539816339744828"/>
-    <velocity name="right_hip_z_vel" joint="right_hip_z" kv="30.0" ctrlrange="-20 20"/>
-    <motor name="right_hip_z_tau" joint="right_hip_z" ctrlrange="-200.0 200.0"/>
-    <position name="right_hip_y_pos" joint="right_hip_y" kp="1000.0" ctrlrange="-0.52359877559829882 2.0943951023931953"/>
-    <velocity name="right_hip_y_vel" joint="right_hip_y" kv="50.0" ctrlrange="-20 20"/>
-    <motor name="right_hip_y_tau" joint="right_hip_y" ctrlrange="-200.0 200.0"/>
-    <position name="right_hip_x_pos" joint="right_hip_x" kp="1000.0" ctrlrange="-0.52359877559829882 0.78539816339744828"/>
-    <velocity name="right_hip_x_vel" joint="right_hip_x" kv="50.0" ctrlrange="-20 20"/>
-    <motor name="right_hip_x_tau" joint="right_hip_x" ctrlrange="-200.0 200.0"/>
-    <position name="right_knee_pos" joint="right_knee" kp="1000.0" ctrlrange="0 2.3561944901923448"/>
-    <velocity name="right_knee_vel" joint="right_knee" kv="50.0" ctrlrange="-20 20"/>
-    <motor name="right_knee_tau" joint="right_knee" ctrlrange="-200.0 200.0"/>
-    <position name="right_ankle_y_pos" joint="right_ankle_y" kp="400.0" ctrlrange="-0.87266462599716477 0.3490658503988659"/>
-    <velocity name="right_ankle_y_vel" joint="right_ankle_y" kv="20.0" ctrlrange="-20 20"/>
-    <motor name="right_ankle_y_tau" joint="right_ankle_y" ctrlrange="-150.0 150.0"/>
-    <position name="right_ankle_x_pos" joint="right_ankle_x" kp="400.0" ctrlrange="-0.26179938779914941 0.6108652381980153"/>
-    <velocity name="right_ankle_x_vel" joint="right_ankle_x" kv="20.0" ctrlrange="-20 20"/>
-    <motor name="right_ankle_x_tau" joint="right_ankle_x" ctrlrange="-150.0 150.0"/>
+    <general name="left_hip_z_stiffness" joint="left_hip_z" gaintype="affine" gainprm="0 1 0" ctrlrange="-5000.0 0"/>
+    <general name="left_hip_z_damping" joint="left_hip_z" gaintype="affine" gainprm="0 0 1" ctrlrange="-500.0 0"/>
+    <motor name="left_hip_z_drive" joint="left_hip_z" ctrllimited="false"/>
+    <general name="left_hip_y_stiffness" joint="left_hip_y" gaintype="affine" gainprm="0 1 0" ctrlrange="-5000.0 0"/>
+    <general name="left_hip_y_damping" joint="left_hip_y" gaintype="affine" gainprm="0 0 1" ctrlrange="-500.0 0"/>
+    <motor name="left_hip_y_drive" joint="left_hip_y" ctrllimited="false"/>
+    <general name="left_hip_x_stiffness" joint="left_hip_x" gaintype="affine" gainprm="0 1 0" ctrlrange="-5000.0 0"/>
+    <general name="left_hip_x_damping" joint="left_hip_x" gaintype="affine" gainprm="0 0 1" ctrlrange="-500.0 0"/>
+    <motor name="left_hip_x_drive" joint="left_hip_x" ctrllimited="false"/>
+    <general name="left_knee_stiffness" joint="left_knee" gaintype="affine" gainprm="0 1 0" ctrlrange="-5000.0 0"/>
+    <general name="left_knee_damping" joint="left_knee" gaintype="affine" gainprm="0 0 1" ctrlrange="-500.0 0"/>
+    <motor name="left_knee_drive" joint="left_knee" ctrllimited="false"/>
+    <general name="left_ankle_y_stiffness" joint="left_ankle_y" gaintype="affine" gainprm="0 1 0" ctrlrange="-5000.0 0"/>
+    <general name="left_ankle_y_damping" joint="left_ankle_y" gaintype="affine" gainprm="0 0 1" ctrlrange="-500.0 0"/>
+    <motor name="left_ankle_y_drive" joint="left_ankle_y" ctrllimited="false"/>
+    <general name="left_ankle_x_stiffness" joint="left_ankle_x" gaintype="affine" gainprm="0 1 0" ctrlrange="-5000.0 0"/>
+    <general name="left_ankle_x_damping" joint="left_ankle_x" gaintype="affine" gainprm="0 0 1" ctrlrange="-500.0 0"/>
+    <motor name="left_ankle_x_drive" joint="left_ankle_x" ctrllimited="false"/>
+    <general name="right_hip_z_stiffness" joint="right_hip_z" gaintype="affine" gainprm="0 1 0" ctrlrange="-5000.0 0"/>
+    <general name="right_hip_z_damping" joint="right_hip_z" gaintype="affine" gainprm="0 0 1" ctrlrange="-500.0 0"/>
+    <motor name="right_hip_z_drive" joint="right_hip_z" ctrllimited="false"/>
+    <general name="right_hip_y_stiffness" joint="right_hip_y" gaintype="affine" gainprm="0 1 0" ctrlrange="-5000.0 0"/>
+    <general name="right_hip_y_damping" joint="right_hip_y" gaintype="affine" gainprm="0 0 1" ctrlrange="-500.0 0"/>
+    <motor name="right_hip_y_drive" joint="right_hip_y" ctrllimited="false"/>
+    <general name="right_hip_x_stiffness" joint="right_hip_x" gaintype="affine" gainprm="0 1 0" ctrlrange="-5000.0 0"/>
+    <general name="right_hip_x_damping" joint="right_hip_x" gaintype="affine" gainprm="0 0 1" ctrlrange="-500.0 0"/>
+    <motor name="right_hip_x_drive" joint="right_hip_x" ctrllimited="false"/>
+    <general name="right_knee_stiffness" joint="right_knee" gaintype="affine" gainprm="0 1 0" ctrlrange="-5000.0 0"/>
+    <general name="right_knee_damping" joint="right_knee" gaintype="affine" gainprm="0 0 1" ctrlrange="-500.0 0"/>
+    <motor name="right_knee_drive" joint="right_knee" ctrllimited="false"/>
+    <general name="right_ankle_y_stiffness" joint="right_ankle_y" gaintype="affine" gainprm="0 1 0" ctrlrange="-5000.0 0"/>
+    <general name="right_ankle_y_damping" joint="right_ankle_y" gaintype="affine" gainprm="0 0 1" ctrlrange="-500.0 0"/>
+    <motor name="right_ankle_y_drive" joint="right_ankle_y" ctrllimited="false"/>
+    <general name="right_ankle_x_stiffness" joint="right_ankle_x" gaintype="affine" gainprm="0 1 0" ctrlrange="-5000.0 0"/>
+    <general name="right_ankle_x_damping" joint="right_ankle_x" gaintype="affine" gainprm="0 0 1" ctrlrange="-500.0 0"/>
+    <motor name="right_ankle_x_drive" joint="right_ankle_x" ctrllimited="false"/>
   </actuator>
   <sensor>
     <touch name="left_touch" site="left_sole_pad"/>
