@@ -141,8 +141,6 @@ class ControllerState:
     """(B, 12) integrated joint targets (the swing leg's come from Eq. 26)."""
     liftoff_xf: torch.Tensor
     """(B, 3) swing foot X_f (Eq. 18) at liftoff."""
-    target_xf: torch.Tensor
-    """(B, 3) current swing foot target X_f."""
 
 
 def quat_to_mat(q: torch.Tensor) -> torch.Tensor:
@@ -210,8 +208,7 @@ class CoreController:
     def initial_state(self, obs: TensorDict) -> ControllerState:
         q = obs["joint_pos"].to(self.dtype)
         z3 = torch.zeros(self.batch, 3, dtype=self.dtype)
-        return ControllerState(gait=gait.GaitState.initial(self.batch), q_des=q.clone(), liftoff_xf=z3,
-                               target_xf=z3.clone())
+        return ControllerState(gait=gait.GaitState.initial(self.batch), q_des=q.clone(), liftoff_xf=z3)
 
     def reset_where(self, state: ControllerState, mask: torch.Tensor, obs: TensorDict) -> ControllerState:
         """Fresh state for the envs in ``mask`` (B,) bool, e.g. after the env reset them."""
@@ -221,7 +218,6 @@ class CoreController:
             gait=gait.reset_where(state.gait, m, fresh.gait),
             q_des=torch.where(m[:, None], fresh.q_des, state.q_des),
             liftoff_xf=torch.where(m[:, None], fresh.liftoff_xf, state.liftoff_xf),
-            target_xf=torch.where(m[:, None], fresh.target_xf, state.target_xf),
         )
 
     # ---- the tick -----------------------------------------------------------------------------
@@ -302,8 +298,7 @@ class CoreController:
         q_des = _assemble(q_st, torch.where(single[:, None], q_des_swing, tr_q), stance)
         q_des = torch.where(g_state.touchdown[:, None], q, q_des)  # freeze the landing pose for DS
         new_state = ControllerState(gait=g_state, q_des=q_des,
-                                    liftoff_xf=torch.where(g_state.liftoff[:, None], xf_now, state.liftoff_xf),
-                                    target_xf=xf_target)
+                                    liftoff_xf=torch.where(g_state.liftoff[:, None], xf_now, state.liftoff_xf))
         f32 = torch.float32
         action = TensorDict({
             "q_target": cmd["q"].clamp(self.q_low, self.q_high).to(f32),

@@ -36,7 +36,7 @@ current target's forward coordinate (Sec. 6); on a waypoint path, the next waypo
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -316,9 +316,6 @@ class ExoBipedEnv(EnvBase):
         kp, kd = (torch.tensor(g, dtype=torch.float32).expand(*self.batch_size, 12).clone() for g in default_gains())
         return TensorDict({"q_target": z, "qd_target": z.clone(), "tau_ff": z.clone(), "kp": kp, "kd": kd},
                           batch_size=self.batch_size)
-
-    def config_dict(self) -> dict:
-        return asdict(self.config)
 
     def close(self, *, raise_if_closed: bool = True) -> None:
         self.physics.close()

@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from research.envs.mjcf import JOINT_NAMES, load_model
+from research.envs.mjcf import load_model
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 CONTROL_SPEC = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_XFRC_APPLIED
@@ -86,7 +86,6 @@ class BatchedMujoco:
         self._state_out = np.zeros((self.num_envs, self.substeps, self.nstate))
         self._sensor_out = np.zeros((self.num_envs, self.substeps, m.nsensordata))
         self.timestep = float(m.opt.timestep)
-        self.joint_names = JOINT_NAMES
 
     def close(self) -> None:
         self._rollout.close()
