@@ -186,7 +186,11 @@ def cmd_push(args: argparse.Namespace) -> int:
 def cmd_tune_core(args: argparse.Namespace) -> int:
     from research.control.tune import tune
 
-    result = tune(args.generations, args.popsize, args.seconds, args.seeds, budget_s=args.budget_s)
+    from pathlib import Path
+
+    out_dir = Path(args.out_dir) if args.out_dir else None
+    kwargs = {"out_dir": out_dir} if out_dir else {}
+    result = tune(args.generations, args.popsize, args.seconds, args.seeds, budget_s=args.budget_s, **kwargs)
     print(json.dumps(result, indent=2))
     return 0
 
@@ -242,6 +246,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seconds", type=_positive_float, default=6.0, help="trial length per candidate")
     p.add_argument("--seeds", type=_positive_int, default=4, help="trials per candidate")
     p.add_argument("--budget-s", type=_positive_float, default=None, help="stop after this much wall time")
+    p.add_argument("--out-dir", help="start from and write core_1.8m.json and tuning_log.csv here "
+                                      "(default: the committed research/control/params)")
     p.set_defaults(func=cmd_tune_core)
     return parser
 

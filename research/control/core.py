@@ -37,7 +37,7 @@ from research.control import stance as st
 from research.control import swing as sw
 from research.envs.body import body_spec
 from research.envs.kinematics import Kinematics
-from research.envs.mjcf import JOINTS
+from research.envs.mjcf import ARMATURE_KG_M2, JOINTS
 
 GRAVITY = 9.81
 PARAMS_DIR = Path(__file__).with_name("params")
@@ -71,11 +71,27 @@ class CoreParams:
     """Extra damping on the torque-controlled stance hips (N m s/rad)."""
     hip_yaw_kp: float = 300.0
     hip_yaw_kd: float = 20.0
+    """Stance hip yaw PD (N m/rad, N m s/rad)."""
+    heading_hold: bool = False
+    """False: the paper's locked hip-z (target 0), Eq. 17 and the swing foot in the torso's
+    heading frame. Locked, the torso's yaw follows the stance foot and the swing foot lands
+    along the torso, so the heading random-walks (the torso turned 0.5 rad within 3 s,
+    measured). True (correction): the stance hip's target is the angle that turns the torso
+    to the walking heading ``ControllerState.heading``, Eq. 17 and the swing foot use that
+    heading, and the hip-z torque is applied at the control rate within a torsional friction
+    cone (``yaw_torque_per_newton``)."""
+    max_yaw_step_rad: float = 0.3
+    """Clamp on the hip-z target's distance from the current angle (rad), heading_hold only."""
+    yaw_torque_per_newton: float = 0.04
+    """Torsional friction cone: |stance hip-z torque| <= this * sole normal force (m). A
+    loaded foot slips at 60-80 N m under 900 N (measured on a lone sole box)."""
     stance_knee_rad: float = 0.10
     """Stance knee target: slightly flexed."""
     stance_knee_kp: float = 500.0
     stance_knee_kd: float = 150.0
     """A soft, heavily damped stance knee (a stiff one hops)."""
+    stance_knee_support: float = 0.0
+    """Scale of the stance knee's weight-bearing feedforward (``_knee_support_torque``)."""
     ankle_level_kp: float = 80.0
     """Correction: ankle torque per rad of foot tilt from level (zero when flat)."""
     ankle_level_kd: float = 4.0
@@ -105,6 +121,8 @@ class CoreParams:
     """Damped least squares of Eq. 26: keeps the joint rates bounded near the straight knee."""
     max_joint_speed: float = 8.0
     """Clamp on the swing joint velocities from Eq. 26 (rad/s)."""
+    swing_inertia_ff: float = 0.0
+    """Scale of the swing leg's inverse-dynamics feedforward (0: PD and gravity only)."""
     swing_reaction_compensation: bool = True
     """Stance hip also cancels the swing hip's reaction torque on the torso."""
 
@@ -141,6 +159,9 @@ class ControllerState:
     """(B, 12) integrated joint targets (the swing leg's come from Eq. 26)."""
     liftoff_xf: torch.Tensor
     """(B, 3) swing foot X_f (Eq. 18) at liftoff."""
+    heading: torch.Tensor
+    """(B,) walking direction, world yaw (rad): the frame of Eq. 17 and the torso's and swing
+    foot's yaw target. Set at reset to the world +x (0); a path follower may steer it."""
 
 
 def quat_to_mat(q: torch.Tensor) -> torch.Tensor:
@@ -179,6 +200,11 @@ def _min_jerk(s: torch.Tensor):
     return s**3 * (10 - 15 * s + 6 * s**2), 30 * s**2 * (1 - s) ** 2
 
 
+def _min_jerk_acc(s: torch.Tensor) -> torch.Tensor:
+    """d^2 b / ds^2 of the same profile."""
+    return 60 * s * (1 - s) * (1 - 2 * s)
+
+
 class CoreController:
     """The paper's core controller for a batch of exo-bipeds (statures may differ).
 
@@ -208,7 +234,8 @@ class CoreController:
     def initial_state(self, obs: TensorDict) -> ControllerState:
         q = obs["joint_pos"].to(self.dtype)
         z3 = torch.zeros(self.batch, 3, dtype=self.dtype)
-        return ControllerState(gait=gait.GaitState.initial(self.batch), q_des=q.clone(), liftoff_xf=z3)
+        return ControllerState(gait=gait.GaitState.initial(self.batch), q_des=q.clone(), liftoff_xf=z3,
+                               heading=torch.zeros(self.batch, dtype=self.dtype))
 
     def reset_where(self, state: ControllerState, mask: torch.Tensor, obs: TensorDict) -> ControllerState:
         """Fresh state for the envs in ``mask`` (B,) bool, e.g. after the env reset them."""
@@ -218,6 +245,7 @@ class CoreController:
             gait=gait.reset_where(state.gait, m, fresh.gait),
             q_des=torch.where(m[:, None], fresh.q_des, state.q_des),
             liftoff_xf=torch.where(m[:, None], fresh.liftoff_xf, state.liftoff_xf),
+            heading=torch.where(m, fresh.heading, state.heading),
         )
 
     # ---- the tick -----------------------------------------------------------------------------
@@ -235,7 +263,8 @@ class CoreController:
         kin = self.kin(q)
         com = pos + (R @ kin.com[..., None])[..., 0]
         yaw = torch.atan2(R[:, 1, 0], R[:, 0, 0])
-        cy, sy = torch.cos(yaw), torch.sin(yaw)
+        frame_yaw = state.heading if p.heading_hold else yaw
+        cy, sy = torch.cos(frame_yaw), torch.sin(frame_yaw)
 
         g_state = gait.advance(state.gait, p.gait, contact, speed, dt)
         stance, swing_side = g_state.stance, g_state.swing
@@ -276,9 +305,25 @@ class CoreController:
         st_kp, st_kd = zeros6.clone(), zeros6.clone()
         st_tau[:, HIP_Y], st_tau[:, HIP_X] = hip_tau[:, 1], hip_tau[:, 2]
         st_kd[:, HIP_Y] = st_kd[:, HIP_X] = p.stance_hip_kd
-        st_q[:, HIP_Z], st_kp[:, HIP_Z], st_kd[:, HIP_Z] = 0.0, p.hip_yaw_kp, p.hip_yaw_kd
-        st_tau[:, HIP_Z] = hip_tau[:, 0]
+        # Stance hip yaw: a PD whose target turns the torso (the stance foot held by friction) to
+        # the walking heading: foot yaw = torso yaw + a_z q_z, a_z the hip-z axis' vertical part.
+        yaw_err = torch.remainder(yaw - state.heading + torch.pi, 2 * torch.pi) - torch.pi
+        a_z = _leg(kin.joint_axis, stance)[:, HIP_Z, 2]
+        # The torque is applied at the control rate and clipped to what the sole's friction can
+        # resist about the vertical (a torsional friction cone, alongside Eq. 11's): past it the
+        # stance foot spins (measured: a loaded foot slips at 60-80 N m under 900 N).
+        if p.heading_hold:
+            hip_z_err = (yaw_err / a_z).clamp(-p.max_yaw_step_rad, p.max_yaw_step_rad)
+            qd_st = _leg(qd[..., None], stance)[..., 0]
+            yaw_tau = p.hip_yaw_kp * hip_z_err - p.hip_yaw_kd * qd_st[:, HIP_Z] + hip_tau[:, 0]
+            normal = obs["contact_force"].to(dtype).gather(1, stance[:, None])[:, 0]
+            yaw_limit = p.yaw_torque_per_newton * normal
+            st_tau[:, HIP_Z] = torch.maximum(torch.minimum(yaw_tau, yaw_limit), -yaw_limit)
+        else:  # the paper's locked hip-z
+            st_q[:, HIP_Z], st_kp[:, HIP_Z], st_kd[:, HIP_Z] = 0.0, p.hip_yaw_kp, p.hip_yaw_kd
+            st_tau[:, HIP_Z] = hip_tau[:, 0]
         st_q[:, KNEE], st_kp[:, KNEE], st_kd[:, KNEE] = p.stance_knee_rad, p.stance_knee_kp, p.stance_knee_kd
+        st_tau[:, KNEE] = p.stance_knee_support * self._knee_support_torque(kin, R, stance, single)
         level = self._ankle_level_torque(kin, R, stance, axes_w)
         st_tau[:, ANKLE_Y:] = p.ankle_level_kp * level
         st_kd[:, ANKLE_Y:] = p.ankle_level_kd
@@ -298,7 +343,8 @@ class CoreController:
         q_des = _assemble(q_st, torch.where(single[:, None], q_des_swing, tr_q), stance)
         q_des = torch.where(g_state.touchdown[:, None], q, q_des)  # freeze the landing pose for DS
         new_state = ControllerState(gait=g_state, q_des=q_des,
-                                    liftoff_xf=torch.where(g_state.liftoff[:, None], xf_now, state.liftoff_xf))
+                                    liftoff_xf=torch.where(g_state.liftoff[:, None], xf_now, state.liftoff_xf),
+                                    heading=state.heading)
         f32 = torch.float32
         action = TensorDict({
             "q_target": cmd["q"].clamp(self.q_low, self.q_high).to(f32),
@@ -329,6 +375,18 @@ class CoreController:
         weight[:, 2] = -GRAVITY * m_up
         return -torch.linalg.cross(c_up - c_model, weight)
 
+
+    def _knee_support_torque(self, kin, R, stance, single):
+        """(B,) stance knee torque that carries the body's weight at the sole (Jacobian transpose:
+        tau = -J_knee^T F for the ground's upward force F on the sole; the whole weight in
+        single support, half in double support). Without it a soft stance knee folds under
+        the load (measured: 55 deg of flexion and 12 cm of sinking within two steps)."""
+        share = torch.where(single, 1.0, 0.5).to(self.dtype)
+        up = torch.zeros(self.batch, 3, dtype=self.dtype)
+        up[:, 2] = GRAVITY * self.kin.total_mass * share
+        force_torso = (R.transpose(1, 2) @ up[..., None])[..., 0]
+        lin = kin.foot_jacobian[torch.arange(self.batch), stance][:, :3, KNEE]  # (B, 3) d sole / d q_knee
+        return -(lin * force_torso).sum(-1)
 
     def _ankle_level_torque(self, kin, R, side, axes_w):
         """(B, 2) ankle (y, x) torque directions that rotate the foot's sole normal back to vertical."""
@@ -364,6 +422,8 @@ class CoreController:
         traj = traj.clone()
         traj[:, 2] = traj[:, 2] + p.clearance_m * lift
         vel[:, 2] = vel[:, 2] + p.clearance_m * torch.pi / p.gait.swing_s * torch.cos(torch.pi * s) * (s < 1)
+        acc = (target - start) * (_min_jerk_acc(s) / p.gait.swing_s**2)[:, None] * (s < 1)[:, None]
+        acc[:, 2] = acc[:, 2] - p.clearance_m * (torch.pi / p.gait.swing_s) ** 2 * lift * (s < 1)
         # Past the nominal swing the foot keeps descending until it touches down.
         overdue = (g_state.t_phase - p.gait.swing_s).clamp(min=0.0)
         traj[:, 2] = traj[:, 2] - p.descent_speed_mps * overdue
@@ -378,7 +438,7 @@ class CoreController:
         xf_model = sw.foot_position_rel_com(kin_des, R, com_des[:, 2], side)
         foot_vel = vel + p.foot_feedback_per_s * (traj - xf_model)
 
-        # Foot orientation: level, toes along the heading.
+        # Foot orientation: level, toes along the walking heading.
         foot_R = R @ kin_des.foot_rot.gather(1, side[:, None, None, None].expand(-1, 1, 3, 3))[:, 0]
         heading = torch.zeros(B, 3, 3, dtype=dtype)
         heading[:, 0, 0], heading[:, 0, 1], heading[:, 1, 0], heading[:, 1, 1] = cy, -sy, sy, cy
@@ -399,7 +459,15 @@ class CoreController:
         kp = torch.full((B, 6), p.swing_kp, dtype=dtype)
         kd = torch.full((B, 6), p.swing_kd, dtype=dtype)
         kp[:, ANKLE_Y:], kd[:, ANKLE_Y:] = p.swing_ankle_kp, p.swing_ankle_kd
-        tau = tau_g.clone()
+        # Inverse-dynamics feedforward: the leg's inertia times the trajectory's joint
+        # accelerations (Eq. 26's map applied to the foot acceleration; velocity-product terms
+        # neglected). PD alone lags a 17.5 kg leg by 0.1-0.2 m at touchdown.
+        zero3 = torch.zeros(B, 3, dtype=dtype)
+        qdd = sw.swing_joint_velocities(kin_des, R, torch.zeros_like(R), torch.zeros_like(qd), side, acc,
+                                        zero3[:, 0], zero3, damping=p.ik_damping)
+        inertia = self.kin.leg_mass_matrix(kin_des, side) + ARMATURE_KG_M2 * torch.eye(6, dtype=dtype)
+        tau_inertia = (inertia @ qdd[..., None])[..., 0].clamp(-self.tau_limit[:6], self.tau_limit[:6])
+        tau = tau_g + p.swing_inertia_ff * tau_inertia
         reflex = g_state.reflex_t > 0
         kp[:, KNEE] = torch.where(reflex, torch.zeros_like(kp[:, KNEE]), kp[:, KNEE])
         tau[:, KNEE] = torch.where(reflex, tau[:, KNEE] + p.reflex_knee_nm, tau[:, KNEE])

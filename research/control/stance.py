@@ -624,7 +624,10 @@ def pendulum_state(leg_dir: torch.Tensor, leg_dir_rate: torch.Tensor, torso_z: t
     q: closed-form atan2 inversion, first of the leg direction, then of the torso axis in the
     leg frame (R1^T k'); the y-angles come out in [-pi/2, pi/2]. qd: least-squares solution of
     J(q) qd = [leg_dir_rate, torso_z_rate], J (6, 4) the Jacobian of the forward map
-    (the measured rates need not be exactly tangent to the unit sphere).
+    (the measured rates need not be exactly tangent to the unit sphere). A rotation about a
+    world axis a moves a direction v at a x v, so J's columns are the four joint axes (world
+    x, then the leg frame's y, the leg frame's x, the hip-x frame's y) crossed with the
+    directions they move (``forward_jacobian``; checked against autodiff in the tests).
 
     Args:
         leg_dir: (B, 3) unit vector ankle -> hip (world).
@@ -639,7 +642,22 @@ def pendulum_state(leg_dir: torch.Tensor, leg_dir_rate: torch.Tensor, torso_z: t
     leg = _rot_x(ankle_x) @ _rot_y(ankle_y)
     hip_x, hip_y = _direction_angles((leg.transpose(-1, -2) @ torso_z.unsqueeze(-1)).squeeze(-1))
     q = torch.stack([ankle_x, ankle_y, hip_x, hip_y], dim=-1)
-    J = vmap(jacfwd(_forward_directions))(q)
+    J = forward_jacobian(q)
     rates = torch.cat([leg_dir_rate, torso_z_rate], dim=-1).unsqueeze(-1)
-    qd = torch.linalg.lstsq(J, rates).solution.squeeze(-1)
+    Jt = J.transpose(-1, -2)
+    qd = torch.linalg.solve(Jt @ J, Jt @ rates).squeeze(-1)  # normal equations: J has full column rank
     return q, qd
+
+
+def forward_jacobian(q: torch.Tensor) -> torch.Tensor:
+    """(B, 6, 4) Jacobian of [leg direction, torso z axis] (the map pendulum_state inverts) in q."""
+    leg, hip_x_frame, upper = _frames(q)
+    x_axis = torch.zeros_like(leg[..., 0])
+    x_axis[..., 0] = 1.0
+    ankle_y_axis = _rot_x(q[..., 0])[..., :, 1]
+    axes = (x_axis, ankle_y_axis, leg[..., :, 0], hip_x_frame[..., :, 1])
+    leg_dir, torso_z = leg[..., :, 2], upper[..., :, 2]
+    zero = torch.zeros_like(leg_dir)
+    cols = [torch.cat([torch.linalg.cross(a, leg_dir) if k < 2 else zero, torch.linalg.cross(a, torso_z)], -1)
+            for k, a in enumerate(axes)]
+    return torch.stack(cols, dim=-1)

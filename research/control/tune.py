@@ -8,10 +8,11 @@ Objective of a candidate (lower is better), from ``seeds`` walking trials of ``s
 the commanded speed, launched at that speed:
 
     cost = -mean(time before falling) / seconds + 0.5 * |mean speed - command|
-           + 1.0 * max(0, 0.45 m - mean step length)
+           + max(0, 0.45 m - step length) + max(0, step length - 0.85 m)
+           + max(0, cadence - 140 / min) / 100 + 0.05 * max(0, lateral drift - 1 m) / m
 
-(the last term keeps the search away from the short, fast shuffle that a passive-ankle biped
-falls into; 0.45 m is the low end of a normal step at 1 m/s).
+(the step terms keep the search away from the short, fast shuffle that a passive-ankle biped
+falls into; 0.45-0.85 m and at most 140 steps/min are a normal gait at 1 m/s).
 
 The search starts from ``params/core_1.8m.json`` if it exists (so stages with longer trials
 can follow a first, short one), writes the best parameters so far back to it after every
@@ -56,11 +57,17 @@ SEARCH_SPACE = {
     "lateral_energy": (-0.2, -0.005, False),
     "gait.swing_s": (0.25, 0.5, False),
     "gait.ds_base_s": (0.02, 0.2, False),
+    "hip_yaw_kd": (5.0, 100.0, True),
+    "yaw_torque_per_newton": (0.02, 0.07, False),
+    "stance_knee_support": (0.0, 1.2, False),
+    "swing_inertia_ff": (0.0, 1.2, False),
 }
 
 
-MIN_STEP_LENGTH_M = 0.45
-"""Steps shorter than this are penalized (m)."""
+MIN_STEP_LENGTH_M, MAX_STEP_LENGTH_M = 0.45, 0.85
+"""Steps outside this range are penalized (m)."""
+MAX_CADENCE_PER_MIN = 140.0
+"""Cadences above this are penalized (steps/min)."""
 
 
 def _get(params: CoreParams, name: str) -> float:
@@ -97,8 +104,12 @@ def evaluate(params: CoreParams, seconds: float, seeds: int, speed: float = 1.0,
     survive = np.array([seconds if f is None else f for f in res["fell_at_s"]])
     speed_err = abs(res["mean_speed_mps"] - speed) if res.get("mean_speed_mps") is not None else 1.0
     step = res.get("step_length_m")
-    short_steps = max(0.0, MIN_STEP_LENGTH_M - step) if step is not None else MIN_STEP_LENGTH_M
-    return float(-survive.mean() / seconds + 0.5 * speed_err + short_steps), res
+    step_cost = (max(0.0, MIN_STEP_LENGTH_M - step) + max(0.0, step - MAX_STEP_LENGTH_M) if step is not None
+                 else MIN_STEP_LENGTH_M)
+    cadence = res.get("cadence_steps_per_min") or 0.0
+    cadence_cost = max(0.0, cadence - MAX_CADENCE_PER_MIN) / 100.0
+    drift_cost = 0.05 * max(0.0, (res.get("lateral_drift_m") or 0.0) - 1.0)
+    return float(-survive.mean() / seconds + 0.5 * speed_err + step_cost + cadence_cost + drift_cost), res
 
 
 def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: int = 4, sigma: float = 0.2,

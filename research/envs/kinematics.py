@@ -54,7 +54,14 @@ def _nominal_tables():
     axes = torch.stack([chain.find_frame(b).joint.axis.to(torch.float64) for b in joint_bodies])
     ipos = torch.tensor(model.body_ipos[1:], dtype=torch.float64)
     nominal_mass = torch.tensor(model.body_mass[1:], dtype=torch.float64)
-    return chain, bodies, joint_bodies, below, axes, ipos, nominal_mass
+    inertia = []  # rotational inertia about each body's COM, body frame
+    for b in body_ids:
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, model.body_iquat[b])
+        rot = rot.reshape(3, 3)
+        inertia.append(rot @ np.diag(model.body_inertia[b]) @ rot.T)
+    inertia = torch.tensor(np.array(inertia), dtype=torch.float64)
+    return chain, bodies, joint_bodies, below, axes, ipos, nominal_mass, inertia
 
 
 def _offsets_in_float64(chain: pk.Chain, model: mujoco.MjModel) -> None:
@@ -102,6 +109,7 @@ class KinematicsOutput:
     joint_axis: (B, 12, 3) unit axis of each joint.
     subtree_mass: (B, 12) mass moved by each joint (the bodies below it), kg.
     subtree_com: (B, 12, 3) COM of the bodies below each joint, m.
+    body_com: (B, nb, 3) each body's COM, m; body_rot: (B, nb, 3, 3) its orientation.
     """
 
     sole_pos: torch.Tensor
@@ -114,6 +122,8 @@ class KinematicsOutput:
     joint_axis: torch.Tensor
     subtree_mass: torch.Tensor
     subtree_com: torch.Tensor
+    body_com: torch.Tensor
+    body_rot: torch.Tensor
 
     def gravity_torques(self, gravity_torso: torch.Tensor) -> torch.Tensor:
         """(B, 12) joint torques that hold each joint's subtree against gravity, N m.
@@ -136,7 +146,7 @@ class Kinematics:
     """
 
     def __init__(self, heights_m, dtype=torch.float64, device="cpu"):
-        chain, bodies, joint_bodies, below, axes, ipos, nominal_mass = _nominal_tables()
+        chain, bodies, joint_bodies, below, axes, ipos, nominal_mass, inertia = _nominal_tables()
         heights = torch.as_tensor(heights_m, dtype=torch.float64).reshape(-1)
         specs = [body_spec(float(h)) for h in heights]  # validates each stature
         self.dtype, self.device = dtype, torch.device(device)
@@ -156,6 +166,10 @@ class Kinematics:
         self.below = below.to(**to)  # (12, nb)
         self.axes = axes.to(**to)  # (12, 3), in each joint's body frame
         self.ipos = ipos.to(**to)  # (nb, 3), nominal, body frame
+        # Every body is a box (or a light link) scaled uniformly with stature: its inertia is the
+        # nominal one times its mass ratio times the length scale squared.
+        ratio = self.mass / nominal_mass.to(**to)
+        self.inertia = inertia.to(**to)[None] * (ratio * self.scale[:, None] ** 2)[..., None, None]  # (B, nb, 3, 3)
         hips = torch.tensor([s.hip_offset_m for s in specs], **to)  # (B, 3), left hip
         self.hip_pos = torch.stack([hips, hips * torch.tensor([1.0, -1.0, 1.0], **to)], dim=1)
 
@@ -199,4 +213,32 @@ class Kinematics:
             joint_axis=joint_axis,
             subtree_mass=m_below,
             subtree_com=s * com_below,
+            body_com=s * com_b,
+            body_rot=rot_b,
         )
+
+    def leg_mass_matrix(self, out: "KinematicsOutput", side) -> torch.Tensor:
+        """(B, 6, 6) joint-space inertia of one leg with the torso held fixed, kg m^2.
+
+        M = sum over the leg's bodies of m J_v^T J_v + J_w^T I J_w, with J_v, J_w the body
+        COM's linear and angular Jacobians in the leg's six joints. It is the leg block of
+        the floating-base mass matrix (which does not depend on the base's motion), so
+        ``tau = M qdd`` is the inertial torque of a swing-leg motion.
+
+        Args:
+            out: this object's output at the current joint angles.
+            side: 0 left / 1 right, an int or (B,) long tensor per env.
+        """
+        batch = torch.arange(self.batch_size, device=self.device)
+        side = torch.as_tensor(side, device=self.device).expand(self.batch_size)
+        jidx = side[:, None] * LEG_DOF + torch.arange(LEG_DOF, device=self.device)  # (B, 6)
+        p = out.joint_pos[batch[:, None], jidx]  # (B, 6, 3)
+        a = out.joint_axis[batch[:, None], jidx]
+        mask = self.below[jidx]  # (B, 6, nb): body b moves with joint i
+        r = out.body_com[:, None] - p[:, :, None]  # (B, 6, nb, 3)
+        jv = torch.linalg.cross(a[:, :, None].expand_as(r), r) * mask[..., None]  # (B, 6, nb, 3)
+        jw = a[:, :, None] * mask[..., None]
+        inertia = out.body_rot @ self.inertia @ out.body_rot.transpose(-1, -2)  # (B, nb, 3, 3) torso frame
+        m_lin = torch.einsum("bn,binx,bjnx->bij", self.mass, jv, jv)
+        m_rot = torch.einsum("binx,bnxy,bjny->bij", jw, inertia, jw)
+        return m_lin + m_rot

@@ -68,3 +68,57 @@ def test_reset_where_restores_only_the_masked_envs(rollout):
     assert fresh.gait.phase[0] == DOUBLE and fresh.gait.steps[0] == 0
     assert fresh.gait.steps[1] == state.gait.steps[1]
     np.testing.assert_array_equal(fresh.q_des[0].numpy(), obs["joint_pos"][0].double().numpy())
+
+
+def _single_support_obs(yaw_rad: float):
+    """An env stepped into single support by the controller, then its torso turned by yaw_rad."""
+    from dataclasses import replace
+
+    env = ExoBipedEnv(EnvConfig(num_envs=1, init_forward_speed_mps=(1.0, 1.0), init_yaw_noise_rad=0.0), seed=3)
+    params = replace(load_params(), heading_hold=True)
+    ctrl = CoreController([1.8], params)
+    obs = env.reset()
+    state = ctrl.initial_state(obs)
+    while not bool(state.gait.swinging()[0]):
+        action, state, _ = ctrl(obs, state)
+        obs = env.step(obs.update(action))["next"]
+    obs = obs.clone()
+    half = torch.tensor(yaw_rad / 2, dtype=torch.float64)
+    turn = torch.stack([half.cos(), 0 * half, 0 * half, half.sin()]).float()
+    w, v = turn[0], turn[1:]
+    q = obs["torso_quat"][0]
+    obs["torso_quat"][0] = torch.cat([w * q[:1] - (v * q[1:]).sum(-1, keepdim=True),
+                                      w * q[1:] + q[0] * v + torch.linalg.cross(v, q[1:])])
+    return ctrl, obs, state
+
+
+def test_heading_hold_turns_the_torso_back_within_the_torsional_friction_cone():
+    """Stance hip-z torque acts on the torso as -tau * axis: it must oppose the yaw error, and
+    stay inside |tau| <= yaw_torque_per_newton * sole normal force."""
+    for yaw in (0.2, -0.2):
+        ctrl, obs, state = _single_support_obs(yaw)
+        action, _, raw = ctrl(obs, state)
+        stance = int(raw["stance"][0])
+        kin = ctrl.kin(obs["joint_pos"].double())
+        a_z = float(kin.joint_axis[0, 6 * stance, 2])
+        tau = float(action["tau_ff"][0, 6 * stance])
+        assert -tau * a_z * yaw < 0, (yaw, tau, a_z)
+        limit = ctrl.params.yaw_torque_per_newton * float(obs["contact_force"][0, stance])
+        assert abs(tau) <= limit + 1e-4 and float(action["kp"][0, 6 * stance]) == 0.0
+
+
+def test_knee_support_is_the_jacobian_transpose_of_the_weight():
+    """Virtual work: tau_knee * dq = -W * dz_sole for a small knee rotation (torso upright)."""
+    ctrl = CoreController([1.8], load_params())
+    q = torch.zeros(1, 12, dtype=torch.float64)
+    q[0, 3], q[0, 4] = 0.4, -0.2  # left knee bent, ankle
+    kin = ctrl.kin(q)
+    R = torch.eye(3, dtype=torch.float64)[None]
+    tau = ctrl._knee_support_torque(kin, R, torch.tensor([0]), torch.tensor([True]))
+    dq = 1e-6
+    q2 = q.clone()
+    q2[0, 3] += dq
+    dz = float(ctrl.kin(q2).sole_pos[0, 0, 2] - kin.sole_pos[0, 0, 2])
+    weight = 9.81 * float(ctrl.kin.total_mass[0])
+    assert float(tau[0]) == pytest.approx(-weight * dz / dq, rel=1e-5)
+    assert dz > 0 and float(tau[0]) < 0  # bending lifts the sole toward the torso; the torque extends

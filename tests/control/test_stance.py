@@ -303,6 +303,14 @@ def test_pendulum_state_round_trip():
     assert torch.allclose(q_est, q, atol=1e-12) and torch.allclose(qd_est, qd, atol=1e-10)
 
 
+def test_forward_jacobian_matches_autodiff():
+    from research.control.stance import _forward_directions, forward_jacobian
+
+    q = torch.tensor(np.random.default_rng(12).uniform(-1.4, 1.4, (16, 4)))
+    reference = torch.func.vmap(torch.func.jacfwd(_forward_directions))(q)
+    assert torch.allclose(forward_jacobian(q), reference, atol=1e-13)
+
+
 def test_batched_equals_one_at_a_time_and_float32():
     params = pendulum_params([1.4, 1.8, 2.2])
     q, qd = _random_states(np.random.default_rng(5), 3, angle=0.5)

@@ -137,3 +137,25 @@ def test_a_float32_instance_leaves_float64_ones_exact():
     Kinematics([1.8, 1.8], dtype=torch.float32)(q.float())
     after = Kinematics([1.8, 1.8])(q).sole_pos
     assert after.dtype == torch.float64 and torch.equal(before, after)
+
+
+@pytest.mark.parametrize("height", (1.4, 1.8, 2.2))
+def test_leg_mass_matrix_matches_mujoco(height):
+    """The leg block of MuJoCo's floating-base mass matrix (mj_fullM) is the fixed-torso leg inertia."""
+    model = load_model(height)
+    model.dof_armature[:] = 0.0
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(11)
+    kin = Kinematics([height])
+    for _ in range(5):
+        q, pos, quat = _random_state(model, rng)
+        data.qpos[:3], data.qpos[3:7], data.qpos[7:] = pos, quat, q
+        mujoco.mj_forward(model, data)
+        full = np.zeros((model.nv, model.nv))
+        mujoco.mj_fullM(model, data, full)
+        out = kin(torch.tensor(q[None]))
+        for side in (0, 1):
+            cols = slice(6 + 6 * side, 12 + 6 * side)
+            # Exact at 1.8 m; elsewhere the 1 g joint links' inertia does not follow the scaling (~1e-6).
+            atol = 1e-10 if height == 1.8 else 1e-5
+            np.testing.assert_allclose(kin.leg_mass_matrix(out, side)[0].numpy(), full[cols, cols], atol=atol)
