@@ -190,9 +190,20 @@ def cmd_tune_core(args: argparse.Namespace) -> int:
 
     out_dir = Path(args.out_dir) if args.out_dir else None
     kwargs = {"out_dir": out_dir} if out_dir else {}
-    result = tune(args.generations, args.popsize, args.seconds, args.seeds, budget_s=args.budget_s, **kwargs)
+    result = tune(args.generations, args.popsize, args.seconds, args.seeds, budget_s=args.budget_s,
+                  speeds=args.speeds, sigma=args.sigma, **kwargs)
     print(json.dumps(result, indent=2))
     return 0
+
+
+def _speed_list(text: str) -> tuple[float, ...]:
+    try:
+        speeds = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated speeds in m/s, got {text!r}") from None
+    if not speeds or not all(0 < v < 3 for v in speeds):
+        raise argparse.ArgumentTypeError(f"speeds must be in (0, 3) m/s, got {text!r}")
+    return speeds
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -246,6 +257,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seconds", type=_positive_float, default=6.0, help="trial length per candidate")
     p.add_argument("--seeds", type=_positive_int, default=4, help="trials per candidate")
     p.add_argument("--budget-s", type=_positive_float, default=None, help="stop after this much wall time")
+    p.add_argument("--sigma", type=_positive_float, default=0.2, help="initial CMA-ES step, unit cube (default 0.2)")
+    p.add_argument("--speeds", type=_speed_list, default=(1.0,),
+                   help="commanded speeds, m/s, comma-separated; the cost is their mean (default 1.0)")
     p.add_argument("--out-dir", help="start from and write core_1.8m.json and tuning_log.csv here "
                                       "(default: the committed research/control/params)")
     p.set_defaults(func=cmd_tune_core)

@@ -45,10 +45,14 @@ class Push:
 
 
 def make_controller(name: str, heights, params_path=None, params=None):
-    """The named controller with the committed parameters, or with ``params`` (CoreParams) if given."""
+    """The named controller with the committed parameters, or with ``params`` if given: one
+    CoreParams for every env, or a list of one per env."""
     if params is not None:
         load_params(name)  # validates the name
-        return CoreController(heights, replace(params, clip=(name == "core-clipped")))
+        clip = name == "core-clipped"
+        if isinstance(params, (list, tuple)):
+            return CoreController(heights, [replace(p, clip=clip) for p in params])
+        return CoreController(heights, replace(params, clip=clip))
     return CoreController(heights, load_params(name, params_path))
 
 
@@ -56,8 +60,15 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
              seeds: int = 10, push: Push | None = None, log_path: str | Path | None = None, settle_s: float = 5.0,
              seed0: int = 0, params_path=None, video_path: str | Path | None = None, progress: bool = True,
              params=None, stop_when_all_fell: bool = False) -> dict:
-    """Walk ``seeds`` envs for ``seconds`` and return the metrics (see module docstring)."""
-    n = seeds
+    """Walk ``seeds`` envs for ``seconds`` and return the metrics (see module docstring).
+
+    ``params`` may be a list of K CoreParams (e.g. CMA-ES candidates): the K groups of
+    ``seeds`` envs then walk in one batch, and the result is a list of K metric dicts.
+    """
+    groups = len(params) if isinstance(params, (list, tuple)) else None
+    n = seeds * (groups or 1)
+    if groups:
+        params = [p for p in params for _ in range(seeds)]
     cfg = EnvConfig(num_envs=n, heights_m=(height_m,), target_speed_range_mps=(speed_mps, speed_mps),
                     init_forward_speed_mps=(speed_mps, speed_mps), max_forward_m=1e6, max_episode_steps=10**9)
     env = ExoBipedEnv(cfg, seed=seed0)
@@ -123,8 +134,17 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
         _write_csv(log_path, rows)
     if frames is not None:
         _write_video(video_path, frames)
-    return _summary(controller, height_m, speed_mps, seconds, seeds, seed0, settle_s, fell_at, np.array(times),
-                    np.array(com_x), np.array(torso_y), start_xy, max_angle, touch_x, touch_side, clearances, push)
+    times, com_x, torso_y = np.array(times), np.array(com_x), np.array(torso_y)
+    if not groups:
+        return _summary(controller, height_m, speed_mps, seconds, seeds, seed0, settle_s, fell_at, times, com_x,
+                        torso_y, start_xy, max_angle, touch_x, touch_side, clearances, push)
+    out = []
+    for k in range(groups):
+        g = slice(k * seeds, (k + 1) * seeds)
+        out.append(_summary(controller, height_m, speed_mps, seconds, seeds, seed0, settle_s, fell_at[g], times,
+                            com_x[:, g], torso_y[:, g], start_xy[g], max_angle[g], touch_x[g], touch_side[g],
+                            clearances[g], push))
+    return out
 
 
 def _summary(controller, height_m, speed_mps, seconds, seeds, seed0, settle_s, fell_at, times, com_x, torso_y,

@@ -18,13 +18,21 @@ Roles of the legs follow the gait phases (``gait.py``):
 
 Corrections where the paper's assumptions do not hold in simulation (documented in
 ``CoreParams``): the ankle keeps the foot level (zero torque while the foot is flat, so the
-pendulum's un-actuated ankle still holds), and the stance hip also cancels the swing hip's
-reaction on the torso (the paper neglects it, assumption 3).
+pendulum's un-actuated ankle still holds); the stance hip also cancels the swing hip's
+reaction on the torso (the paper neglects it, assumption 3) and the gravity moment of the
+upper body's off-axis COM; optionally (``heading_hold``) the stance hip-z holds the walking
+heading within the sole's torsional friction; the stance knee bears the body's weight by
+a Jacobian-transpose feedforward (``stance_knee_support``); the swing leg gets an
+inverse-dynamics feedforward (``swing_inertia_ff``).
+
+Every float parameter may differ per env (``CoreController(heights, [params, ...])``), so
+that a CMA-ES generation walks in one batch.
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
@@ -50,9 +58,10 @@ HIP_Z, HIP_Y, HIP_X, KNEE, ANKLE_Y, ANKLE_X = range(6)
 class CoreParams:
     """Free parameters of the core controller beyond the paper's equations (SI units).
 
-    The defaults are hand-set from short trials on the 1.8 m model; they do not yet give a
-    stable gait (the biped takes two to three steps and falls). No CMA-ES tuning has been
-    run; ``params/core_1.8m.json``, when committed, overrides them.
+    The defaults are hand-set from short trials on the 1.8 m model and do not give a stable
+    gait on their own; ``params/core_1.8m.json`` (CMA-ES, ``tune.py``) overrides them. The
+    corrections to the paper's structure are switches or scales whose defaults (off, 0)
+    give the paper's structure; the parameter file says which ones the tuned gait uses.
     """
 
     gait: gait.GaitParams = field(default_factory=gait.GaitParams)
@@ -150,6 +159,25 @@ def load_params(controller: str = "core-clipped", path: str | Path | None = None
     return replace(params, clip=(controller == "core-clipped"))
 
 
+UNIFORM_FIELDS = ("clip", "friction_mu", "decay", "heading_hold", "swing_reaction_compensation")
+"""CoreParams fields that must be the same for every env of one controller."""
+
+
+def _per_env_params(per_env: Sequence[CoreParams], dtype) -> CoreParams:
+    """One CoreParams whose float fields (and the gait's) are (B,) tensors from B parameter sets."""
+
+    def stack(objs, names):
+        return {n: torch.tensor([float(getattr(o, n)) for o in objs], dtype=dtype) for n in names}
+
+    first = per_env[0]
+    for name in UNIFORM_FIELDS:
+        if any(getattr(o, name) != getattr(first, name) for o in per_env):
+            raise ValueError(f"core parameter {name!r} must be the same for every env")
+    floats = [f.name for f in fields(CoreParams) if f.name not in UNIFORM_FIELDS and f.name != "gait"]
+    gait_params = gait.GaitParams(**stack([o.gait for o in per_env], [f.name for f in fields(gait.GaitParams)]))
+    return replace(first, gait=gait_params, **stack(per_env, floats))
+
+
 @dataclass(frozen=True)
 class ControllerState:
     """Per-env memory of the controller (leading batch dimension B)."""
@@ -215,14 +243,21 @@ class CoreController:
         dt: control period (s).
     """
 
-    def __init__(self, heights_m, params: CoreParams | None = None, dt: float = 0.02, dtype=torch.float64):
-        self.params = params or load_params()
+    def __init__(self, heights_m, params: CoreParams | Sequence[CoreParams] | None = None, dt: float = 0.02,
+                 dtype=torch.float64):
         self.dt, self.dtype = dt, dtype
         heights = torch.as_tensor(heights_m, dtype=torch.float64).reshape(-1)
         self.batch = heights.numel()
+        per_env = [params or load_params()] * self.batch if not isinstance(params, (list, tuple)) else list(params)
+        if len(per_env) != self.batch:
+            raise ValueError(f"{len(per_env)} parameter sets for {self.batch} envs")
+        self.params = per_env[0]
+        """The first env's parameters (every env's, unless a list was given)."""
+        self.p = _per_env_params(per_env, dtype)
+        """The same with every float as a (B,) tensor, one value per env."""
         self.kin = Kinematics(heights, dtype=dtype)
         self.pendulum = st.pendulum_params(heights, dtype=dtype)
-        p = self.params
+        p = self.p
         self.torso_gains = st.StanceGains.from_poles(p.torso_freq_hz, p.torso_damping)
         to = dict(dtype=dtype)
         self.hip_lateral = torch.tensor([body_spec(float(h)).hip_offset_m[1] for h in heights], **to)
@@ -249,8 +284,9 @@ class CoreController:
         )
 
     # ---- the tick -----------------------------------------------------------------------------
+    @st.single_threaded
     def __call__(self, obs: TensorDict, state: ControllerState):
-        p, dt, dtype = self.params, self.dt, self.dtype
+        p, dt, dtype = self.p, self.dt, self.dtype
         B = self.batch
         get = lambda k: obs[k].to(dtype)  # noqa: E731
         pos, R = get("torso_pos"), quat_to_mat(get("torso_quat"))
@@ -286,8 +322,8 @@ class CoreController:
         axes_w = axes_w[..., 0]
 
         # Swing leg command first: its hip reaction on the torso is cancelled by the stance hip.
-        swing_cmd, xf_target, q_des_swing, xf_now, xf_traj, xf_model = self._swing(obs, state, g_state, kin, R, w_world, com, com_vel,
-                                                                 q, qd, yaw, cy, sy, q_p)
+        swing_cmd, xf_target, q_des_swing, xf_now, xf_traj, xf_model = self._swing(
+            obs, state, g_state, kin, R, w_world, com, com_vel, q, qd, yaw, cy, sy, q_p)
         swing_tau_est = (swing_cmd["kp"] * (swing_cmd["q"] - _leg(q[..., None], swing_side)[..., 0])
                          + swing_cmd["kd"] * (swing_cmd["qd"] - _leg(qd[..., None], swing_side)[..., 0])
                          + swing_cmd["tau"])
@@ -313,7 +349,7 @@ class CoreController:
         # resist about the vertical (a torsional friction cone, alongside Eq. 11's): past it the
         # stance foot spins (measured: a loaded foot slips at 60-80 N m under 900 N).
         if p.heading_hold:
-            hip_z_err = (yaw_err / a_z).clamp(-p.max_yaw_step_rad, p.max_yaw_step_rad)
+            hip_z_err = torch.maximum(torch.minimum(yaw_err / a_z, p.max_yaw_step_rad), -p.max_yaw_step_rad)
             qd_st = _leg(qd[..., None], stance)[..., 0]
             yaw_tau = p.hip_yaw_kp * hip_z_err - p.hip_yaw_kd * qd_st[:, HIP_Z] + hip_tau[:, 0]
             normal = obs["contact_force"].to(dtype).gather(1, stance[:, None])[:, 0]
@@ -325,15 +361,15 @@ class CoreController:
         st_q[:, KNEE], st_kp[:, KNEE], st_kd[:, KNEE] = p.stance_knee_rad, p.stance_knee_kp, p.stance_knee_kd
         st_tau[:, KNEE] = p.stance_knee_support * self._knee_support_torque(kin, R, stance, single)
         level = self._ankle_level_torque(kin, R, stance, axes_w)
-        st_tau[:, ANKLE_Y:] = p.ankle_level_kp * level
-        st_kd[:, ANKLE_Y:] = p.ankle_level_kd
+        st_tau[:, ANKLE_Y:] = p.ankle_level_kp[:, None] * level
+        st_kd[:, ANKLE_Y:] = p.ankle_level_kd[:, None]
 
         # ---- double support: the trailing leg holds where it landed ----
         tr_q = _leg(state.q_des[..., None], swing_side)[..., 0]
-        hold = {"q": tr_q, "qd": zeros6, "tau": zeros6.clone(), "kp": torch.full_like(zeros6, p.trailing_kp),
-                "kd": torch.full_like(zeros6, p.trailing_kd)}
+        hold = {"q": tr_q, "qd": zeros6, "tau": zeros6.clone(), "kp": p.trailing_kp[:, None].expand(B, 6).clone(),
+                "kd": p.trailing_kd[:, None].expand(B, 6).clone()}
         trail_level = self._ankle_level_torque(kin, R, swing_side, axes_w)
-        hold["tau"][:, ANKLE_Y:] = p.ankle_level_kp * trail_level
+        hold["tau"][:, ANKLE_Y:] = p.ankle_level_kp[:, None] * trail_level
         hold["kp"][:, ANKLE_Y:] = 0.0
         other = {k: torch.where(single[:, None], swing_cmd[k], hold[k]) for k in hold}
         stance_cmd = {"q": st_q, "qd": st_qd, "tau": st_tau, "kp": st_kp, "kd": st_kd}
@@ -400,7 +436,7 @@ class CoreController:
 
     def _swing(self, obs, state, g_state, kin, R, w_world, com, com_vel, q, qd, yaw, cy, sy, q_p):
         """Swing-leg command: Eq. 17 target, a clearance trajectory in X_f, Eq. 26 velocities."""
-        p, dt = self.params, self.dt
+        p, dt = self.p, self.dt
         B, dtype = self.batch, self.dtype
         side = g_state.swing
         xf_now = sw.foot_position_rel_com(kin, R, com[:, 2], side)
@@ -411,7 +447,7 @@ class CoreController:
         place = fp.foot_placement(v_head, com_height, st.torso_angle(q_p), energy, self.hip_lateral,
                                   side == gait.LEFT)
         target_xy = torch.stack([cy * place[:, 0] - sy * place[:, 1], sy * place[:, 0] + cy * place[:, 1]], -1)
-        target = torch.cat([target_xy, torch.full((B, 1), -p.touchdown_depth_m, dtype=dtype)], -1)
+        target = torch.cat([target_xy, -p.touchdown_depth_m[:, None]], -1)
 
         start = torch.where(g_state.liftoff[:, None], xf_now, state.liftoff_xf)
         s = (g_state.t_phase / p.gait.swing_s).clamp(0.0, 1.0)
@@ -427,7 +463,7 @@ class CoreController:
         # Past the nominal swing the foot keeps descending until it touches down.
         overdue = (g_state.t_phase - p.gait.swing_s).clamp(min=0.0)
         traj[:, 2] = traj[:, 2] - p.descent_speed_mps * overdue
-        vel[:, 2] = torch.where(overdue > 0, torch.full_like(vel[:, 2], -p.descent_speed_mps), vel[:, 2])
+        vel[:, 2] = torch.where(overdue > 0, -p.descent_speed_mps, vel[:, 2])
         # Closed-loop IK on the integrated targets (no wind-up): the feedback and Eq. 26's
         # Jacobians are evaluated at the commanded swing pose, the stance leg as measured.
         q_meas = _leg(q[..., None], side)[..., 0]
@@ -436,7 +472,7 @@ class CoreController:
         kin_des = self.kin(q_model)
         com_des = com + (R @ (kin_des.com - kin.com)[..., None])[..., 0]
         xf_model = sw.foot_position_rel_com(kin_des, R, com_des[:, 2], side)
-        foot_vel = vel + p.foot_feedback_per_s * (traj - xf_model)
+        foot_vel = vel + p.foot_feedback_per_s[:, None] * (traj - xf_model)
 
         # Foot orientation: level, toes along the walking heading.
         foot_R = R @ kin_des.foot_rot.gather(1, side[:, None, None, None].expand(-1, 1, 3, 3))[:, 0]
@@ -447,8 +483,8 @@ class CoreController:
         R_dot = _skew(w_world) @ R
         com_z_rate = com_vel[:, 2]
         qd_sw = sw.swing_joint_velocities(kin_des, R, R_dot, qd, side, foot_vel, com_z_rate,
-                                          p.foot_orientation_per_s * orient_err, damping=p.ik_damping)
-        qd_sw = qd_sw.clamp(-p.max_joint_speed, p.max_joint_speed)
+                                          p.foot_orientation_per_s[:, None] * orient_err, damping=p.ik_damping)
+        qd_sw = torch.maximum(torch.minimum(qd_sw, p.max_joint_speed[:, None]), -p.max_joint_speed[:, None])
         q_des = q_prev + qd_sw * dt
         lo, hi = _leg(self.q_low[None, :, None].expand(B, 12, 1), side)[..., 0], _leg(
             self.q_high[None, :, None].expand(B, 12, 1), side)[..., 0]
@@ -456,9 +492,9 @@ class CoreController:
 
         gravity_torso = (R.transpose(1, 2) @ torch.tensor([0.0, 0.0, -GRAVITY], dtype=dtype)[:, None])[..., 0]
         tau_g = _leg(kin.gravity_torques(gravity_torso)[..., None], side)[..., 0]
-        kp = torch.full((B, 6), p.swing_kp, dtype=dtype)
-        kd = torch.full((B, 6), p.swing_kd, dtype=dtype)
-        kp[:, ANKLE_Y:], kd[:, ANKLE_Y:] = p.swing_ankle_kp, p.swing_ankle_kd
+        kp = p.swing_kp[:, None].expand(B, 6).clone()
+        kd = p.swing_kd[:, None].expand(B, 6).clone()
+        kp[:, ANKLE_Y:], kd[:, ANKLE_Y:] = p.swing_ankle_kp[:, None], p.swing_ankle_kd[:, None]
         # Inverse-dynamics feedforward: the leg's inertia times the trajectory's joint
         # accelerations (Eq. 26's map applied to the foot acceleration; velocity-product terms
         # neglected). PD alone lags a 17.5 kg leg by 0.1-0.2 m at touchdown.
@@ -467,7 +503,7 @@ class CoreController:
                                         zero3[:, 0], zero3, damping=p.ik_damping)
         inertia = self.kin.leg_mass_matrix(kin_des, side) + ARMATURE_KG_M2 * torch.eye(6, dtype=dtype)
         tau_inertia = (inertia @ qdd[..., None])[..., 0].clamp(-self.tau_limit[:6], self.tau_limit[:6])
-        tau = tau_g + p.swing_inertia_ff * tau_inertia
+        tau = tau_g + p.swing_inertia_ff[:, None] * tau_inertia
         reflex = g_state.reflex_t > 0
         kp[:, KNEE] = torch.where(reflex, torch.zeros_like(kp[:, KNEE]), kp[:, KNEE])
         tau[:, KNEE] = torch.where(reflex, tau[:, KNEE] + p.reflex_knee_nm, tau[:, KNEE])

@@ -28,7 +28,7 @@ LEFT, RIGHT = 0, 1
 
 @dataclass(frozen=True)
 class GaitParams:
-    """Timing of the gait phases (s)."""
+    """Timing of the gait phases (s): floats, or (B,) tensors for one value per env."""
 
     swing_s: float = 0.32
     """Nominal swing duration."""
@@ -110,7 +110,8 @@ def advance(state: GaitState, params: GaitParams, contact: torch.Tensor, speed: 
     stance = torch.where(touchdown, state.swing, state.stance)
     phase = torch.where(touchdown, DOUBLE, torch.where(ds_over, SINGLE, state.phase))
     t = torch.where(touchdown | ds_over, torch.zeros_like(t), t)
-    reflex = torch.where(premature, torch.full_like(t, params.reflex_s), (state.reflex_t - dt).clamp(min=0.0))
+    reflex_on = (params.reflex_s * torch.ones_like(t)).to(t.dtype)
+    reflex = torch.where(premature, reflex_on, (state.reflex_t - dt).clamp(min=0.0))
     reflex = torch.where(touchdown | ds_over, torch.zeros_like(reflex), reflex)
     return replace(state, phase=phase, stance=stance, t_phase=t, reflex_t=reflex,
                    steps=state.steps + touchdown.long(), touchdown=touchdown, liftoff=ds_over)

@@ -372,7 +372,7 @@ _CURVED_COPIES = 5
 """The first position copies, whose curvature qd^T (d^2 s/dq^2) qd is needed (all but V)."""
 
 
-def _single_threaded(function: Callable) -> Callable:
+def single_threaded(function: Callable) -> Callable:
     """Runs ``function`` with one intra-op thread (the caller's setting is restored after).
 
     The hot path's tensors are far too small to gain from threads, but at B = 64 some ops
@@ -469,15 +469,16 @@ def _stance_terms(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams) -> 
 
 def _constrained_accelerations(qd: torch.Tensor, terms: _StanceTerms, gains: StanceGains) -> torch.Tensor:
     """Eq. 10 from precomputed terms; shapes as in ``stance_accelerations``."""
-    kp = torch.tensor([gains.kp_x, gains.kp_y], dtype=qd.dtype, device=qd.device)
-    kv = torch.tensor([gains.kv_x, gains.kv_y], dtype=qd.dtype, device=qd.device)
+    to = dict(dtype=qd.dtype, device=qd.device)
+    kp = torch.stack(torch.broadcast_tensors(*(torch.as_tensor(g, **to) for g in (gains.kp_x, gains.kp_y))), -1)
+    kv = torch.stack(torch.broadcast_tensors(*(torch.as_tensor(g, **to) for g in (gains.kv_x, gains.kv_y))), -1)
     xy_rate = (terms.tilt_jacobian @ qd.unsqueeze(-1)).squeeze(-1)
     lhs = torch.cat([terms.D[:, :2], terms.tilt_jacobian], dim=1)
     rhs = torch.cat([-terms.bias_force[:, :2], -kp * terms.tilt_xy - kv * xy_rate - terms.tilt_curvature], dim=1)
     return torch.linalg.solve(lhs, rhs)
 
 
-@_single_threaded
+@single_threaded
 def stance_accelerations(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams, gains: StanceGains) -> torch.Tensor:
     """Eq. 10: joint accelerations qdd (B, 4) (rad/s^2) with zero ankle torque and the torso
     axis's X, Y following Eq. 9.
@@ -492,7 +493,7 @@ def stance_accelerations(q: torch.Tensor, qd: torch.Tensor, params: PendulumPara
     return _constrained_accelerations(qd, _stance_terms(q, qd, params), gains)
 
 
-@_single_threaded
+@single_threaded
 def zero_torque_accelerations(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams) -> torch.Tensor:
     """Joint accelerations (B, 4) (rad/s^2) with no torque at any joint, qdd0 = D^-1 (-C qd - G)
     (Eq. 2 with Q = 0): the target of the decay loop of Eq. 14."""
@@ -507,7 +508,7 @@ def _grf(terms: _StanceTerms, qdd: torch.Tensor, total_mass: torch.Tensor) -> to
     return total_mass.unsqueeze(-1) * (com_acceleration + gravity)
 
 
-@_single_threaded
+@single_threaded
 def ground_reaction_force(q: torch.Tensor, qd: torch.Tensor, qdd: torch.Tensor, params: PendulumParams) -> torch.Tensor:
     """Force the ground exerts on the pendulum at the ankle, (B, 3) (N, world frame):
     F = M (a_com + [0, 0, g]), M = leg_mass + upper_mass, a_com = J_com qdd + (dJ_com/dt) qd.
@@ -556,7 +557,7 @@ def _torso_torque_world(q: torch.Tensor, hip_torque: torch.Tensor) -> torch.Tens
     return (hip_torque[:, :1] * a_hy_cross_k + hip_torque[:, 1:] * k_cross_a_hx) / determinant
 
 
-@_single_threaded
+@single_threaded
 @torch.no_grad()
 def stance_torques(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams, gains: StanceGains,
                    mu: float = 0.8, clip: bool = True, decay: float = 0.5, max_iters: int = 20) -> StanceOutput:

@@ -94,7 +94,8 @@ def swing_joint_velocities(
         foot_vel_des: (B, 3) X_f-dot, the desired rate of Eq. 18's X_f, world, m/s.
         com_height_rate: (B,) z_c-dot, the COM's vertical world velocity, m/s.
         foot_angvel_des: (B, 3) desired swing-foot angular velocity, world, rad/s; None: zero.
-        damping: damped-least-squares factor (same units as A: m and dimensionless).
+        damping: damped-least-squares factor (same units as A: m and dimensionless), a float
+            or (B,).
 
     Returns:
         (B, 6) swing-leg joint velocities, rad/s, ordered hip_z, hip_y, hip_x, knee,
@@ -122,5 +123,7 @@ def swing_joint_velocities(
     a = torch.cat([a_lin, a_ang], dim=-2)  # (B, 6, 6)
     b = torch.cat([b_lin, b_ang], dim=-1)  # (B, 6)
     eye = torch.eye(a.shape[-1], dtype=a.dtype, device=a.device)
+    damping = torch.as_tensor(damping, dtype=a.dtype, device=a.device)
+    damping = damping.reshape(-1, 1, 1) if damping.dim() else damping  # a float, or one per env
     y = torch.linalg.solve(a @ a.transpose(-1, -2) + damping**2 * eye, b[..., None])
     return (a.transpose(-1, -2) @ y).squeeze(-1)

@@ -19,7 +19,7 @@ can follow a first, short one), writes the best parameters so far back to it aft
 generation (the file ``core.load_params`` reads), and appends every evaluation to
 ``params/tuning_log.csv``.
 
-    .venv/bin/research tune-core --generations 40 --popsize 12 --seconds 6 --seeds 4
+    .venv/bin/research tune-core --generations 40 --popsize 12 --seconds 6 --seeds 4 --speeds 0.7,1.0,1.3
 """
 
 from __future__ import annotations
@@ -97,10 +97,17 @@ def decode(x: np.ndarray, base: CoreParams) -> CoreParams:
     return replace(base, gait=replace(base.gait, **gait), **top)
 
 
-def evaluate(params: CoreParams, seconds: float, seeds: int, speed: float = 1.0, seed0: int = 0) -> tuple[float, dict]:
-    """The objective of one candidate (see module docstring) and the trial's summary."""
+def evaluate(params, seconds: float, seeds: int, speed: float = 1.0, seed0: int = 0):
+    """The objective of one candidate (see module docstring) and its trial's summary; for a
+    list of candidates, a list of (cost, summary), all walked in one batch."""
+    many = isinstance(params, (list, tuple))
     res = run_walk("core-clipped", 1.8, speed, seconds, seeds, settle_s=1.0, seed0=seed0, progress=False,
-                   params=params, stop_when_all_fell=True)
+                   params=list(params) if many else params, stop_when_all_fell=True)
+    out = [(_cost(r, seconds, speed), r) for r in (res if many else [res])]
+    return out if many else out[0]
+
+
+def _cost(res: dict, seconds: float, speed: float) -> float:
     survive = np.array([seconds if f is None else f for f in res["fell_at_s"]])
     speed_err = abs(res["mean_speed_mps"] - speed) if res.get("mean_speed_mps") is not None else 1.0
     step = res.get("step_length_m")
@@ -109,12 +116,17 @@ def evaluate(params: CoreParams, seconds: float, seeds: int, speed: float = 1.0,
     cadence = res.get("cadence_steps_per_min") or 0.0
     cadence_cost = max(0.0, cadence - MAX_CADENCE_PER_MIN) / 100.0
     drift_cost = 0.05 * max(0.0, (res.get("lateral_drift_m") or 0.0) - 1.0)
-    return float(-survive.mean() / seconds + 0.5 * speed_err + step_cost + cadence_cost + drift_cost), res
+    return float(-survive.mean() / seconds + 0.5 * speed_err + step_cost + cadence_cost + drift_cost)
 
 
 def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: int = 4, sigma: float = 0.2,
-         seed: int = 0, out_dir: Path = PARAMS_DIR, budget_s: float | None = None) -> dict:
-    """Run CMA-ES from the current parameter file (or the defaults); return the best cost and parameters."""
+         seed: int = 0, out_dir: Path = PARAMS_DIR, budget_s: float | None = None,
+         speeds: tuple[float, ...] = (1.0,)) -> dict:
+    """Run CMA-ES from the current parameter file (or the defaults); return the best cost and parameters.
+
+    A candidate's cost is the mean of its costs at the commanded ``speeds``; each generation
+    walks all its candidates and seeds in one batch per speed.
+    """
     base = load_params("core-clipped", out_dir / "core_1.8m.json")
     out_dir.mkdir(parents=True, exist_ok=True)
     es = cma.CMAEvolutionStrategy(encode(base), sigma, {"popsize": popsize, "bounds": [0.0, 1.0], "seed": seed + 1,
@@ -127,16 +139,20 @@ def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: 
         writer = csv.writer(f)
         if new_log:
             writer.writerow(["stage_seconds", "generation", "candidate", "cost", "mean_survival_s", "mean_speed_mps",
-                             *SEARCH_SPACE])
+                             "step_length_m", "cadence_steps_per_min", *SEARCH_SPACE])
         for gen in range(generations):
             xs = es.ask()
+            candidates = [decode(x, base) for x in xs]
+            per_speed = [evaluate(candidates, seconds, seeds, speed=v, seed0=seed) for v in speeds]
             costs = []
-            for k, x in enumerate(xs):
-                params = decode(x, base)
-                cost, res = evaluate(params, seconds, seeds, seed0=seed)
+            for k, params in enumerate(candidates):
+                cost = float(np.mean([trials[k][0] for trials in per_speed]))
+                res = per_speed[0][k][1]
+                res = {**res, "fell_at_s": [f for trials in per_speed for f in trials[k][1]["fell_at_s"]]}
                 costs.append(cost)
                 surv = np.mean([seconds if v is None else v for v in res["fell_at_s"]])
                 writer.writerow([seconds, gen, k, round(cost, 5), round(float(surv), 3), res.get("mean_speed_mps"),
+                                 res.get("step_length_m"), res.get("cadence_steps_per_min"),
                                  *[round(_get(params, n), 6) for n in SEARCH_SPACE]])
                 if cost < best_cost:
                     best_cost, best = cost, params

@@ -26,3 +26,19 @@ def test_objective_counts_survival_time():
     assert res["falls"] == 0 and "mean_speed_mps" not in res and "step_length_m" not in res
     # Nobody fell in 0.3 s (survival part -1); too short to measure speed (+0.5) or steps (+0.45).
     assert cost == pytest.approx(-1.0 + 0.5 + MIN_STEP_LENGTH_M)
+
+
+def test_a_generation_walks_in_one_batch_and_scores_each_candidate():
+    """The first candidate of a batch scores what it scores alone (its envs start alike)."""
+    from dataclasses import replace
+
+    from research.control.tune import _cost
+
+    good = CoreParams()
+    bad = replace(good, stance_knee_kp=100.0, stance_knee_rad=0.3)
+    batch = evaluate([good, bad], seconds=0.5, seeds=2)
+    assert len(batch) == 2 and all(len(r["fell_at_s"]) == 2 for _, r in batch)
+    alone, _ = evaluate(good, seconds=0.5, seeds=2)
+    assert batch[0][0] == pytest.approx(alone)
+    assert _cost({"fell_at_s": [None], "mean_speed_mps": 1.0, "step_length_m": 0.5, "cadence_steps_per_min": 150,
+                  "lateral_drift_m": 3.0}, 10.0, 1.0) == pytest.approx(-1.0 + 0.1 + 0.1)
