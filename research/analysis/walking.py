@@ -1,8 +1,9 @@
 """Walking trials: run a controller on a batch of seeds and measure the gait.
 
 One env per seed, all in one batched env. Every seed starts from its own randomized initial
-state (joint noise, yaw) moving forward at the commanded speed (the gait is launched, not
-initiated from rest). Metrics, all measured from the simulation:
+state (joint noise, yaw), in double support with the feet planted and the torso moving
+forward at ``LAUNCH_SPEED_MPS`` (or the command, if lower); the controller accelerates to
+the command. Metrics, all measured from the simulation:
 
 * ``falls`` / ``fell_at_s``: torso centre below the env's fall height;
 * ``mean_speed_mps``: forward COM travel over the measured window divided by its duration,
@@ -30,6 +31,9 @@ from research.control.gait import SINGLE
 from research.envs.exo_env import FALL_HEIGHT_M, EnvConfig, ExoBipedEnv
 
 CONTROL_DT = 0.02
+LAUNCH_SPEED_MPS = 0.5
+"""Initial torso speed of a trial (or the command, if lower), m/s: the feet planted side by
+side, the first steps accelerate the body to the command. None launches at the command."""
 
 
 @dataclass(frozen=True)
@@ -59,7 +63,7 @@ def make_controller(name: str, heights, params_path=None, params=None):
 def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps: float = 1.0, seconds: float = 60.0,
              seeds: int = 10, push: Push | None = None, log_path: str | Path | None = None, settle_s: float = 5.0,
              seed0: int = 0, params_path=None, video_path: str | Path | None = None, progress: bool = True,
-             params=None, stop_when_all_fell: bool = False) -> dict:
+             params=None, stop_when_all_fell: bool = False, launch_speed_mps: float | None = LAUNCH_SPEED_MPS):
     """Walk ``seeds`` envs for ``seconds`` and return the metrics (see module docstring).
 
     ``params`` may be a list of K CoreParams (e.g. CMA-ES candidates): the K groups of
@@ -69,8 +73,9 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
     n = seeds * (groups or 1)
     if groups:
         params = [p for p in params for _ in range(seeds)]
+    launch = speed_mps if launch_speed_mps is None else min(speed_mps, launch_speed_mps)
     cfg = EnvConfig(num_envs=n, heights_m=(height_m,), target_speed_range_mps=(speed_mps, speed_mps),
-                    init_forward_speed_mps=(speed_mps, speed_mps), max_forward_m=1e6, max_episode_steps=10**9)
+                    init_forward_speed_mps=(launch, launch), max_forward_m=1e6, max_episode_steps=10**9)
     env = ExoBipedEnv(cfg, seed=seed0)
     ctrl = make_controller(controller, [height_m] * n, params_path, params)
     obs = env.reset()
@@ -136,8 +141,9 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
         _write_video(video_path, frames)
     times, com_x, torso_y = np.array(times), np.array(com_x), np.array(torso_y)
     if not groups:
-        return _summary(controller, height_m, speed_mps, seconds, seeds, seed0, settle_s, fell_at, times, com_x,
-                        torso_y, start_xy, max_angle, touch_x, touch_side, clearances, push)
+        res = _summary(controller, height_m, speed_mps, seconds, seeds, seed0, settle_s, fell_at, times, com_x,
+                       torso_y, start_xy, max_angle, touch_x, touch_side, clearances, push)
+        return {**res, "launch_speed_mps": launch}
     out = []
     for k in range(groups):
         g = slice(k * seeds, (k + 1) * seeds)

@@ -50,6 +50,8 @@ from research.envs.mjcf import ARMATURE_KG_M2, JOINTS
 GRAVITY = 9.81
 PARAMS_DIR = Path(__file__).with_name("params")
 CONTROLLERS = ("core-clipped", "raw-core")
+MIN_SWING_S = 0.15
+"""Floor on the speed-dependent swing duration (s)."""
 # Indices within a leg's 6 joints (mjcf.JOINTS order).
 HIP_Z, HIP_Y, HIP_X, KNEE, ANKLE_Y, ANKLE_X = range(6)
 
@@ -302,7 +304,11 @@ class CoreController:
         frame_yaw = state.heading if p.heading_hold else yaw
         cy, sy = torch.cos(frame_yaw), torch.sin(frame_yaw)
 
-        g_state = gait.advance(state.gait, p.gait, contact, speed, dt)
+        # Swing duration per env: linear in the commanded speed (quicker steps when faster).
+        swing_s = (p.gait.swing_s + p.gait.swing_per_speed_s * (obs["target_speed"][:, 0].to(dtype) - 1.0)).clamp(
+            min=MIN_SWING_S)
+        gait_params = replace(p.gait, swing_s=swing_s)
+        g_state = gait.advance(state.gait, gait_params, contact, speed, dt)
         stance, swing_side = g_state.stance, g_state.swing
         single = g_state.swinging()
 
@@ -323,7 +329,7 @@ class CoreController:
 
         # Swing leg command first: its hip reaction on the torso is cancelled by the stance hip.
         swing_cmd, xf_target, q_des_swing, xf_now, xf_traj, xf_model = self._swing(
-            obs, state, g_state, kin, R, w_world, com, com_vel, q, qd, yaw, cy, sy, q_p)
+            obs, state, g_state, kin, R, w_world, com, com_vel, q, qd, yaw, cy, sy, q_p, swing_s)
         swing_tau_est = (swing_cmd["kp"] * (swing_cmd["q"] - _leg(q[..., None], swing_side)[..., 0])
                          + swing_cmd["kd"] * (swing_cmd["qd"] - _leg(qd[..., None], swing_side)[..., 0])
                          + swing_cmd["tau"])
@@ -434,7 +440,7 @@ class CoreController:
         ankle_axes = _leg(axes_w, side)[:, ANKLE_Y:]
         return (ankle_axes * err[:, None, :]).sum(-1)
 
-    def _swing(self, obs, state, g_state, kin, R, w_world, com, com_vel, q, qd, yaw, cy, sy, q_p):
+    def _swing(self, obs, state, g_state, kin, R, w_world, com, com_vel, q, qd, yaw, cy, sy, q_p, swing_s):
         """Swing-leg command: Eq. 17 target, a clearance trajectory in X_f, Eq. 26 velocities."""
         p, dt = self.p, self.dt
         B, dtype = self.batch, self.dtype
@@ -450,18 +456,18 @@ class CoreController:
         target = torch.cat([target_xy, -p.touchdown_depth_m[:, None]], -1)
 
         start = torch.where(g_state.liftoff[:, None], xf_now, state.liftoff_xf)
-        s = (g_state.t_phase / p.gait.swing_s).clamp(0.0, 1.0)
+        s = (g_state.t_phase / swing_s).clamp(0.0, 1.0)
         blend, dblend = _min_jerk(s)
         traj = start + (target - start) * blend[:, None]
-        vel = (target - start) * (dblend / p.gait.swing_s)[:, None]
+        vel = (target - start) * (dblend / swing_s)[:, None]
         lift = torch.sin(torch.pi * s)
         traj = traj.clone()
         traj[:, 2] = traj[:, 2] + p.clearance_m * lift
-        vel[:, 2] = vel[:, 2] + p.clearance_m * torch.pi / p.gait.swing_s * torch.cos(torch.pi * s) * (s < 1)
-        acc = (target - start) * (_min_jerk_acc(s) / p.gait.swing_s**2)[:, None] * (s < 1)[:, None]
-        acc[:, 2] = acc[:, 2] - p.clearance_m * (torch.pi / p.gait.swing_s) ** 2 * lift * (s < 1)
+        vel[:, 2] = vel[:, 2] + p.clearance_m * torch.pi / swing_s * torch.cos(torch.pi * s) * (s < 1)
+        acc = (target - start) * (_min_jerk_acc(s) / swing_s**2)[:, None] * (s < 1)[:, None]
+        acc[:, 2] = acc[:, 2] - p.clearance_m * (torch.pi / swing_s) ** 2 * lift * (s < 1)
         # Past the nominal swing the foot keeps descending until it touches down.
-        overdue = (g_state.t_phase - p.gait.swing_s).clamp(min=0.0)
+        overdue = (g_state.t_phase - swing_s).clamp(min=0.0)
         traj[:, 2] = traj[:, 2] - p.descent_speed_mps * overdue
         vel[:, 2] = torch.where(overdue > 0, -p.descent_speed_mps, vel[:, 2])
         # Closed-loop IK on the integrated targets (no wind-up): the feedback and Eq. 26's

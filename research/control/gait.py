@@ -31,7 +31,10 @@ class GaitParams:
     """Timing of the gait phases (s): floats, or (B,) tensors for one value per env."""
 
     swing_s: float = 0.32
-    """Nominal swing duration."""
+    """Nominal swing duration at a 1 m/s command."""
+    swing_per_speed_s: float = 0.0
+    """Change of the swing duration per m/s of commanded speed above 1 m/s (the controller
+    applies it; the phase machine sees the resulting ``swing_s``)."""
     min_swing_fraction: float = 0.55
     """A touchdown before this fraction of ``swing_s`` is premature."""
     ds_base_s: float = 0.06

@@ -61,6 +61,7 @@ SEARCH_SPACE = {
     "yaw_torque_per_newton": (0.02, 0.07, False),
     "stance_knee_support": (0.0, 1.2, False),
     "swing_inertia_ff": (0.0, 1.2, False),
+    "gait.swing_per_speed_s": (-0.2, 0.05, False),
 }
 
 
@@ -68,6 +69,9 @@ MIN_STEP_LENGTH_M, MAX_STEP_LENGTH_M = 0.45, 0.85
 """Steps outside this range are penalized (m)."""
 MAX_CADENCE_PER_MIN = 140.0
 """Cadences above this are penalized (steps/min)."""
+SETTLE_S = 3.0
+"""Speed, steps and drift are measured after this much of a trial (s): the trials launch at
+``walking.LAUNCH_SPEED_MPS`` and accelerate to the command."""
 
 
 def _get(params: CoreParams, name: str) -> float:
@@ -101,7 +105,7 @@ def evaluate(params, seconds: float, seeds: int, speed: float = 1.0, seed0: int 
     """The objective of one candidate (see module docstring) and its trial's summary; for a
     list of candidates, a list of (cost, summary), all walked in one batch."""
     many = isinstance(params, (list, tuple))
-    res = run_walk("core-clipped", 1.8, speed, seconds, seeds, settle_s=1.0, seed0=seed0, progress=False,
+    res = run_walk("core-clipped", 1.8, speed, seconds, seeds, settle_s=SETTLE_S, seed0=seed0, progress=False,
                    params=list(params) if many else params, stop_when_all_fell=True)
     out = [(_cost(r, seconds, speed), r) for r in (res if many else [res])]
     return out if many else out[0]

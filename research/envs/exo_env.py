@@ -88,7 +88,9 @@ class EnvConfig:
     init_yaw_noise_rad: float = 0.05
     """Initial torso yaw is uniform in +-this (rad)."""
     init_forward_speed_mps: tuple[float, float] = (0.0, 0.0)
-    """Initial forward velocity of the whole body, uniform in this range (m/s)."""
+    """Initial torso velocity along its heading, uniform in this range (m/s); the legs' joint
+    velocities are set so that both feet stand still on the ground (a launch from double
+    support, not a slide)."""
     threads: int = 2
     """Threads stepping the physics."""
 
@@ -183,12 +185,13 @@ class ExoBipedEnv(EnvBase):
         yaw = self.rng.uniform(-cfg.init_yaw_noise_rad, cfg.init_yaw_noise_rad, k)
         qpos[:, 3:7] = np.stack([np.cos(yaw / 2), 0 * yaw, 0 * yaw, np.sin(yaw / 2)], axis=-1)
         qvel = np.zeros((k, self.physics.nv))
-        qvel[:, 0] = self.rng.uniform(*cfg.init_forward_speed_mps, k)
+        speed = self.rng.uniform(*cfg.init_forward_speed_mps, k)
+        qvel[:, 0], qvel[:, 1] = speed * np.cos(yaw), speed * np.sin(yaw)
         self.physics.set_state(ids, qpos, qvel)
         # Drop the body so that its lowest sole sits 1 mm above the ground.
         soles = np.stack([self.physics.sensor("left_sole_pos")[ids, 2], self.physics.sensor("right_sole_pos")[ids, 2]])
         qpos[:, 2] -= soles.min(axis=0) - 0.001
-        self.physics.set_state(ids, qpos, qvel)
+        self.physics.set_state(ids, qpos, self.physics.feet_at_rest(ids, qpos, qvel))
         self.target_speed[ids] = commands.sample_target_speed(self.rng, k, cfg.target_speed_range_mps)
         self.waypoint_index[ids] = 0
         self.target_xy[ids] = self._new_targets(ids)

@@ -36,6 +36,10 @@ step, is a numerical blow-up (a 1000 N push on the 50 kg torso is 20 m/s^2; foot
 reach a few thousand)."""
 
 
+FEET_AT_REST_DAMPING = 0.02
+"""Damping of the least-squares launch velocities (``BatchedMujoco.feet_at_rest``), m."""
+
+
 @lru_cache(maxsize=32)
 def cached_model(height_m: float) -> mujoco.MjModel:
     """One compiled model per stature, shared by every env of that stature (read-only use)."""
@@ -170,6 +174,32 @@ class BatchedMujoco:
             mujoco.mj_forward(model, data)
             mujoco.mj_getState(model, data, self.state[i], STATE_SPEC)
             self.sensordata[i] = data.sensordata
+
+    def feet_at_rest(self, env_ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+        """``qvel`` with each leg's joint velocities replaced so that both feet stand still.
+
+        For a torso moving at the free joint's velocity, each leg's six joint rates solve
+        J_leg qd_leg = -J_free qvel_free, J the 6-row (sole site, foot rotation) Jacobian: the
+        launch of a walk with the body in motion and the feet planted, not sliding.
+        """
+        out = np.array(qvel, dtype=float, copy=True)
+        for k, i in enumerate(np.asarray(env_ids).reshape(-1)):
+            model = self.models[i]
+            data = self._scratch[id(model)]
+            mujoco.mj_resetData(model, data)
+            data.qpos[:] = qpos[k]
+            mujoco.mj_forward(model, data)
+            for leg, side in enumerate(("left", "right")):
+                jp, jr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+                mujoco.mj_jacSite(model, data, jp, jr, model.site(f"{side}_sole").id)
+                jac = np.vstack([jp, jr])
+                cols = slice(6 + 6 * leg, 12 + 6 * leg)
+                # Damped least squares: a straight knee makes the leg's Jacobian singular (the
+                # rates along the lost direction would blow up); the feet keep a residual
+                # velocity of a few mm/s at most.
+                a, b = jac[:, cols], -jac[:, :6] @ out[k, :6]
+                out[k, cols] = a.T @ np.linalg.solve(a @ a.T + FEET_AT_REST_DAMPING**2 * np.eye(6), b)
+        return out
 
     def default_qpos(self) -> np.ndarray:
         """(N, nq) every env's model standing with joints at zero (its qpos0)."""

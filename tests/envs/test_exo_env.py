@@ -180,3 +180,25 @@ def test_nan_in_one_env_is_flagged_and_reset_and_others_are_untouched():
 def test_bad_config_is_a_clear_error(kwargs, message):
     with pytest.raises(ValueError, match=message):
         ExoBipedEnv(EnvConfig(**kwargs))
+
+
+def test_a_launch_moves_the_torso_with_the_feet_planted():
+    import mujoco
+
+    from research.envs.physics import STATE_SPEC
+
+    env = ExoBipedEnv(EnvConfig(num_envs=3, init_forward_speed_mps=(0.7, 1.3)), seed=5)
+    obs = env.reset()
+    for i in range(3):
+        model = env.physics.models[i]
+        data = mujoco.MjData(model)
+        mujoco.mj_setState(model, data, env.physics.state[i], STATE_SPEC)
+        mujoco.mj_forward(model, data)
+        speed = np.linalg.norm(data.qvel[:2])
+        assert 0.7 <= speed <= 1.3
+        vel = np.zeros(6)
+        for side in ("left", "right"):
+            mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_SITE, model.site(f"{side}_sole").id, vel, 0)
+            # Linear part (rotation first): no slide; a few cm/s vertically near a straight knee.
+            assert np.abs(vel[3:5]).max() < 0.01 and abs(vel[5]) < 0.05, (side, vel)
+    assert obs["torso_linvel"][:, 0].min() > 0.69
