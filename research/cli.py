@@ -191,7 +191,7 @@ def cmd_tune_core(args: argparse.Namespace) -> int:
     out_dir = Path(args.out_dir) if args.out_dir else None
     kwargs = {"out_dir": out_dir} if out_dir else {}
     result = tune(args.generations, args.popsize, args.seconds, args.seeds, budget_s=args.budget_s,
-                  speeds=args.speeds, sigma=args.sigma, **kwargs)
+                  speeds=args.speeds, sigma=args.sigma, pushes=args.pushes, **kwargs)
     print(json.dumps(result, indent=2))
     return 0
 
@@ -204,6 +204,16 @@ def _speed_list(text: str) -> tuple[float, ...]:
     if not speeds or not all(0 < v < 3 for v in speeds):
         raise argparse.ArgumentTypeError(f"speeds must be in (0, 3) m/s, got {text!r}")
     return speeds
+
+
+def _push_list(text: str) -> tuple[tuple[float, float], ...]:
+    try:
+        pushes = tuple((float(f), float(d)) for f, d in (item.split("@") for item in text.split(",")))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected FORCE@DIRECTION[,...] (N @ rad), got {text!r}") from None
+    if not all(f >= 0 for f, _ in pushes):
+        raise argparse.ArgumentTypeError(f"push forces must be >= 0 N, got {text!r}")
+    return pushes
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -260,6 +270,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sigma", type=_positive_float, default=0.2, help="initial CMA-ES step, unit cube (default 0.2)")
     p.add_argument("--speeds", type=_speed_list, default=(1.0,),
                    help="commanded speeds, m/s, comma-separated; the cost is their mean (default 1.0)")
+    p.add_argument("--pushes", type=_push_list, default=(),
+                   help="push trials FORCE@DIRECTION (N @ rad), comma-separated, e.g. 300@1.5708,300@0; "
+                        "each adds the fraction of seeds that fall to the cost")
     p.add_argument("--out-dir", help="start from and write core_1.8m.json and tuning_log.csv here "
                                       "(default: the committed research/control/params)")
     p.set_defaults(func=cmd_tune_core)

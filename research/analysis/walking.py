@@ -82,7 +82,7 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
     state = ctrl.initial_state(obs)
     if push is not None:
         env.perturbations.add(np.arange(n), push.force_n, push.direction_rad,
-                              push.start_s + push.phase_step_s * np.arange(n), push.duration_s)
+                              push.start_s + push.phase_step_s * (np.arange(n) % seeds), push.duration_s)
     steps = int(round(seconds / CONTROL_DT))
     fell_at = np.full(n, np.nan)
     fall_h = FALL_HEIGHT_M * height_m / 1.8

@@ -34,7 +34,7 @@ from pathlib import Path
 import cma
 import numpy as np
 
-from research.analysis.walking import run_walk
+from research.analysis.walking import Push, run_walk
 from research.control.core import PARAMS_DIR, CoreParams, load_params
 
 # name: (low, high, log-scale). ``gait.x`` entries live in CoreParams.gait.
@@ -69,6 +69,8 @@ MIN_STEP_LENGTH_M, MAX_STEP_LENGTH_M = 0.45, 0.85
 """Steps outside this range are penalized (m)."""
 MAX_CADENCE_PER_MIN = 140.0
 """Cadences above this are penalized (steps/min)."""
+PUSH_START_S = 4.0
+"""Pushes in tuning trials start here (s), after the launch has settled."""
 SETTLE_S = 3.0
 """Speed, steps and drift are measured after this much of a trial (s): the trials launch at
 ``walking.LAUNCH_SPEED_MPS`` and accelerate to the command."""
@@ -101,13 +103,15 @@ def decode(x: np.ndarray, base: CoreParams) -> CoreParams:
     return replace(base, gait=replace(base.gait, **gait), **top)
 
 
-def evaluate(params, seconds: float, seeds: int, speed: float = 1.0, seed0: int = 0):
+def evaluate(params, seconds: float, seeds: int, speed: float = 1.0, seed0: int = 0, push: Push | None = None):
     """The objective of one candidate (see module docstring) and its trial's summary; for a
-    list of candidates, a list of (cost, summary), all walked in one batch."""
+    list of candidates, a list of (cost, summary), all walked in one batch. With a ``push``,
+    the cost is the fraction of pushed seeds that fell."""
     many = isinstance(params, (list, tuple))
     res = run_walk("core-clipped", 1.8, speed, seconds, seeds, settle_s=SETTLE_S, seed0=seed0, progress=False,
-                   params=list(params) if many else params, stop_when_all_fell=True)
-    out = [(_cost(r, seconds, speed), r) for r in (res if many else [res])]
+                   params=list(params) if many else params, stop_when_all_fell=True, push=push)
+    score = (lambda r: r["falls"] / seeds) if push is not None else (lambda r: _cost(r, seconds, speed))
+    out = [(score(r), r) for r in (res if many else [res])]
     return out if many else out[0]
 
 
@@ -125,11 +129,13 @@ def _cost(res: dict, seconds: float, speed: float) -> float:
 
 def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: int = 4, sigma: float = 0.2,
          seed: int = 0, out_dir: Path = PARAMS_DIR, budget_s: float | None = None,
-         speeds: tuple[float, ...] = (1.0,)) -> dict:
+         speeds: tuple[float, ...] = (1.0,), pushes: tuple[tuple[float, float], ...] = ()) -> dict:
     """Run CMA-ES from the current parameter file (or the defaults); return the best cost and parameters.
 
-    A candidate's cost is the mean of its costs at the commanded ``speeds``; each generation
-    walks all its candidates and seeds in one batch per speed.
+    A candidate's cost is the mean of its costs at the commanded ``speeds``, plus, for each
+    (force N, direction rad) of ``pushes``, the fraction of its seeds that fall after a 0.1 s
+    push at 1 m/s (at 4 s + 0.07 s per seed, within the trial). Each generation walks all
+    its candidates and seeds in one batch per speed and per push.
     """
     base = load_params("core-clipped", out_dir / "core_1.8m.json")
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -148,9 +154,12 @@ def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: 
             xs = es.ask()
             candidates = [decode(x, base) for x in xs]
             per_speed = [evaluate(candidates, seconds, seeds, speed=v, seed0=seed) for v in speeds]
+            per_push = [evaluate(candidates, seconds, seeds, seed0=seed, push=Push(f, d, start_s=PUSH_START_S))
+                        for f, d in pushes]
             costs = []
             for k, params in enumerate(candidates):
                 cost = float(np.mean([trials[k][0] for trials in per_speed]))
+                cost += float(sum(trials[k][0] for trials in per_push))
                 res = per_speed[0][k][1]
                 res = {**res, "fell_at_s": [f for trials in per_speed for f in trials[k][1]["fell_at_s"]]}
                 costs.append(cost)

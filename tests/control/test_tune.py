@@ -42,3 +42,10 @@ def test_a_generation_walks_in_one_batch_and_scores_each_candidate():
     assert batch[0][0] == pytest.approx(alone)
     assert _cost({"fell_at_s": [None], "mean_speed_mps": 1.0, "step_length_m": 0.5, "cadence_steps_per_min": 150,
                   "lateral_drift_m": 3.0}, 10.0, 1.0) == pytest.approx(-1.0 + 0.1 + 0.1)
+
+
+def test_a_push_trial_scores_the_fraction_of_seeds_that_fell():
+    from research.analysis.walking import Push
+
+    cost, res = evaluate(CoreParams(), seconds=0.4, seeds=2, push=Push(0.0, 0.0, start_s=0.1))
+    assert res["force_n"] == 0.0 and cost == res["falls"] / 2 == 0.0
