@@ -329,7 +329,7 @@ class CoreController:
 
         # Swing leg command first: its hip reaction on the torso is cancelled by the stance hip.
         swing_cmd, xf_target, q_des_swing, xf_now, xf_traj, xf_model = self._swing(
-            obs, state, g_state, kin, R, w_world, com, com_vel, q, qd, yaw, cy, sy, q_p, swing_s)
+            obs, state, g_state, kin, R, w_world, com, com_vel, q, qd, cy, sy, q_p, swing_s)
         swing_tau_est = (swing_cmd["kp"] * (swing_cmd["q"] - _leg(q[..., None], swing_side)[..., 0])
                          + swing_cmd["kd"] * (swing_cmd["qd"] - _leg(qd[..., None], swing_side)[..., 0])
                          + swing_cmd["tau"])
@@ -347,20 +347,20 @@ class CoreController:
         st_kp, st_kd = zeros6.clone(), zeros6.clone()
         st_tau[:, HIP_Y], st_tau[:, HIP_X] = hip_tau[:, 1], hip_tau[:, 2]
         st_kd[:, HIP_Y] = st_kd[:, HIP_X] = p.stance_hip_kd
-        # Stance hip yaw: a PD whose target turns the torso (the stance foot held by friction) to
-        # the walking heading: foot yaw = torso yaw + a_z q_z, a_z the hip-z axis' vertical part.
-        yaw_err = torch.remainder(yaw - state.heading + torch.pi, 2 * torch.pi) - torch.pi
-        a_z = _leg(kin.joint_axis, stance)[:, HIP_Z, 2]
-        # The torque is applied at the control rate and clipped to what the sole's friction can
-        # resist about the vertical (a torsional friction cone, alongside Eq. 11's): past it the
-        # stance foot spins (measured: a loaded foot slips at 60-80 N m under 900 N).
         if p.heading_hold:
-            hip_z_err = torch.maximum(torch.minimum(yaw_err / a_z, p.max_yaw_step_rad), -p.max_yaw_step_rad)
+            # Stance hip yaw: a PD whose target turns the torso (the stance foot held by friction)
+            # to the walking heading: foot yaw = torso yaw + a_z q_z, a_z the hip-z axis' vertical
+            # part. The torque is applied at the control rate and clipped to what the sole's
+            # friction can resist about the vertical (a torsional friction cone, alongside
+            # Eq. 11's): past it the stance foot spins (a loaded foot slips at 60-80 N m, 900 N).
+            yaw_err = torch.remainder(yaw - state.heading + torch.pi, 2 * torch.pi) - torch.pi
+            a_z = _leg(kin.joint_axis, stance)[:, HIP_Z, 2]
+            hip_z_err = (yaw_err / a_z).clamp(-p.max_yaw_step_rad, p.max_yaw_step_rad)
             qd_st = _leg(qd[..., None], stance)[..., 0]
             yaw_tau = p.hip_yaw_kp * hip_z_err - p.hip_yaw_kd * qd_st[:, HIP_Z] + hip_tau[:, 0]
             normal = obs["contact_force"].to(dtype).gather(1, stance[:, None])[:, 0]
             yaw_limit = p.yaw_torque_per_newton * normal
-            st_tau[:, HIP_Z] = torch.maximum(torch.minimum(yaw_tau, yaw_limit), -yaw_limit)
+            st_tau[:, HIP_Z] = yaw_tau.clamp(-yaw_limit, yaw_limit)
         else:  # the paper's locked hip-z
             st_q[:, HIP_Z], st_kp[:, HIP_Z], st_kd[:, HIP_Z] = 0.0, p.hip_yaw_kp, p.hip_yaw_kd
             st_tau[:, HIP_Z] = hip_tau[:, 0]
@@ -440,7 +440,7 @@ class CoreController:
         ankle_axes = _leg(axes_w, side)[:, ANKLE_Y:]
         return (ankle_axes * err[:, None, :]).sum(-1)
 
-    def _swing(self, obs, state, g_state, kin, R, w_world, com, com_vel, q, qd, yaw, cy, sy, q_p, swing_s):
+    def _swing(self, obs, state, g_state, kin, R, w_world, com, com_vel, q, qd, cy, sy, q_p, swing_s):
         """Swing-leg command: Eq. 17 target, a clearance trajectory in X_f, Eq. 26 velocities."""
         p, dt = self.p, self.dt
         B, dtype = self.batch, self.dtype
@@ -490,7 +490,7 @@ class CoreController:
         com_z_rate = com_vel[:, 2]
         qd_sw = sw.swing_joint_velocities(kin_des, R, R_dot, qd, side, foot_vel, com_z_rate,
                                           p.foot_orientation_per_s[:, None] * orient_err, damping=p.ik_damping)
-        qd_sw = torch.maximum(torch.minimum(qd_sw, p.max_joint_speed[:, None]), -p.max_joint_speed[:, None])
+        qd_sw = qd_sw.clamp(-p.max_joint_speed[:, None], p.max_joint_speed[:, None])
         q_des = q_prev + qd_sw * dt
         lo, hi = _leg(self.q_low[None, :, None].expand(B, 12, 1), side)[..., 0], _leg(
             self.q_high[None, :, None].expand(B, 12, 1), side)[..., 0]
