@@ -14,7 +14,12 @@ the command. Metrics, all measured from the simulation:
 * ``max_torso_angle_rad``: largest torso angle P during single support;
 * ``min_swing_clearance_m``: over all steps, the smallest peak sole height reached during a
   swing (a shuffling gait would have ~0);
-* ``lateral_drift_m``: largest |lateral torso displacement| from the start.
+* ``lateral_drift_m``: largest |lateral torso displacement| from the start;
+* ``placement_forward_m``: mean forward distance of Eq. 17's swing-foot target ahead of the
+  COM at the tick before touchdown, and ``placement_saturated_fraction``: the fraction of
+  touchdowns at which that target was clamped at the COM (Eq. 16's radicand <= 0: the COM
+  is slower than the desired orbital energy allows, and foot placement no longer regulates
+  speed).
 """
 
 from __future__ import annotations
@@ -34,6 +39,8 @@ CONTROL_DT = 0.02
 LAUNCH_SPEED_MPS = 0.5
 """Initial torso speed of a trial (or the command, if lower), m/s: the feet planted side by
 side, the first steps accelerate the body to the command. None launches at the command."""
+PLACEMENT_SATURATED_M = 1e-3
+"""An Eq. 17 forward target closer than this to the COM counts as clamped (m)."""
 
 
 @dataclass(frozen=True)
@@ -93,6 +100,8 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
     touch_side = [[] for _ in range(n)]
     peak = np.zeros(n)
     clearances = [[] for _ in range(n)]
+    placements = [[] for _ in range(n)]
+    prev_place = np.zeros(n)
     rows = [] if log_path else None
     frames = [] if video_path else None
     renderer = _Renderer(env) if video_path else None
@@ -121,7 +130,11 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
             touch_side[i].append(stance[i])
             if measuring:
                 clearances[i].append(peak[i])
+                placements[i].append(prev_place[i])
             peak[i] = 0.0
+        heading = state.heading.numpy()
+        target = raw["foot_target"].numpy()
+        prev_place = np.cos(heading) * target[:, 0] + np.sin(heading) * target[:, 1]
         com_x.append(com[:, 0].copy())
         torso_y.append(pos[:, 1].copy())
         times.append(t)
@@ -142,19 +155,19 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
     times, com_x, torso_y = np.array(times), np.array(com_x), np.array(torso_y)
     if not groups:
         res = _summary(controller, height_m, speed_mps, seconds, seeds, seed0, settle_s, fell_at, times, com_x,
-                       torso_y, start_xy, max_angle, touch_x, touch_side, clearances, push)
+                       torso_y, start_xy, max_angle, touch_x, touch_side, clearances, placements, push)
         return {**res, "launch_speed_mps": launch}
     out = []
     for k in range(groups):
         g = slice(k * seeds, (k + 1) * seeds)
         out.append(_summary(controller, height_m, speed_mps, seconds, seeds, seed0, settle_s, fell_at[g], times,
                             com_x[:, g], torso_y[:, g], start_xy[g], max_angle[g], touch_x[g], touch_side[g],
-                            clearances[g], push))
+                            clearances[g], placements[g], push))
     return out
 
 
 def _summary(controller, height_m, speed_mps, seconds, seeds, seed0, settle_s, fell_at, times, com_x, torso_y,
-             start_xy, max_angle, touch_x, touch_side, clearances, push):
+             start_xy, max_angle, touch_x, touch_side, clearances, placements, push):
     alive = np.isnan(fell_at)
     window = times > settle_s
     res = {
@@ -184,6 +197,10 @@ def _summary(controller, height_m, speed_mps, seconds, seeds, seed0, settle_s, f
         clear = [min(c) for i, c in enumerate(clearances) if alive[i] and c]
         res["min_swing_clearance_m"] = round(float(min(clear)), 4) if clear else None
         res["lateral_drift_m"] = round(float(np.abs(torso_y[:, alive] - start_xy[alive, 1]).max()), 4)
+        place = np.concatenate([placements[i] for i in np.nonzero(alive)[0]] + [np.zeros(0)])
+        if place.size:
+            res["placement_forward_m"] = round(float(place.mean()), 4)
+            res["placement_saturated_fraction"] = round(float((np.abs(place) <= PLACEMENT_SATURATED_M).mean()), 4)
     return res
 
 

@@ -136,6 +136,9 @@ class CoreParams:
     """Scale of the swing leg's inverse-dynamics feedforward (0: PD and gravity only)."""
     swing_reaction_compensation: bool = True
     """Stance hip also cancels the swing hip's reaction torque on the torso."""
+    push_off_nm_per_mps: float = 0.0
+    """Correction (0: off): plantarflexion torque of the trailing ankle in double support, per
+    m/s of commanded speed (N m s/m)."""
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), indent=2)
@@ -258,6 +261,8 @@ class CoreController:
         self.p = _per_env_params(per_env, dtype)
         """The same with every float as a (B,) tensor, one value per env."""
         self.kin = Kinematics(heights, dtype=dtype)
+        self._kin_pair = Kinematics(torch.cat([heights, heights]), dtype=dtype)
+        """The same kinematics for 2B envs: the measured and the swing model's pose in one call."""
         self.pendulum = st.pendulum_params(heights, dtype=dtype)
         p = self.p
         self.torso_gains = st.StanceGains.from_poles(p.torso_freq_hz, p.torso_damping)
@@ -298,11 +303,6 @@ class CoreController:
         contact = obs["contact"] > 0.5
         com_vel = get("com_vel") + v_torso
         speed = com_vel[:, :2].norm(dim=-1)
-        kin = self.kin(q)
-        com = pos + (R @ kin.com[..., None])[..., 0]
-        yaw = torch.atan2(R[:, 1, 0], R[:, 0, 0])
-        frame_yaw = state.heading if p.heading_hold else yaw
-        cy, sy = torch.cos(frame_yaw), torch.sin(frame_yaw)
 
         # Swing duration per env: linear in the commanded speed (quicker steps when faster).
         swing_s = (p.gait.swing_s + p.gait.swing_per_speed_s * (obs["target_speed"][:, 0].to(dtype) - 1.0)).clamp(
@@ -311,6 +311,17 @@ class CoreController:
         g_state = gait.advance(state.gait, gait_params, contact, speed, dt)
         stance, swing_side = g_state.stance, g_state.swing
         single = g_state.swinging()
+
+        # Kinematics at the measured pose and at the swing model's pose (stance leg measured,
+        # swing leg at its integrated target, where Eq. 26's Jacobians are evaluated), in one call.
+        q_prev = torch.where(g_state.liftoff[:, None], _leg(q[..., None], swing_side)[..., 0],
+                             _leg(state.q_des[..., None], swing_side)[..., 0])
+        q_model = _assemble(_leg(q[..., None], stance)[..., 0], q_prev, stance)
+        kin, kin_des = self._kinematics(q, q_model)
+        com = pos + (R @ kin.com[..., None])[..., 0]
+        yaw = torch.atan2(R[:, 1, 0], R[:, 0, 0])
+        frame_yaw = state.heading if p.heading_hold else yaw
+        cy, sy = torch.cos(frame_yaw), torch.sin(frame_yaw)
 
         # ---- stance leg: torso stabilization (Eqs. 1-14) ----
         ankle_t = _leg(kin.joint_pos, stance)[:, ANKLE_Y]
@@ -329,7 +340,7 @@ class CoreController:
 
         # Swing leg command first: its hip reaction on the torso is cancelled by the stance hip.
         swing_cmd, xf_target, q_des_swing, xf_now, xf_traj, xf_model = self._swing(
-            obs, state, g_state, kin, R, w_world, com, com_vel, q, qd, cy, sy, q_p, swing_s)
+            obs, state, g_state, kin, kin_des, q_prev, R, w_world, com, com_vel, qd, cy, sy, q_p, swing_s)
         swing_tau_est = (swing_cmd["kp"] * (swing_cmd["q"] - _leg(q[..., None], swing_side)[..., 0])
                          + swing_cmd["kd"] * (swing_cmd["qd"] - _leg(qd[..., None], swing_side)[..., 0])
                          + swing_cmd["tau"])
@@ -376,6 +387,7 @@ class CoreController:
                 "kd": p.trailing_kd[:, None].expand(B, 6).clone()}
         trail_level = self._ankle_level_torque(kin, R, swing_side, axes_w)
         hold["tau"][:, ANKLE_Y:] = p.ankle_level_kp[:, None] * trail_level
+        hold["tau"][:, ANKLE_Y] -= p.push_off_nm_per_mps * obs["target_speed"][:, 0].to(dtype)
         hold["kp"][:, ANKLE_Y:] = 0.0
         other = {k: torch.where(single[:, None], swing_cmd[k], hold[k]) for k in hold}
         stance_cmd = {"q": st_q, "qd": st_qd, "tau": st_tau, "kp": st_kp, "kd": st_kd}
@@ -440,7 +452,14 @@ class CoreController:
         ankle_axes = _leg(axes_w, side)[:, ANKLE_Y:]
         return (ankle_axes * err[:, None, :]).sum(-1)
 
-    def _swing(self, obs, state, g_state, kin, R, w_world, com, com_vel, q, qd, cy, sy, q_p, swing_s):
+    def _kinematics(self, q, q_model):
+        """Kinematics outputs at ``q`` and at ``q_model`` (both (B, 12)), from one batched call."""
+        both = self._kin_pair(torch.cat([q, q_model]))
+        B = self.batch
+        halves = [{f.name: getattr(both, f.name)[k * B:(k + 1) * B] for f in fields(both)} for k in (0, 1)]
+        return type(both)(**halves[0]), type(both)(**halves[1])
+
+    def _swing(self, obs, state, g_state, kin, kin_des, q_prev, R, w_world, com, com_vel, qd, cy, sy, q_p, swing_s):
         """Swing-leg command: Eq. 17 target, a clearance trajectory in X_f, Eq. 26 velocities."""
         p, dt = self.p, self.dt
         B, dtype = self.batch, self.dtype
@@ -472,10 +491,6 @@ class CoreController:
         vel[:, 2] = torch.where(overdue > 0, -p.descent_speed_mps, vel[:, 2])
         # Closed-loop IK on the integrated targets (no wind-up): the feedback and Eq. 26's
         # Jacobians are evaluated at the commanded swing pose, the stance leg as measured.
-        q_meas = _leg(q[..., None], side)[..., 0]
-        q_prev = torch.where(g_state.liftoff[:, None], q_meas, _leg(state.q_des[..., None], side)[..., 0])
-        q_model = _assemble(_leg(q[..., None], g_state.stance)[..., 0], q_prev, g_state.stance)
-        kin_des = self.kin(q_model)
         com_des = com + (R @ (kin_des.com - kin.com)[..., None])[..., 0]
         xf_model = sw.foot_position_rel_com(kin_des, R, com_des[:, 2], side)
         foot_vel = vel + p.foot_feedback_per_s[:, None] * (traj - xf_model)

@@ -9,3 +9,20 @@ def test_core_clipped_walks_six_seconds_on_three_seeds():
     assert res["mean_speed_mps"] > 0.3  # it walks forward, not in place
     assert res["min_swing_clearance_m"] > 0.01  # steps, not a shuffle
     assert res["max_torso_angle_rad"] < 0.15
+
+
+def test_placement_saturation_is_measured_at_touchdown():
+    from dataclasses import replace
+
+    from research.control.core import load_params
+
+    base = load_params()
+    # A desired midstance speed far above any reachable one clamps Eq. 17's forward term at
+    # every touchdown; a lower one places the foot ahead of the COM at some of them.
+    high, low = replace(base, midstance_speed_ratio=3.0), replace(base, midstance_speed_ratio=0.8)
+    res_high, res_low = run_walk("core-clipped", 1.8, 1.0, seconds=4.0, seeds=2, settle_s=1.5, progress=False,
+                                 params=[high, low])
+    assert res_high["placement_saturated_fraction"] == 1.0
+    assert res_high["placement_forward_m"] == 0.0
+    assert res_low["placement_saturated_fraction"] < 1.0
+    assert res_low["placement_forward_m"] > 0.0
