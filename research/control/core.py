@@ -137,8 +137,13 @@ class CoreParams:
     swing_reaction_compensation: bool = True
     """Stance hip also cancels the swing hip's reaction torque on the torso."""
     push_off_nm_per_mps: float = 0.0
-    """Correction (0: off): plantarflexion torque of the trailing ankle in double support, per
-    m/s of commanded speed (N m s/m)."""
+    """Correction (0: off): ankle push-off, a plantarflexion torque per m/s of commanded speed
+    (N m s/m) on the stance ankle late in single support (``push_off_start``) and on the
+    trailing ankle in double support."""
+    push_off_start: float = 0.7
+    """Fraction of the nominal swing time after which the stance ankle pushes off."""
+    push_off_speed_gain: float = 0.0
+    """Added push-off torque per m/s of speed deficit, command minus COM speed (N m s/m)."""
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), indent=2)
@@ -379,6 +384,11 @@ class CoreController:
         st_tau[:, KNEE] = p.stance_knee_support * self._knee_support_torque(kin, R, stance, single)
         level = self._ankle_level_torque(kin, R, stance, axes_w)
         st_tau[:, ANKLE_Y:] = p.ankle_level_kp[:, None] * level
+        speed_cmd = obs["target_speed"][:, 0].to(dtype)
+        push_off = (p.push_off_nm_per_mps * speed_cmd + p.push_off_speed_gain * (speed_cmd - com_vel[:, 0])).clamp(
+            min=0.0)
+        late = single & (g_state.t_phase > p.push_off_start * swing_s)
+        st_tau[:, ANKLE_Y] = st_tau[:, ANKLE_Y] - torch.where(late, push_off, torch.zeros_like(push_off))
         st_kd[:, ANKLE_Y:] = p.ankle_level_kd[:, None]
 
         # ---- double support: the trailing leg holds where it landed ----
@@ -387,7 +397,7 @@ class CoreController:
                 "kd": p.trailing_kd[:, None].expand(B, 6).clone()}
         trail_level = self._ankle_level_torque(kin, R, swing_side, axes_w)
         hold["tau"][:, ANKLE_Y:] = p.ankle_level_kp[:, None] * trail_level
-        hold["tau"][:, ANKLE_Y] -= p.push_off_nm_per_mps * obs["target_speed"][:, 0].to(dtype)
+        hold["tau"][:, ANKLE_Y] = hold["tau"][:, ANKLE_Y] - push_off
         hold["kp"][:, ANKLE_Y:] = 0.0
         other = {k: torch.where(single[:, None], swing_cmd[k], hold[k]) for k in hold}
         stance_cmd = {"q": st_q, "qd": st_qd, "tau": st_tau, "kp": st_kp, "kd": st_kd}

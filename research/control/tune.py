@@ -62,6 +62,9 @@ SEARCH_SPACE = {
     "stance_knee_support": (0.0, 1.2, False),
     "swing_inertia_ff": (0.0, 1.2, False),
     "gait.swing_per_speed_s": (-0.2, 0.05, False),
+    "push_off_nm_per_mps": (0.0, 150.0, False),
+    "push_off_start": (0.5, 0.95, False),
+    "push_off_speed_gain": (0.0, 200.0, False),
 }
 
 

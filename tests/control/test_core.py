@@ -147,3 +147,21 @@ def test_per_env_parameters_equal_separate_controllers():
         CoreController([1.8, 1.8], [base, replace(base, heading_hold=not base.heading_hold)])
     with pytest.raises(ValueError, match="3 parameter sets for 2 envs"):
         CoreController([1.8, 1.8], [base] * 3)
+
+
+def test_push_off_plantarflexes_the_stance_ankle_late_in_single_support_only():
+    """The push-off torque (ankle_y axis -y: plantarflexion is negative) is push_off_nm_per_mps
+    times the command, added after push_off_start of the swing and not before."""
+    from dataclasses import replace
+
+    ctrl, obs, state = _single_support_obs(0.0)
+    pushing = CoreController([1.8], replace(ctrl.params, push_off_nm_per_mps=100.0, push_off_speed_gain=0.0))
+    command = float(obs["target_speed"][0, 0])
+    obs["contact"][0, int(state.gait.swing[0])] = 0.0  # the swing foot is in the air: no touchdown
+    for t_phase, expected in ((0.01, 0.0), (0.3, -100.0 * command)):
+        s = replace(state, gait=replace(state.gait, t_phase=torch.full_like(state.gait.t_phase, t_phase)))
+        base, _, raw = ctrl(obs, s)
+        pushed, _, _ = pushing(obs, s)
+        ankle = 6 * int(raw["stance"][0]) + 4
+        diff = float(pushed["tau_ff"][0, ankle] - base["tau_ff"][0, ankle])
+        assert diff == pytest.approx(expected, abs=1e-3), t_phase
