@@ -191,7 +191,7 @@ def cmd_tune_core(args: argparse.Namespace) -> int:
     out_dir = Path(args.out_dir) if args.out_dir else None
     kwargs = {"out_dir": out_dir} if out_dir else {}
     result = tune(args.generations, args.popsize, args.seconds, args.seeds, budget_s=args.budget_s,
-                  speeds=args.speeds, sigma=args.sigma, pushes=args.pushes, **kwargs)
+                  speeds=args.speeds, sigma=args.sigma, pushes=args.pushes, search=args.search, **kwargs)
     print(json.dumps(result, indent=2))
     return 0
 
@@ -204,6 +204,16 @@ def _speed_list(text: str) -> tuple[float, ...]:
     if not speeds or not all(0 < v < 3 for v in speeds):
         raise argparse.ArgumentTypeError(f"speeds must be in (0, 3) m/s, got {text!r}")
     return speeds
+
+
+def _search_list(text: str) -> tuple[str, ...]:
+    from research.control.tune import SEARCH_SPACE
+
+    names = tuple(n for n in text.split(",") if n)
+    unknown = [n for n in names if n not in SEARCH_SPACE]
+    if not names or unknown:
+        raise argparse.ArgumentTypeError(f"unknown parameters {unknown}; choose from {', '.join(SEARCH_SPACE)}")
+    return names
 
 
 def _push_list(text: str) -> tuple[tuple[float, float], ...]:
@@ -273,6 +283,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--pushes", type=_push_list, default=(),
                    help="push trials FORCE@DIRECTION (N @ rad), comma-separated, e.g. 300@1.5708,300@0; "
                         "each adds the fraction of seeds that fall to the cost")
+    p.add_argument("--search", type=_search_list, default=None,
+                   help="comma-separated parameters to vary (default: the whole search space)")
     p.add_argument("--out-dir", help="start from and write core_1.8m.json and tuning_log.csv here "
                                       "(default: the committed research/control/params)")
     p.set_defaults(func=cmd_tune_core)

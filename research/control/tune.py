@@ -85,10 +85,20 @@ def _get(params: CoreParams, name: str) -> float:
     return getattr(params, name)
 
 
-def encode(params: CoreParams) -> np.ndarray:
-    """Parameters -> the unit cube CMA-ES searches."""
+def _space(names=None) -> dict:
+    """SEARCH_SPACE, or its entries ``names`` (in SEARCH_SPACE order)."""
+    if names is None:
+        return SEARCH_SPACE
+    unknown = sorted(set(names) - set(SEARCH_SPACE))
+    if unknown:
+        raise ValueError(f"not in the search space: {unknown}; choose from {', '.join(SEARCH_SPACE)}")
+    return {n: b for n, b in SEARCH_SPACE.items() if n in names}
+
+
+def encode(params: CoreParams, names=None) -> np.ndarray:
+    """Parameters -> the unit cube CMA-ES searches (all of SEARCH_SPACE, or ``names``)."""
     x = []
-    for name, (lo, hi, log) in SEARCH_SPACE.items():
+    for name, (lo, hi, log) in _space(names).items():
         v = _get(params, name)
         if log:
             x.append((math.log(v) - math.log(lo)) / (math.log(hi) - math.log(lo)))
@@ -97,10 +107,11 @@ def encode(params: CoreParams) -> np.ndarray:
     return np.clip(np.array(x), 0.0, 1.0)
 
 
-def decode(x: np.ndarray, base: CoreParams) -> CoreParams:
-    """Unit cube -> parameters (values outside [0, 1] are clipped to the bounds)."""
+def decode(x: np.ndarray, base: CoreParams, names=None) -> CoreParams:
+    """Unit cube -> parameters (values outside [0, 1] are clipped to the bounds); the ones not
+    searched keep ``base``'s values."""
     top, gait = {}, {}
-    for xi, (name, (lo, hi, log)) in zip(np.clip(x, 0.0, 1.0), SEARCH_SPACE.items()):
+    for xi, (name, (lo, hi, log)) in zip(np.clip(x, 0.0, 1.0), _space(names).items()):
         v = math.exp(math.log(lo) + xi * (math.log(hi) - math.log(lo))) if log else lo + xi * (hi - lo)
         (gait if name.startswith("gait.") else top)[name.removeprefix("gait.")] = float(v)
     return replace(base, gait=replace(base.gait, **gait), **top)
@@ -132,17 +143,20 @@ def _cost(res: dict, seconds: float, speed: float) -> float:
 
 def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: int = 4, sigma: float = 0.2,
          seed: int = 0, out_dir: Path = PARAMS_DIR, budget_s: float | None = None,
-         speeds: tuple[float, ...] = (1.0,), pushes: tuple[tuple[float, float], ...] = ()) -> dict:
+         speeds: tuple[float, ...] = (1.0,), pushes: tuple[tuple[float, float], ...] = (),
+         search: tuple[str, ...] | None = None) -> dict:
     """Run CMA-ES from the current parameter file (or the defaults); return the best cost and parameters.
 
     A candidate's cost is the mean of its costs at the commanded ``speeds``, plus, for each
     (force N, direction rad) of ``pushes``, the fraction of its seeds that fall after a 0.1 s
     push at 1 m/s (at 4 s + 0.07 s per seed, within the trial). Each generation walks all
-    its candidates and seeds in one batch per speed and per push.
+    its candidates and seeds in one batch per speed and per push. ``search`` names the
+    SEARCH_SPACE entries to vary (default: all); the others keep the starting file's values.
     """
+    _space(search)  # validates the names before any trial
     base = load_params("core-clipped", out_dir / "core_1.8m.json")
     out_dir.mkdir(parents=True, exist_ok=True)
-    es = cma.CMAEvolutionStrategy(encode(base), sigma, {"popsize": popsize, "bounds": [0.0, 1.0], "seed": seed + 1,
+    es = cma.CMAEvolutionStrategy(encode(base, search), sigma, {"popsize": popsize, "bounds": [0.0, 1.0], "seed": seed + 1,
                                                          "verbose": -9})
     best_cost, best = math.inf, base
     log_path = out_dir / "tuning_log.csv"
@@ -155,7 +169,7 @@ def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: 
                              "step_length_m", "cadence_steps_per_min", *SEARCH_SPACE])
         for gen in range(generations):
             xs = es.ask()
-            candidates = [decode(x, base) for x in xs]
+            candidates = [decode(x, base, search) for x in xs]
             per_speed = [evaluate(candidates, seconds, seeds, speed=v, seed0=seed) for v in speeds]
             per_push = [evaluate(candidates, seconds, seeds, seed0=seed, push=Push(f, d, start_s=PUSH_START_S))
                         for f, d in pushes]

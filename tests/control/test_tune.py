@@ -49,3 +49,16 @@ def test_a_push_trial_scores_the_fraction_of_seeds_that_fell():
 
     cost, res = evaluate(CoreParams(), seconds=0.4, seeds=2, push=Push(0.0, 0.0, start_s=0.1))
     assert res["force_n"] == 0.0 and cost == res["falls"] / 2 == 0.0
+
+
+def test_a_search_subset_varies_only_the_named_parameters():
+    base = CoreParams()
+    names = ("push_off_nm_per_mps", "gait.swing_s")
+    x = encode(base, names)
+    assert x.shape == (2,)
+    moved = decode(np.ones(2), base, names)
+    assert moved.push_off_nm_per_mps == pytest.approx(SEARCH_SPACE["push_off_nm_per_mps"][1])
+    assert moved.gait.swing_s == pytest.approx(SEARCH_SPACE["gait.swing_s"][1])
+    assert moved.swing_kp == base.swing_kp and moved.torso_freq_hz == base.torso_freq_hz
+    with pytest.raises(ValueError, match="not in the search space"):
+        encode(base, ("no_such_parameter",))
