@@ -10,6 +10,9 @@ the commanded speed, launched at that speed:
     cost = -mean(time before falling) / seconds + 0.5 * |mean speed - command|
            + max(0, 0.45 m - step length) + max(0, step length - 0.85 m)
            + max(0, cadence - 140 / min) / 100 + 0.05 * max(0, lateral drift - 1 m) / m
+           + placement_weight * (fraction of touchdowns with Eq. 17's forward target clamped)
+
+(``placement_weight`` is 0 unless ``--placement-weight`` is given)
 
 (the step terms keep the search away from the short, fast shuffle that a passive-ankle biped
 falls into; 0.45-0.85 m and at most 140 steps/min are a normal gait at 1 m/s).
@@ -117,19 +120,21 @@ def decode(x: np.ndarray, base: CoreParams, names=None) -> CoreParams:
     return replace(base, gait=replace(base.gait, **gait), **top)
 
 
-def evaluate(params, seconds: float, seeds: int, speed: float = 1.0, seed0: int = 0, push: Push | None = None):
+def evaluate(params, seconds: float, seeds: int, speed: float = 1.0, seed0: int = 0, push: Push | None = None,
+             placement_weight: float = 0.0):
     """The objective of one candidate (see module docstring) and its trial's summary; for a
     list of candidates, a list of (cost, summary), all walked in one batch. With a ``push``,
     the cost is the fraction of pushed seeds that fell."""
     many = isinstance(params, (list, tuple))
     res = run_walk("core-clipped", 1.8, speed, seconds, seeds, settle_s=SETTLE_S, seed0=seed0, progress=False,
                    params=list(params) if many else params, stop_when_all_fell=True, push=push)
-    score = (lambda r: r["falls"] / seeds) if push is not None else (lambda r: _cost(r, seconds, speed))
+    score = (lambda r: r["falls"] / seeds) if push is not None else (
+        lambda r: _cost(r, seconds, speed, placement_weight))
     out = [(score(r), r) for r in (res if many else [res])]
     return out if many else out[0]
 
 
-def _cost(res: dict, seconds: float, speed: float) -> float:
+def _cost(res: dict, seconds: float, speed: float, placement_weight: float = 0.0) -> float:
     survive = np.array([seconds if f is None else f for f in res["fell_at_s"]])
     speed_err = abs(res["mean_speed_mps"] - speed) if res.get("mean_speed_mps") is not None else 1.0
     step = res.get("step_length_m")
@@ -138,13 +143,14 @@ def _cost(res: dict, seconds: float, speed: float) -> float:
     cadence = res.get("cadence_steps_per_min") or 0.0
     cadence_cost = max(0.0, cadence - MAX_CADENCE_PER_MIN) / 100.0
     drift_cost = 0.05 * max(0.0, (res.get("lateral_drift_m") or 0.0) - 1.0)
-    return float(-survive.mean() / seconds + 0.5 * speed_err + step_cost + cadence_cost + drift_cost)
+    placement_cost = placement_weight * res.get("placement_saturated_fraction", 1.0)
+    return float(-survive.mean() / seconds + 0.5 * speed_err + step_cost + cadence_cost + drift_cost + placement_cost)
 
 
 def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: int = 4, sigma: float = 0.2,
          seed: int = 0, out_dir: Path = PARAMS_DIR, budget_s: float | None = None,
          speeds: tuple[float, ...] = (1.0,), pushes: tuple[tuple[float, float], ...] = (),
-         search: tuple[str, ...] | None = None) -> dict:
+         search: tuple[str, ...] | None = None, placement_weight: float = 0.0) -> dict:
     """Run CMA-ES from the current parameter file (or the defaults); return the best cost and parameters.
 
     A candidate's cost is the mean of its costs at the commanded ``speeds``, plus, for each
@@ -152,6 +158,9 @@ def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: 
     push at 1 m/s (at 4 s + 0.07 s per seed, within the trial). Each generation walks all
     its candidates and seeds in one batch per speed and per push. ``search`` names the
     SEARCH_SPACE entries to vary (default: all); the others keep the starting file's values.
+    ``placement_weight`` adds that weight times the fraction of touchdowns at which Eq. 17's
+    forward target was clamped at the COM (``walking.run_walk``'s
+    ``placement_saturated_fraction``; 1 where nothing was measured).
     """
     _space(search)  # validates the names before any trial
     base = load_params("core-clipped", out_dir / "core_1.8m.json")
@@ -170,7 +179,8 @@ def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: 
         for gen in range(generations):
             xs = es.ask()
             candidates = [decode(x, base, search) for x in xs]
-            per_speed = [evaluate(candidates, seconds, seeds, speed=v, seed0=seed) for v in speeds]
+            per_speed = [evaluate(candidates, seconds, seeds, speed=v, seed0=seed, placement_weight=placement_weight)
+                         for v in speeds]
             per_push = [evaluate(candidates, seconds, seeds, seed0=seed, push=Push(f, d, start_s=PUSH_START_S))
                         for f, d in pushes]
             costs = []

@@ -42,6 +42,8 @@ def test_a_generation_walks_in_one_batch_and_scores_each_candidate():
     assert batch[0][0] == pytest.approx(alone)
     assert _cost({"fell_at_s": [None], "mean_speed_mps": 1.0, "step_length_m": 0.5, "cadence_steps_per_min": 150,
                   "lateral_drift_m": 3.0}, 10.0, 1.0) == pytest.approx(-1.0 + 0.1 + 0.1)
+    assert _cost({"fell_at_s": [None], "mean_speed_mps": 1.0, "step_length_m": 0.5, "cadence_steps_per_min": 100,
+                  "placement_saturated_fraction": 0.5}, 10.0, 1.0, placement_weight=0.4) == pytest.approx(-1.0 + 0.2)
 
 
 def test_a_push_trial_scores_the_fraction_of_seeds_that_fell():
