@@ -23,7 +23,8 @@ reaction on the torso (the paper neglects it, assumption 3) and the gravity mome
 upper body's off-axis COM; optionally (``heading_hold``) the stance hip-z holds the walking
 heading within the sole's torsional friction; the stance knee bears the body's weight by
 a Jacobian-transpose feedforward (``stance_knee_support``); the swing leg gets an
-inverse-dynamics feedforward (``swing_inertia_ff``).
+inverse-dynamics feedforward (``swing_inertia_ff``); optionally the ankles push off late in
+stance and in double support (``push_off_*``).
 
 Every float parameter may differ per env (``CoreController(heights, [params, ...])``), so
 that a CMA-ES generation walks in one batch.
