@@ -24,7 +24,8 @@ upper body's off-axis COM; optionally (``heading_hold``) the stance hip-z holds 
 heading within the sole's torsional friction; the stance knee bears the body's weight by
 a Jacobian-transpose feedforward (``stance_knee_support``); the swing leg gets an
 inverse-dynamics feedforward (``swing_inertia_ff``); optionally the ankles push off late in
-stance and in double support (``push_off_*``).
+stance and in double support (``push_off_*``) and the stance ankle gets a dorsiflexion
+spring (``ankle_spring_*``).
 
 Every float parameter may differ per env (``CoreController(heights, [params, ...])``), so
 that a CMA-ES generation walks in one batch.
@@ -137,6 +138,13 @@ class CoreParams:
     """Scale of the swing leg's inverse-dynamics feedforward (0: PD and gravity only)."""
     swing_reaction_compensation: bool = True
     """Stance hip also cancels the swing hip's reaction torque on the torso."""
+    ankle_spring_nm_per_rad: float = 0.0
+    """Correction (0: off): a stance-ankle spring, plantarflexion torque per rad of
+    dorsiflexion past ``ankle_spring_from_rad`` (N m/rad). The tuned gait otherwise rests on
+    the 20 deg dorsiflexion stop through stance (98% of stance ticks, measured); 800 N m/rad
+    from 0.17 rad kept the ankle off the stop entirely, at 0.34 m/s."""
+    ankle_spring_from_rad: float = 0.2
+    """Dorsiflexion at which the stance-ankle spring starts (rad)."""
     push_off_nm_per_mps: float = 0.0
     """Correction (0: off): ankle push-off, a plantarflexion torque per m/s of commanded speed
     (N m s/m) on the stance ankle late in single support (``push_off_start``) and on the
@@ -388,6 +396,8 @@ class CoreController:
         speed_cmd = obs["target_speed"][:, 0].to(dtype)
         push_off = (p.push_off_nm_per_mps * speed_cmd + p.push_off_speed_gain * (speed_cmd - com_vel[:, 0])).clamp(
             min=0.0)
+        dorsiflexion = q_st[:, ANKLE_Y] - p.ankle_spring_from_rad
+        st_tau[:, ANKLE_Y] = st_tau[:, ANKLE_Y] - p.ankle_spring_nm_per_rad * dorsiflexion.clamp(min=0.0)
         late = single & (g_state.t_phase > p.push_off_start * swing_s)
         st_tau[:, ANKLE_Y] = st_tau[:, ANKLE_Y] - torch.where(late, push_off, torch.zeros_like(push_off))
         st_kd[:, ANKLE_Y:] = p.ankle_level_kd[:, None]

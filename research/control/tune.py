@@ -68,6 +68,8 @@ SEARCH_SPACE = {
     "push_off_nm_per_mps": (0.0, 150.0, False),
     "push_off_start": (0.5, 0.95, False),
     "push_off_speed_gain": (0.0, 200.0, False),
+    "ankle_spring_nm_per_rad": (0.0, 2000.0, False),
+    "ankle_spring_from_rad": (0.05, 0.3, False),
 }
 
 

@@ -165,3 +165,19 @@ def test_push_off_plantarflexes_the_stance_ankle_late_in_single_support_only():
         ankle = 6 * int(raw["stance"][0]) + 4
         diff = float(pushed["tau_ff"][0, ankle] - base["tau_ff"][0, ankle])
         assert diff == pytest.approx(expected, abs=1e-3), t_phase
+
+
+def test_ankle_spring_plantarflexes_the_stance_ankle_past_its_onset_only():
+    from dataclasses import replace
+
+    ctrl, obs, state = _single_support_obs(0.0)
+    stance = int(state.gait.stance[0])
+    ankle = 6 * stance + 4
+    dorsiflexion = float(obs["joint_pos"][0, ankle])
+    for onset, expected in ((dorsiflexion + 0.05, 0.0), (dorsiflexion - 0.1, -500.0 * 0.1)):
+        spring = CoreController([1.8], replace(ctrl.params, ankle_spring_nm_per_rad=500.0, ankle_spring_from_rad=onset))
+        base, _, raw = ctrl(obs, state)
+        sprung, _, _ = spring(obs, state)
+        assert int(raw["stance"][0]) == stance
+        diff = float(sprung["tau_ff"][0, ankle] - base["tau_ff"][0, ankle])
+        assert diff == pytest.approx(expected, abs=1e-3), onset
