@@ -317,10 +317,10 @@ class CoreController:
         contact = obs["contact"] > 0.5
         com_vel = get("com_vel") + v_torso
         speed = com_vel[:, :2].norm(dim=-1)
+        speed_cmd = get("target_speed")[:, 0]
 
         # Swing duration per env: linear in the commanded speed (quicker steps when faster).
-        swing_s = (p.gait.swing_s + p.gait.swing_per_speed_s * (obs["target_speed"][:, 0].to(dtype) - 1.0)).clamp(
-            min=MIN_SWING_S)
+        swing_s = (p.gait.swing_s + p.gait.swing_per_speed_s * (speed_cmd - 1.0)).clamp(min=MIN_SWING_S)
         gait_params = replace(p.gait, swing_s=swing_s)
         g_state = gait.advance(state.gait, gait_params, contact, speed, dt)
         stance, swing_side = g_state.stance, g_state.swing
@@ -354,7 +354,7 @@ class CoreController:
 
         # Swing leg command first: its hip reaction on the torso is cancelled by the stance hip.
         swing_cmd, xf_target, q_des_swing, xf_now, xf_traj, xf_model = self._swing(
-            obs, state, g_state, kin, kin_des, q_prev, R, w_world, com, com_vel, qd, cy, sy, q_p, swing_s)
+            state, g_state, kin, kin_des, q_prev, R, w_world, com, com_vel, qd, cy, sy, q_p, swing_s, speed_cmd)
         swing_tau_est = (swing_cmd["kp"] * (swing_cmd["q"] - _leg(q[..., None], swing_side)[..., 0])
                          + swing_cmd["kd"] * (swing_cmd["qd"] - _leg(qd[..., None], swing_side)[..., 0])
                          + swing_cmd["tau"])
@@ -393,7 +393,6 @@ class CoreController:
         st_tau[:, KNEE] = p.stance_knee_support * self._knee_support_torque(kin, R, stance, single)
         level = self._ankle_level_torque(kin, R, stance, axes_w)
         st_tau[:, ANKLE_Y:] = p.ankle_level_kp[:, None] * level
-        speed_cmd = obs["target_speed"][:, 0].to(dtype)
         push_off = (p.push_off_nm_per_mps * speed_cmd + p.push_off_speed_gain * (speed_cmd - com_vel[:, 0])).clamp(
             min=0.0)
         dorsiflexion = q_st[:, ANKLE_Y] - p.ankle_spring_from_rad
@@ -480,7 +479,8 @@ class CoreController:
         halves = [{f.name: getattr(both, f.name)[k * B:(k + 1) * B] for f in fields(both)} for k in (0, 1)]
         return type(both)(**halves[0]), type(both)(**halves[1])
 
-    def _swing(self, obs, state, g_state, kin, kin_des, q_prev, R, w_world, com, com_vel, qd, cy, sy, q_p, swing_s):
+    def _swing(self, state, g_state, kin, kin_des, q_prev, R, w_world, com, com_vel, qd, cy, sy, q_p, swing_s,
+               speed_cmd):
         """Swing-leg command: Eq. 17 target, a clearance trajectory in X_f, Eq. 26 velocities."""
         p, dt = self.p, self.dt
         B, dtype = self.batch, self.dtype
@@ -489,7 +489,7 @@ class CoreController:
         # Eq. 17 in the heading frame.
         v_head = torch.stack([cy * com_vel[:, 0] + sy * com_vel[:, 1], -sy * com_vel[:, 0] + cy * com_vel[:, 1]], -1)
         com_height = com[:, 2]
-        energy = fp.desired_energies(obs["target_speed"][:, 0].to(dtype), p.midstance_speed_ratio, p.lateral_energy)
+        energy = fp.desired_energies(speed_cmd, p.midstance_speed_ratio, p.lateral_energy)
         place = fp.foot_placement(v_head, com_height, st.torso_angle(q_p), energy, self.hip_lateral,
                                   side == gait.LEFT)
         target_xy = torch.stack([cy * place[:, 0] - sy * place[:, 1], sy * place[:, 0] + cy * place[:, 1]], -1)

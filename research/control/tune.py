@@ -167,8 +167,8 @@ def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: 
     _space(search)  # validates the names before any trial
     base = load_params("core-clipped", out_dir / "core_1.8m.json")
     out_dir.mkdir(parents=True, exist_ok=True)
-    es = cma.CMAEvolutionStrategy(encode(base, search), sigma, {"popsize": popsize, "bounds": [0.0, 1.0], "seed": seed + 1,
-                                                         "verbose": -9})
+    es = cma.CMAEvolutionStrategy(encode(base, search), sigma,
+                                  {"popsize": popsize, "bounds": [0.0, 1.0], "seed": seed + 1, "verbose": -9})
     best_cost, best = math.inf, base
     log_path = out_dir / "tuning_log.csv"
     new_log = not log_path.exists()
