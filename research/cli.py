@@ -192,7 +192,8 @@ def cmd_tune_core(args: argparse.Namespace) -> int:
     kwargs = {"out_dir": out_dir} if out_dir else {}
     result = tune(args.generations, args.popsize, args.seconds, args.seeds, budget_s=args.budget_s,
                   speeds=args.speeds, sigma=args.sigma, pushes=args.pushes, search=args.search,
-                  placement_weight=args.placement_weight, **kwargs)
+                  placement_weight=args.placement_weight, fall_weight=args.fall_weight,
+                  torso_weight=args.torso_weight, **kwargs)
     print(json.dumps(result, indent=2))
     return 0
 
@@ -286,6 +287,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "each adds the fraction of seeds that fall to the cost")
     p.add_argument("--placement-weight", type=_nonnegative_float, default=0.0,
                    help="cost per unit fraction of touchdowns with Eq. 17's forward target clamped (default 0)")
+    p.add_argument("--fall-weight", type=_nonnegative_float, default=0.0,
+                   help="cost per unit fraction of seeds that fell (default 0)")
+    p.add_argument("--torso-weight", type=_nonnegative_float, default=0.0,
+                   help="cost per rad of single-support torso angle above 0.15 rad (default 0)")
     p.add_argument("--search", type=_search_list, default=None,
                    help="comma-separated parameters to vary (default: the whole search space)")
     p.add_argument("--out-dir", help="start from and write core_1.8m.json and tuning_log.csv here "

@@ -11,8 +11,12 @@ the commanded speed, launched at that speed:
            + max(0, 0.45 m - step length) + max(0, step length - 0.85 m)
            + max(0, cadence - 140 / min) / 100 + 0.05 * max(0, lateral drift - 1 m) / m
            + placement_weight * (fraction of touchdowns with Eq. 17's forward target clamped)
+           + fall_weight * (fraction of seeds that fell)
+           + torso_weight * max(0, max torso angle in single support - 0.15 rad) / rad
 
-(``placement_weight`` is 0 unless ``--placement-weight`` is given)
+(the three weights are 0 unless ``--placement-weight``, ``--fall-weight`` or
+``--torso-weight`` is given: the survival term alone barely tells a fall at 14 s of 15 from
+none, and the torso angle is one of the walking criteria)
 
 (the step terms keep the search away from the short, fast shuffle that a passive-ankle biped
 falls into; 0.45-0.85 m and at most 140 steps/min are a normal gait at 1 m/s).
@@ -77,6 +81,8 @@ MIN_STEP_LENGTH_M, MAX_STEP_LENGTH_M = 0.45, 0.85
 """Steps outside this range are penalized (m)."""
 MAX_CADENCE_PER_MIN = 140.0
 """Cadences above this are penalized (steps/min)."""
+MAX_TORSO_ANGLE_RAD = 0.15
+"""Torso angles in single support above this are penalized with ``torso_weight`` (rad)."""
 PUSH_START_S = 4.0
 """Pushes in tuning trials start here (s), after the launch has settled."""
 SETTLE_S = 3.0
@@ -123,7 +129,7 @@ def decode(x: np.ndarray, base: CoreParams, names=None) -> CoreParams:
 
 
 def evaluate(params, seconds: float, seeds: int, speed: float = 1.0, seed0: int = 0, push: Push | None = None,
-             placement_weight: float = 0.0):
+             placement_weight: float = 0.0, fall_weight: float = 0.0, torso_weight: float = 0.0):
     """The objective of one candidate (see module docstring) and its trial's summary; for a
     list of candidates, a list of (cost, summary), all walked in one batch. With a ``push``,
     the cost is the fraction of pushed seeds that fell."""
@@ -131,12 +137,13 @@ def evaluate(params, seconds: float, seeds: int, speed: float = 1.0, seed0: int 
     res = run_walk("core-clipped", 1.8, speed, seconds, seeds, settle_s=SETTLE_S, seed0=seed0, progress=False,
                    params=list(params) if many else params, stop_when_all_fell=True, push=push)
     score = (lambda r: r["falls"] / seeds) if push is not None else (
-        lambda r: _cost(r, seconds, speed, placement_weight))
+        lambda r: _cost(r, seconds, speed, placement_weight, fall_weight, torso_weight))
     out = [(score(r), r) for r in (res if many else [res])]
     return out if many else out[0]
 
 
-def _cost(res: dict, seconds: float, speed: float, placement_weight: float = 0.0) -> float:
+def _cost(res: dict, seconds: float, speed: float, placement_weight: float = 0.0, fall_weight: float = 0.0,
+          torso_weight: float = 0.0) -> float:
     survive = np.array([seconds if f is None else f for f in res["fell_at_s"]])
     speed_err = abs(res["mean_speed_mps"] - speed) if res.get("mean_speed_mps") is not None else 1.0
     step = res.get("step_length_m")
@@ -146,13 +153,18 @@ def _cost(res: dict, seconds: float, speed: float, placement_weight: float = 0.0
     cadence_cost = max(0.0, cadence - MAX_CADENCE_PER_MIN) / 100.0
     drift_cost = 0.05 * max(0.0, (res.get("lateral_drift_m") or 0.0) - 1.0)
     placement_cost = placement_weight * res.get("placement_saturated_fraction", 1.0)
-    return float(-survive.mean() / seconds + 0.5 * speed_err + step_cost + cadence_cost + drift_cost + placement_cost)
+    fall_cost = fall_weight * float(np.mean([f is not None for f in res["fell_at_s"]]))
+    torso = res.get("max_torso_angle_rad")
+    torso_cost = torso_weight * (max(0.0, torso - MAX_TORSO_ANGLE_RAD) if torso is not None else 1.0)
+    return float(-survive.mean() / seconds + 0.5 * speed_err + step_cost + cadence_cost + drift_cost + placement_cost
+                 + fall_cost + torso_cost)
 
 
 def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: int = 4, sigma: float = 0.2,
          seed: int = 0, out_dir: Path = PARAMS_DIR, budget_s: float | None = None,
          speeds: tuple[float, ...] = (1.0,), pushes: tuple[tuple[float, float], ...] = (),
-         search: tuple[str, ...] | None = None, placement_weight: float = 0.0) -> dict:
+         search: tuple[str, ...] | None = None, placement_weight: float = 0.0, fall_weight: float = 0.0,
+         torso_weight: float = 0.0) -> dict:
     """Run CMA-ES from the current parameter file (or the defaults); return the best cost and parameters.
 
     A candidate's cost is the mean of its costs at the commanded ``speeds``, plus, for each
@@ -162,7 +174,9 @@ def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: 
     SEARCH_SPACE entries to vary (default: all); the others keep the starting file's values.
     ``placement_weight`` adds that weight times the fraction of touchdowns at which Eq. 17's
     forward target was clamped at the COM (``walking.run_walk``'s
-    ``placement_saturated_fraction``; 1 where nothing was measured).
+    ``placement_saturated_fraction``; 1 where nothing was measured). ``fall_weight`` and
+    ``torso_weight`` weigh the fraction of fallen seeds and the torso angle in single support
+    above ``MAX_TORSO_ANGLE_RAD`` (1 rad where nothing was measured).
     """
     _space(search)  # validates the names before any trial
     base = load_params("core-clipped", out_dir / "core_1.8m.json")
@@ -181,8 +195,8 @@ def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: 
         for gen in range(generations):
             xs = es.ask()
             candidates = [decode(x, base, search) for x in xs]
-            per_speed = [evaluate(candidates, seconds, seeds, speed=v, seed0=seed, placement_weight=placement_weight)
-                         for v in speeds]
+            per_speed = [evaluate(candidates, seconds, seeds, speed=v, seed0=seed, placement_weight=placement_weight,
+                                  fall_weight=fall_weight, torso_weight=torso_weight) for v in speeds]
             per_push = [evaluate(candidates, seconds, seeds, seed0=seed, push=Push(f, d, start_s=PUSH_START_S))
                         for f, d in pushes]
             costs = []

@@ -44,6 +44,11 @@ def test_a_generation_walks_in_one_batch_and_scores_each_candidate():
                   "lateral_drift_m": 3.0}, 10.0, 1.0) == pytest.approx(-1.0 + 0.1 + 0.1)
     assert _cost({"fell_at_s": [None], "mean_speed_mps": 1.0, "step_length_m": 0.5, "cadence_steps_per_min": 100,
                   "placement_saturated_fraction": 0.5}, 10.0, 1.0, placement_weight=0.4) == pytest.approx(-1.0 + 0.2)
+    # one of two seeds fell at 5 s; the torso reached 0.25 rad
+    two = {"fell_at_s": [None, 5.0], "mean_speed_mps": 1.0, "step_length_m": 0.5, "cadence_steps_per_min": 100,
+           "max_torso_angle_rad": 0.25}
+    assert _cost(two, 10.0, 1.0) == pytest.approx(-0.75)
+    assert _cost(two, 10.0, 1.0, fall_weight=1.0, torso_weight=2.0) == pytest.approx(-0.75 + 0.5 + 0.2)
 
 
 def test_a_push_trial_scores_the_fraction_of_seeds_that_fell():
