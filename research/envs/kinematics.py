@@ -153,6 +153,10 @@ class Kinematics:
         # .to() converts a chain in place: copy the cached float64 chain first.
         self.chain = copy.deepcopy(chain).to(dtype=dtype, device=self.device)
         self.bodies, self.joint_bodies = bodies, joint_bodies
+        self._body_frames = self.chain.get_frame_indices(*bodies)
+        self._sole_frames = self.chain.get_frame_indices("left_sole", "right_sole")
+        self._joint_body_idx = torch.tensor([bodies.index(b) for b in joint_bodies], device=self.device)
+        self._foot_body_idx = torch.tensor([bodies.index(b) for b in ("left_foot", "right_foot")], device=self.device)
         masses = []
         for spec in specs:
             masses.append([
@@ -172,6 +176,14 @@ class Kinematics:
         self.inertia = inertia.to(**to)[None] * (ratio * self.scale[:, None] ** 2)[..., None, None]  # (B, nb, 3, 3)
         hips = torch.tensor([s.hip_offset_m for s in specs], **to)  # (B, 3), left hip
         self.hip_pos = torch.stack([hips, hips * torch.tensor([1.0, -1.0, 1.0], **to)], dim=1)
+        # Each leg's bodies are contiguous and alike in order (hip links ... foot): the swing-leg
+        # mass matrix sums over them only, with below[j, b] as seen from the leg's own joints.
+        leg0 = [bodies.index(f"{side}_hip_z_link") for side in ("left", "right")]
+        self._leg_bodies = leg0[1] - leg0[0]
+        self._leg_body0 = torch.tensor(leg0, device=self.device)
+        self._leg_below = self.below[:LEG_DOF, leg0[0]:leg0[1]]  # (6, nl)
+        assert torch.equal(self._leg_below, self.below[LEG_DOF:, leg0[1]:leg0[1] + self._leg_bodies])
+        assert leg0[1] + self._leg_bodies == len(bodies) and self.below[:, :leg0[0]].sum() == 0
 
     @property
     def batch_size(self) -> int:
@@ -181,15 +193,15 @@ class Kinematics:
         """Kinematics at joint angles ``q`` (B, 12) rad, ordered as JOINT_NAMES."""
         if q.shape != (self.batch_size, len(JOINT_NAMES)):
             raise ValueError(f"q must have shape ({self.batch_size}, {len(JOINT_NAMES)}), got {tuple(q.shape)}")
-        fk = self.chain.forward_kinematics(q.to(self.dtype))
+        # Every frame's torso-frame transform in one (frames, B, 4, 4) tensor; the frames we
+        # need are gathered by index (cheaper than pytorch-kinematics' per-frame Transform3d dict).
+        fk = self.chain.forward_kinematics_tensor(q.to(self.dtype))
         s = self.scale[:, None, None]
-        mat = {name: fk[name].get_matrix() for name in self.bodies + ["left_sole", "right_sole"]}
+        mat_b = fk[self._body_frames].transpose(0, 1)  # (B, nb, 4, 4)
         # Nominal-geometry positions; scaled to each stature below.
-        rot_b = torch.stack([mat[b][:, :3, :3] for b in self.bodies], dim=1)  # (B, nb, 3, 3)
-        org_b = torch.stack([mat[b][:, :3, 3] for b in self.bodies], dim=1)  # (B, nb, 3)
+        rot_b, org_b = mat_b[..., :3, :3], mat_b[..., :3, 3]  # (B, nb, 3, 3), (B, nb, 3)
         com_b = org_b + (rot_b @ self.ipos[None, :, :, None]).squeeze(-1)  # (B, nb, 3)
-        joint_org = torch.stack([mat[b][:, :3, 3] for b in self.joint_bodies], dim=1)  # (B, 12, 3)
-        joint_rot = torch.stack([mat[b][:, :3, :3] for b in self.joint_bodies], dim=1)
+        joint_org, joint_rot = org_b[:, self._joint_body_idx], rot_b[:, self._joint_body_idx]  # (B, 12, 3 [, 3])
         joint_axis = (joint_rot @ self.axes[None, :, :, None]).squeeze(-1)  # (B, 12, 3)
 
         m = self.mass  # (B, nb)
@@ -198,7 +210,7 @@ class Kinematics:
         com_below = torch.einsum("jn,bn,bnk->bjk", self.below, m, com_b) / m_below[..., None]
         j_com = (m_below / self.total_mass[:, None])[..., None] * torch.linalg.cross(joint_axis, com_below - joint_org)
 
-        sole = torch.stack([mat["left_sole"][:, :3, 3], mat["right_sole"][:, :3, 3]], dim=1)  # (B, 2, 3)
+        sole = fk[self._sole_frames, :, :3, 3].transpose(0, 1)  # (B, 2, 3)
         legs = joint_org.reshape(-1, 2, LEG_DOF, 3), joint_axis.reshape(-1, 2, LEG_DOF, 3)
         lin = torch.linalg.cross(legs[1], sole[:, :, None, :] - legs[0])  # (B, 2, 6, 3)
         foot_jac = torch.cat([s[..., None] * lin.transpose(-1, -2), legs[1].transpose(-1, -2)], dim=-2)
@@ -208,7 +220,7 @@ class Kinematics:
             com=s[:, 0] * com,
             com_jacobian=s * j_com.transpose(-1, -2),
             hip_pos=self.hip_pos,
-            foot_rot=torch.stack([mat["left_foot"][:, :3, :3], mat["right_foot"][:, :3, :3]], dim=1),
+            foot_rot=rot_b[:, self._foot_body_idx],
             joint_pos=s * joint_org,
             joint_axis=joint_axis,
             subtree_mass=m_below,
@@ -229,16 +241,16 @@ class Kinematics:
             out: this object's output at the current joint angles.
             side: 0 left / 1 right, an int or (B,) long tensor per env.
         """
-        batch = torch.arange(self.batch_size, device=self.device)
-        side = torch.as_tensor(side, device=self.device).expand(self.batch_size)
-        jidx = side[:, None] * LEG_DOF + torch.arange(LEG_DOF, device=self.device)  # (B, 6)
-        p = out.joint_pos[batch[:, None], jidx]  # (B, 6, 3)
-        a = out.joint_axis[batch[:, None], jidx]
-        mask = self.below[jidx]  # (B, 6, nb): body b moves with joint i
-        r = out.body_com[:, None] - p[:, :, None]  # (B, 6, nb, 3)
-        jv = torch.linalg.cross(a[:, :, None].expand_as(r), r) * mask[..., None]  # (B, 6, nb, 3)
-        jw = a[:, :, None] * mask[..., None]
-        inertia = out.body_rot @ self.inertia @ out.body_rot.transpose(-1, -2)  # (B, nb, 3, 3) torso frame
-        m_lin = torch.einsum("bn,binx,bjnx->bij", self.mass, jv, jv)
+        batch = torch.arange(self.batch_size, device=self.device)[:, None]
+        side = torch.as_tensor(side, device=self.device).expand(self.batch_size)[:, None]
+        jidx = side * LEG_DOF + torch.arange(LEG_DOF, device=self.device)  # (B, 6)
+        bidx = self._leg_body0[side] + torch.arange(self._leg_bodies, device=self.device)  # (B, nl) the leg's bodies
+        p, a = out.joint_pos[batch, jidx], out.joint_axis[batch, jidx]  # (B, 6, 3)
+        r = out.body_com[batch, bidx][:, None] - p[:, :, None]  # (B, 6, nl, 3)
+        jv = torch.linalg.cross(a[:, :, None].expand_as(r), r) * self._leg_below[..., None]  # (B, 6, nl, 3)
+        jw = a[:, :, None] * self._leg_below[..., None]
+        rot = out.body_rot[batch, bidx]  # (B, nl, 3, 3)
+        inertia = rot @ self.inertia[batch, bidx] @ rot.transpose(-1, -2)  # (B, nl, 3, 3) torso frame
+        m_lin = torch.einsum("bn,binx,bjnx->bij", self.mass[batch, bidx], jv, jv)
         m_rot = torch.einsum("binx,bnxy,bjny->bij", jw, inertia, jw)
         return m_lin + m_rot
