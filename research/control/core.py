@@ -260,10 +260,14 @@ class CoreController:
             re-tunes nothing; it reports the core controller as brittle off-nominal).
         params: CoreParams (``load_params`` gives the committed ones).
         dt: control period (s).
+        dtype: of the controller's arithmetic. float32 by default: a tick costs about 30% less
+            than in float64 at 1024 envs, and walking, pushes and statures gave the same
+            outcomes in the acceptance runs (10 seeds x 60 s; see paper_figures/results.md).
+            Tests that differentiate numerically ask for float64.
     """
 
     def __init__(self, heights_m, params: CoreParams | Sequence[CoreParams] | None = None, dt: float = 0.02,
-                 dtype=torch.float64):
+                 dtype=torch.float32):
         self.dt, self.dtype = dt, dtype
         heights = torch.as_tensor(heights_m, dtype=torch.float64).reshape(-1)
         self.batch = heights.numel()

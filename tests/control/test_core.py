@@ -109,7 +109,7 @@ def test_heading_hold_turns_the_torso_back_within_the_torsional_friction_cone():
 
 def test_knee_support_is_the_jacobian_transpose_of_the_weight():
     """Virtual work: tau_knee * dq = -W * dz_sole for a small knee rotation (torso upright)."""
-    ctrl = CoreController([1.8], load_params())
+    ctrl = CoreController([1.8], load_params(), dtype=torch.float64)  # float64 for the finite difference
     q = torch.zeros(1, 12, dtype=torch.float64)
     q[0, 3], q[0, 4] = 0.4, -0.2  # left knee bent, ankle
     kin = ctrl.kin(q)
