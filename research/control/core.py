@@ -153,6 +153,20 @@ class CoreParams:
     """Fraction of the nominal swing time after which the stance ankle pushes off."""
     push_off_speed_gain: float = 0.0
     """Added push-off torque per m/s of speed deficit, command minus COM speed (N m s/m)."""
+    no_crossing: bool = False
+    """Correction (False: off): Eq. 17's lateral target stays at least ``min_foot_separation_m``
+    from the stance foot, on the swing leg's side. Eq. 17 clips relative to the COM only:
+    after a lateral push towards the stance side it aims the swing foot across the stance
+    foot, the legs collide, the foot never lands, and the body rolls over the stance foot
+    (traced: 300 N to the left in right stance, the right foot hung 0.12-0.25 m above the
+    ground for 0.5 s). Landing beside the stance foot lets the next step go out sideways."""
+    min_foot_separation_m: float = 0.1
+    """Lateral distance the swing foot keeps from the stance foot when ``no_crossing`` (m)."""
+    lateral_swing_speedup_s_per_mps: float = 0.0
+    """Correction (0: off): the swing time shortens by this much per m/s of lateral COM speed
+    towards the swing leg above ``lateral_swing_speed_mps`` (s per m/s)."""
+    lateral_swing_speed_mps: float = 0.25
+    """Lateral COM speed towards the swing leg that normal walking reaches (m/s)."""
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), indent=2)
@@ -178,7 +192,7 @@ def load_params(controller: str = "core-clipped", path: str | Path | None = None
     return replace(params, clip=(controller == "core-clipped"))
 
 
-UNIFORM_FIELDS = ("clip", "friction_mu", "decay", "heading_hold", "swing_reaction_compensation")
+UNIFORM_FIELDS = ("clip", "friction_mu", "decay", "heading_hold", "swing_reaction_compensation", "no_crossing")
 """CoreParams fields that must be the same for every env of one controller."""
 
 
@@ -324,7 +338,15 @@ class CoreController:
         speed_cmd = get("target_speed")[:, 0]
 
         # Swing duration per env: linear in the commanded speed (quicker steps when faster).
-        swing_s = (p.gait.swing_s + p.gait.swing_per_speed_s * (speed_cmd - 1.0)).clamp(min=MIN_SWING_S)
+        swing_s = p.gait.swing_s + p.gait.swing_per_speed_s * (speed_cmd - 1.0)
+        if self.params.lateral_swing_speedup_s_per_mps > 0:
+            # Quicker swings while the COM moves sideways towards the swing leg faster than in
+            # normal walking (after a lateral push): the foot lands before the body outruns it.
+            ch, sh = torch.cos(state.heading), torch.sin(state.heading)
+            v_lat = -sh * com_vel[:, 0] + ch * com_vel[:, 1]
+            toward_swing = torch.where(state.gait.swing == gait.LEFT, v_lat, -v_lat)
+            swing_s = swing_s - p.lateral_swing_speedup_s_per_mps * (toward_swing - p.lateral_swing_speed_mps).clamp(min=0)
+        swing_s = swing_s.clamp(min=MIN_SWING_S)
         gait_params = replace(p.gait, swing_s=swing_s)
         g_state = gait.advance(state.gait, gait_params, contact, speed, dt)
         stance, swing_side = g_state.stance, g_state.swing
@@ -496,6 +518,12 @@ class CoreController:
         energy = fp.desired_energies(speed_cmd, p.midstance_speed_ratio, p.lateral_energy)
         place = fp.foot_placement(v_head, com_height, st.torso_angle(q_p), energy, self.hip_lateral,
                                   side == gait.LEFT)
+        if p.no_crossing:
+            stance_rel = sw.foot_position_rel_com(kin, R, com[:, 2], g_state.stance)
+            stance_lateral = -sy * stance_rel[:, 0] + cy * stance_rel[:, 1]
+            sign = torch.where(side == gait.LEFT, 1.0, -1.0).to(dtype)
+            lateral = sign * torch.maximum(sign * place[:, 1], sign * stance_lateral + p.min_foot_separation_m)
+            place = torch.stack([place[:, 0], lateral], -1)
         target_xy = torch.stack([cy * place[:, 0] - sy * place[:, 1], sy * place[:, 0] + cy * place[:, 1]], -1)
         target = torch.cat([target_xy, -p.touchdown_depth_m[:, None]], -1)
 

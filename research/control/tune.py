@@ -74,6 +74,9 @@ SEARCH_SPACE = {
     "push_off_speed_gain": (0.0, 200.0, False),
     "ankle_spring_nm_per_rad": (0.0, 2000.0, False),
     "ankle_spring_from_rad": (0.05, 0.3, False),
+    "min_foot_separation_m": (0.0, 0.25, False),
+    "lateral_swing_speedup_s_per_mps": (0.0, 0.6, False),
+    "lateral_swing_speed_mps": (0.1, 0.5, False),
 }
 
 

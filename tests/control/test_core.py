@@ -181,3 +181,50 @@ def test_ankle_spring_plantarflexes_the_stance_ankle_past_its_onset_only():
         assert int(raw["stance"][0]) == stance
         diff = float(sprung["tau_ff"][0, ankle] - base["tau_ff"][0, ankle])
         assert diff == pytest.approx(expected, abs=1e-3), onset
+
+
+def _push_sideways(obs, state, toward_swing_mps: float):
+    """``obs`` with the torso's velocity turned sideways, ``toward_swing_mps`` towards the swing leg."""
+    obs = obs.clone()
+    left_swing = int(state.gait.swing[0]) == 0
+    obs["torso_linvel"][0, 1] += toward_swing_mps if left_swing else -toward_swing_mps
+    return obs
+
+
+def test_no_crossing_keeps_the_swing_target_beside_the_stance_foot():
+    """A fast sideways COM towards the stance leg makes Eq. 17 aim the swing foot across the
+    stance foot; with ``no_crossing`` it stays min_foot_separation_m away, on its own side."""
+    from dataclasses import replace
+
+    ctrl, obs, state = _single_support_obs(0.0)
+    obs = _push_sideways(obs, state, -1.5)
+    swing, stance = int(state.gait.swing[0]), int(state.gait.stance[0])
+    side = 1.0 if swing == 0 else -1.0  # +y is left
+    com_y = float(obs["torso_pos"][0, 1] + obs["com_pos"][0, 1])
+    stance_y = float(obs["sole_pos"][0, 3 * stance + 1]) - com_y
+    _, _, raw = ctrl(obs, state)
+    assert side * float(raw["foot_target"][0, 1]) < side * stance_y  # Eq. 17 alone crosses over
+    separated = CoreController([1.8], replace(ctrl.params, no_crossing=True, min_foot_separation_m=0.1))
+    _, _, raw = separated(obs, state)
+    assert side * (float(raw["foot_target"][0, 1]) - stance_y) == pytest.approx(0.1, abs=0.01)
+
+
+def test_lateral_swing_speedup_is_a_shorter_swing():
+    """With the COM moving towards the swing leg at v, the swing follows the trajectory of a
+    swing shorter by k (v - v0)."""
+    from dataclasses import replace
+
+    ctrl, obs, state = _single_support_obs(0.0)
+    obs["contact"][0, int(state.gait.swing[0])] = 0.0  # no touchdown at this tick
+    k, v0, push = 0.2, 0.25, 0.6
+    pushed = _push_sideways(obs, state, push)
+    quick = CoreController([1.8], replace(ctrl.params, lateral_swing_speedup_s_per_mps=k, lateral_swing_speed_mps=v0))
+    _, _, raw = quick(pushed, state)
+    speed = pushed["torso_linvel"][0, :2] + pushed["com_vel"][0, :2]
+    toward = float(speed[1]) if int(state.gait.swing[0]) == 0 else -float(speed[1])
+    shorter = replace(ctrl.params, gait=replace(ctrl.params.gait, swing_s=ctrl.params.gait.swing_s - k * (toward - v0)))
+    _, _, ref = CoreController([1.8], shorter)(pushed, state)
+    assert toward > v0
+    assert torch.allclose(raw["swing_foot_traj"], ref["swing_foot_traj"], atol=1e-6)
+    _, _, plain = ctrl(pushed, state)
+    assert not torch.allclose(raw["swing_foot_traj"], plain["swing_foot_traj"], atol=1e-4)
