@@ -339,7 +339,7 @@ class CoreController:
 
         # Swing duration per env: linear in the commanded speed (quicker steps when faster).
         swing_s = p.gait.swing_s + p.gait.swing_per_speed_s * (speed_cmd - 1.0)
-        if self.params.lateral_swing_speedup_s_per_mps > 0:
+        if bool((p.lateral_swing_speedup_s_per_mps > 0).any()):  # per env; skipped where all are off
             # Quicker swings while the COM moves sideways towards the swing leg faster than in
             # normal walking (after a lateral push): the foot lands before the body outruns it.
             ch, sh = torch.cos(state.heading), torch.sin(state.heading)

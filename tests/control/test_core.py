@@ -228,3 +228,26 @@ def test_lateral_swing_speedup_is_a_shorter_swing():
     assert torch.allclose(raw["swing_foot_traj"], ref["swing_foot_traj"], atol=1e-6)
     _, _, plain = ctrl(pushed, state)
     assert not torch.allclose(raw["swing_foot_traj"], plain["swing_foot_traj"], atol=1e-4)
+
+
+def _twice(x):
+    """A tensor, or a dataclass of them (ControllerState), repeated along the batch."""
+    from dataclasses import fields
+
+    if torch.is_tensor(x):
+        return torch.cat([x, x])
+    return type(x)(**{f.name: _twice(getattr(x, f.name)) for f in fields(x)})
+
+
+def test_lateral_swing_speedup_acts_per_env_in_a_mixed_batch():
+    """A batch whose first env has the speedup off still speeds up the others (tuner batches)."""
+    from dataclasses import replace
+
+    ctrl, obs, state = _single_support_obs(0.0)
+    obs["contact"][0, int(state.gait.swing[0])] = 0.0
+    pushed = _push_sideways(obs, state, 0.6)
+    quick = replace(ctrl.params, lateral_swing_speedup_s_per_mps=0.2)
+    both = CoreController([1.8, 1.8], [ctrl.params, quick])
+    _, _, raw = both(torch.cat([pushed, pushed]), _twice(state))
+    _, _, alone = CoreController([1.8], quick)(pushed, state)
+    assert torch.allclose(raw["swing_foot_traj"][1], alone["swing_foot_traj"][0], atol=1e-6)
