@@ -40,7 +40,7 @@ LAUNCH_SPEED_MPS = 0.2
 """Initial torso speed of a trial (or the command, if lower), m/s: the feet planted side by
 side, the first steps accelerate the body to the command. None launches at the command.
 A body moving with its feet together is an artificial start, and a fast one tests the launch
-rather than the walking: with the committed parameters, 30 seeds x 15 s at 0.7 m/s, a launch
+rather than the walking: with stage 8's parameters, 30 seeds x 15 s at 0.7 m/s, a launch
 at 0.2 / 0.3 / 0.4 / 0.5 / 0.6 / 0.7 m/s gave 0 / 1 / 1 / 4 / 22 / 20 falls, all in the first
 6.3 s (0 / 1 / 1 at 1.0 m/s for 0.2 / 0.3 / 0.5, and 0 / 1 / 0 at 1.3 m/s). Tuning stages 8-17
 launched at 0.5 m/s."""

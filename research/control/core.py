@@ -336,14 +336,17 @@ class CoreController:
         com_vel = get("com_vel") + v_torso
         speed = com_vel[:, :2].norm(dim=-1)
         speed_cmd = get("target_speed")[:, 0]
+        # The heading frame of Eq. 17 and of the lateral swing speedup.
+        yaw = torch.atan2(R[:, 1, 0], R[:, 0, 0])
+        frame_yaw = state.heading if p.heading_hold else yaw
+        cy, sy = torch.cos(frame_yaw), torch.sin(frame_yaw)
 
         # Swing duration per env: linear in the commanded speed (quicker steps when faster).
         swing_s = p.gait.swing_s + p.gait.swing_per_speed_s * (speed_cmd - 1.0)
         if bool((p.lateral_swing_speedup_s_per_mps > 0).any()):  # per env; skipped where all are off
             # Quicker swings while the COM moves sideways towards the swing leg faster than in
             # normal walking (after a lateral push): the foot lands before the body outruns it.
-            ch, sh = torch.cos(state.heading), torch.sin(state.heading)
-            v_lat = -sh * com_vel[:, 0] + ch * com_vel[:, 1]
+            v_lat = -sy * com_vel[:, 0] + cy * com_vel[:, 1]
             toward_swing = torch.where(state.gait.swing == gait.LEFT, v_lat, -v_lat)
             swing_s = swing_s - p.lateral_swing_speedup_s_per_mps * (toward_swing - p.lateral_swing_speed_mps).clamp(min=0)
         swing_s = swing_s.clamp(min=MIN_SWING_S)
@@ -359,9 +362,6 @@ class CoreController:
         q_model = _assemble(_leg(q[..., None], stance)[..., 0], q_prev, stance)
         kin, kin_des = self._kinematics(q, q_model)
         com = pos + (R @ kin.com[..., None])[..., 0]
-        yaw = torch.atan2(R[:, 1, 0], R[:, 0, 0])
-        frame_yaw = state.heading if p.heading_hold else yaw
-        cy, sy = torch.cos(frame_yaw), torch.sin(frame_yaw)
 
         # ---- stance leg: torso stabilization (Eqs. 1-14) ----
         ankle_t = _leg(kin.joint_pos, stance)[:, ANKLE_Y]
