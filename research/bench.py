@@ -43,8 +43,9 @@ def _peak_rss_mb() -> float:
 def bench_env(num_envs: int = 64, seconds: float = 20.0, threads: int = 2, heights_m=(1.8,)) -> dict:
     """Raw MuJoCo stepping and the env's control steps, on the same models, batch and threads.
 
-    physics_steps_per_s: ``mujoco.rollout`` advancing the batch's standing states, 100
-        physics steps per call (call overhead amortized away): the ceiling.
+    physics_steps_per_s: ``mujoco.rollout`` advancing the batch's standing states with the
+        env's controls for the held pose, 100 physics steps per call (call overhead amortized
+        away): the ceiling.
     env_steps_per_s: ``ExoBipedEnv.step`` control steps summed over the batch, with the
         joints held at zero (the same standing physics), observation, rewards and
         bookkeeping included.
@@ -66,6 +67,7 @@ def bench_env(num_envs: int = 64, seconds: float = 20.0, threads: int = 2, heigh
     # measurements alternate in short blocks so that machine noise hits both alike.
     nstep = 100
     control = np.zeros((num_envs, nstep, ph.ncontrol))
+    control[:, :, : ph.nu] = env.control_from_action(td)[:, None, :]  # the env's held pose, not zero torques
     state_out = np.zeros((num_envs, nstep, ph.nstate))
     sensor_out = np.zeros((num_envs, nstep, ph.sensordata.shape[1]))
     datas = [mujoco.MjData(ph.models[0]) for _ in range(ph.threads)]

@@ -372,16 +372,37 @@ _CURVED_COPIES = 5
 """The first position copies, whose curvature qd^T (d^2 s/dq^2) qd is needed (all but V)."""
 
 
-def single_threaded(function: Callable) -> Callable:
-    """Runs ``function`` with one intra-op thread (the caller's setting is restored after).
+THREADED_MIN_BATCH = 512
+"""Batches at least this large keep the caller's intra-op threads (``single_threaded``)."""
 
-    The hot path's tensors are far too small to gain from threads, but at B = 64 some ops
-    (sin, cos, the LU solves) pass ATen's parallel grain and wake the thread pool, which on a
-    loaded 2-core machine has been seen to stall a call from ~3 ms to ~90 ms.
+
+def _batch_size(args) -> int:
+    """The batch size of a hot-path call: an argument's ``batch`` (the controller) or the
+    leading dimension of its first tensor argument; 0 if neither is found."""
+    for a in args:
+        if isinstance(getattr(a, "batch", None), int):
+            return a.batch
+        if isinstance(a, torch.Tensor) and a.dim() > 0:
+            return a.shape[0]
+    return 0
+
+
+def single_threaded(function: Callable) -> Callable:
+    """Runs ``function`` with one intra-op thread for batches below ``THREADED_MIN_BATCH``
+    (the caller's setting is restored after); larger batches keep the caller's threads.
+
+    At B = 64 the hot path's tensors are too small to gain from threads, but some ops (sin,
+    cos, the LU solves) pass ATen's parallel grain and wake the thread pool, which on a
+    loaded 2-core machine has been seen to stall a call from ~3 ms to ~90 ms. At B = 1024
+    two threads cut the controller's tick by about 30% (measured on the 2-core machine:
+    69-73 against 46-52 ms; at B = 256 the two were within noise, at B = 64 one thread was
+    faster, 10-13 against 16-18 ms).
     """
 
     @wraps(function)
     def wrapper(*args, **kwargs):
+        if _batch_size(args) >= THREADED_MIN_BATCH:
+            return function(*args, **kwargs)
         threads = torch.get_num_threads()
         torch.set_num_threads(1)
         try:

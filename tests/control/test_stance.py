@@ -16,6 +16,7 @@ import torch
 
 from research.control.stance import (
     GRAVITY_M_S2,
+    THREADED_MIN_BATCH,
     PendulumParams,
     StanceGains,
     StanceOutput,
@@ -23,6 +24,7 @@ from research.control.stance import (
     ground_reaction_force,
     pendulum_params,
     pendulum_state,
+    single_threaded,
     stance_accelerations,
     stance_torques,
     tilt_vector,
@@ -416,3 +418,23 @@ def test_stance_torques_needs_no_grad_and_returns_no_graph():
     for _ in range(20):
         stance_torques(q, qd, params, gains)
     print(f"stance_torques, B = 64: {(time.perf_counter() - start) / 20 * 1e3:.2f} ms per call")
+
+
+def test_single_threaded_only_below_the_threaded_batch():
+    """Small batches run on one intra-op thread; large ones keep the caller's threads."""
+    seen = []
+
+    @single_threaded
+    def probe(x):
+        seen.append(torch.get_num_threads())
+        return x
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        probe(torch.zeros(THREADED_MIN_BATCH - 1, 4))
+        probe(torch.zeros(THREADED_MIN_BATCH, 4))
+        assert seen == [1, 2]
+        assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)
