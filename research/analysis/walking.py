@@ -15,6 +15,9 @@ the command. Metrics, all measured from the simulation:
 * ``min_swing_clearance_m``: over all steps, the smallest peak sole height reached during a
   swing (a shuffling gait would have ~0);
 * ``lateral_drift_m``: largest |lateral torso displacement| from the start;
+* ``max_torso_yaw_rad`` / ``torso_yaw_rms_rad``: largest and root-mean-square angle between
+  the torso's heading (yaw) and the controller's walking heading, over the measured window
+  (the swinging legs twist the armless torso about the vertical at every step);
 * ``placement_forward_m``: mean forward distance of Eq. 17's swing-foot target ahead of the
   COM at the tick before touchdown, and ``placement_saturated_fraction``: the fraction of
   touchdowns at which that target was clamped at the COM (Eq. 16's radicand <= 0: the COM
@@ -101,6 +104,7 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
     start_xy = obs["torso_pos"][:, :2].numpy().copy()
     com_x, torso_y, times = [], [], []
     max_angle = np.zeros(n)
+    max_yaw, yaw_sq, yaw_count = np.zeros(n), np.zeros(n), np.zeros(n)
     touch_x = [[] for _ in range(n)]
     touch_side = [[] for _ in range(n)]
     peak = np.zeros(n)
@@ -125,6 +129,13 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
         angle = obs["torso_angle"][:, 0].numpy()
         measuring = t > settle_s
         max_angle = np.where(alive & single & measuring, np.maximum(max_angle, angle), max_angle)
+        w, qx, qy, qz = obs["torso_quat"].numpy().T
+        yaw_err = np.arctan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz)) - state.heading.numpy()
+        yaw_err = np.abs(np.remainder(yaw_err + np.pi, 2 * np.pi) - np.pi)
+        counted = alive & measuring
+        max_yaw = np.where(counted, np.maximum(max_yaw, yaw_err), max_yaw)
+        yaw_sq += np.where(counted, yaw_err**2, 0.0)
+        yaw_count += counted
         soles = obs["sole_pos"].numpy().reshape(n, 2, 3)
         swing = state.gait.swing.numpy()
         peak = np.where(single, np.maximum(peak, soles[np.arange(n), swing, 2]), peak)
@@ -160,19 +171,20 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
     times, com_x, torso_y = np.array(times), np.array(com_x), np.array(torso_y)
     if not groups:
         res = _summary(controller, height_m, speed_mps, seconds, seeds, seed0, settle_s, fell_at, times, com_x,
-                       torso_y, start_xy, max_angle, touch_x, touch_side, clearances, placements, push)
+                       torso_y, start_xy, max_angle, touch_x, touch_side, clearances, placements, push,
+                       (max_yaw, yaw_sq, yaw_count))
         return {**res, "launch_speed_mps": launch}
     out = []
     for k in range(groups):
         g = slice(k * seeds, (k + 1) * seeds)
         out.append(_summary(controller, height_m, speed_mps, seconds, seeds, seed0, settle_s, fell_at[g], times,
                             com_x[:, g], torso_y[:, g], start_xy[g], max_angle[g], touch_x[g], touch_side[g],
-                            clearances[g], placements[g], push))
+                            clearances[g], placements[g], push, (max_yaw[g], yaw_sq[g], yaw_count[g])))
     return out
 
 
 def _summary(controller, height_m, speed_mps, seconds, seeds, seed0, settle_s, fell_at, times, com_x, torso_y,
-             start_xy, max_angle, touch_x, touch_side, clearances, placements, push):
+             start_xy, max_angle, touch_x, touch_side, clearances, placements, push, yaw):
     alive = np.isnan(fell_at)
     window = times > settle_s
     res = {
@@ -202,6 +214,9 @@ def _summary(controller, height_m, speed_mps, seconds, seeds, seed0, settle_s, f
         clear = [min(c) for i, c in enumerate(clearances) if alive[i] and c]
         res["min_swing_clearance_m"] = round(float(min(clear)), 4) if clear else None
         res["lateral_drift_m"] = round(float(np.abs(torso_y[:, alive] - start_xy[alive, 1]).max()), 4)
+        max_yaw, yaw_sq, yaw_count = (a[alive] for a in yaw)
+        res["max_torso_yaw_rad"] = round(float(max_yaw.max()), 4)
+        res["torso_yaw_rms_rad"] = round(float(np.sqrt(yaw_sq.sum() / max(yaw_count.sum(), 1))), 4)
         place = np.concatenate([placements[i] for i in np.nonzero(alive)[0]] + [np.zeros(0)])
         if place.size:
             res["placement_forward_m"] = round(float(place.mean()), 4)

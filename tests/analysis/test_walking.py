@@ -9,6 +9,7 @@ def test_core_clipped_walks_six_seconds_on_three_seeds():
     assert res["mean_speed_mps"] > 0.3  # it walks forward, not in place
     assert res["min_swing_clearance_m"] > 0.01  # steps, not a shuffle
     assert res["max_torso_angle_rad"] < 0.15
+    assert 0.0 < res["torso_yaw_rms_rad"] <= res["max_torso_yaw_rad"] < 0.8  # measured; the torso does not spin
 
 
 def test_placement_saturation_is_measured_at_touchdown():
