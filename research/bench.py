@@ -95,6 +95,7 @@ def bench_env(num_envs: int = 64, seconds: float = 20.0, threads: int = 2, heigh
     physics_steps_per_s = raw_steps / raw_time
     env_steps_per_s = env_steps / env_time
     fell = int((ph.qpos[:, 2] < 0.6 * env.scale).sum())
+    raw_fell = int((raw_state[:, ph._qpos0 + 2] < 0.6 * env.scale).sum())
     controller = _bench_controller(env, td, seconds=min(5.0, seconds / 4))
     env.close()
     return {
@@ -106,6 +107,7 @@ def bench_env(num_envs: int = 64, seconds: float = 20.0, threads: int = 2, heigh
         "env_vs_physics": round(env_steps_per_s * ph.substeps / physics_steps_per_s, 4),
         "realtime_factor": round(env_steps_per_s / 50.0, 1),
         "fallen_during_bench": fell,
+        "raw_fallen_during_bench": raw_fell,
         "controller_ms_per_step": controller["ms_per_step"],
         "env_plus_controller_vs_physics": round(
             num_envs * ph.substeps / physics_steps_per_s * 1e3
