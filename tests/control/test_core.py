@@ -202,7 +202,7 @@ def test_no_crossing_keeps_the_swing_target_beside_the_stance_foot():
     side = 1.0 if swing == 0 else -1.0  # +y is left
     com_y = float(obs["torso_pos"][0, 1] + obs["com_pos"][0, 1])
     stance_y = float(obs["sole_pos"][0, 3 * stance + 1]) - com_y
-    _, _, raw = ctrl(obs, state)
+    _, _, raw = CoreController([1.8], replace(ctrl.params, no_crossing=False))(obs, state)
     assert side * float(raw["foot_target"][0, 1]) < side * stance_y  # Eq. 17 alone crosses over
     separated = CoreController([1.8], replace(ctrl.params, no_crossing=True, min_foot_separation_m=0.1))
     _, _, raw = separated(obs, state)
@@ -215,6 +215,7 @@ def test_lateral_swing_speedup_is_a_shorter_swing():
     from dataclasses import replace
 
     ctrl, obs, state = _single_support_obs(0.0)
+    ctrl = CoreController([1.8], replace(ctrl.params, lateral_swing_speedup_s_per_mps=0.0))  # the plain swing
     obs["contact"][0, int(state.gait.swing[0])] = 0.0  # no touchdown at this tick
     k, v0, push = 0.2, 0.25, 0.6
     pushed = _push_sideways(obs, state, push)
@@ -246,8 +247,8 @@ def test_lateral_swing_speedup_acts_per_env_in_a_mixed_batch():
     ctrl, obs, state = _single_support_obs(0.0)
     obs["contact"][0, int(state.gait.swing[0])] = 0.0
     pushed = _push_sideways(obs, state, 0.6)
-    quick = replace(ctrl.params, lateral_swing_speedup_s_per_mps=0.2)
-    both = CoreController([1.8, 1.8], [ctrl.params, quick])
+    off, quick = (replace(ctrl.params, lateral_swing_speedup_s_per_mps=k) for k in (0.0, 0.2))
+    both = CoreController([1.8, 1.8], [off, quick])
     _, _, raw = both(torch.cat([pushed, pushed]), _twice(state))
     _, _, alone = CoreController([1.8], quick)(pushed, state)
     assert torch.allclose(raw["swing_foot_traj"][1], alone["swing_foot_traj"][0], atol=1e-6)
