@@ -110,6 +110,16 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _nonnegative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}")
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
 def _number(text: str) -> float:
     try:
         return float(text)
@@ -193,7 +203,7 @@ def cmd_tune_core(args: argparse.Namespace) -> int:
     result = tune(args.generations, args.popsize, args.seconds, args.seeds, budget_s=args.budget_s,
                   speeds=args.speeds, sigma=args.sigma, pushes=args.pushes, search=args.search,
                   placement_weight=args.placement_weight, fall_weight=args.fall_weight,
-                  torso_weight=args.torso_weight, **kwargs)
+                  torso_weight=args.torso_weight, confirm_seeds=args.confirm_seeds, **kwargs)
     print(json.dumps(result, indent=2))
     return 0
 
@@ -293,6 +303,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="cost per rad of single-support torso angle above 0.15 rad (default 0)")
     p.add_argument("--search", type=_search_list, default=None,
                    help="comma-separated parameters to vary (default: the whole search space)")
+    p.add_argument("--confirm-seeds", type=_nonnegative_int, default=0,
+                   help="re-walk each generation's lowest-cost candidate on this many other seeds; only "
+                        "confirmed costs compete for the written best (default 0: off)")
     p.add_argument("--out-dir", help="start from and write core_1.8m.json and tuning_log.csv here "
                                       "(default: the committed research/control/params)")
     p.set_defaults(func=cmd_tune_core)

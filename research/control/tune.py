@@ -163,11 +163,29 @@ def _cost(res: dict, seconds: float, speed: float, placement_weight: float = 0.0
                  + fall_cost + torso_cost)
 
 
+def _candidate_costs(candidates, seconds, seeds, seed0, speeds, pushes, placement_weight, fall_weight,
+                     torso_weight):
+    """Each candidate's cost (module docstring; averaged over ``speeds``, plus one fall
+    fraction per push) and its first speed's trial summary with every trial's falls."""
+    per_speed = [evaluate(candidates, seconds, seeds, speed=v, seed0=seed0, placement_weight=placement_weight,
+                          fall_weight=fall_weight, torso_weight=torso_weight) for v in speeds]
+    per_push = [evaluate(candidates, seconds, seeds, seed0=seed0, push=Push(f, d, start_s=PUSH_START_S))
+                for f, d in pushes]
+    out = []
+    for k in range(len(candidates)):
+        cost = float(np.mean([trials[k][0] for trials in per_speed]))
+        cost += float(sum(trials[k][0] for trials in per_push))
+        res = per_speed[0][k][1]
+        res = {**res, "fell_at_s": [f for trials in per_speed for f in trials[k][1]["fell_at_s"]]}
+        out.append((cost, res))
+    return out
+
+
 def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: int = 4, sigma: float = 0.2,
          seed: int = 0, out_dir: Path = PARAMS_DIR, budget_s: float | None = None,
          speeds: tuple[float, ...] = (1.0,), pushes: tuple[tuple[float, float], ...] = (),
          search: tuple[str, ...] | None = None, placement_weight: float = 0.0, fall_weight: float = 0.0,
-         torso_weight: float = 0.0) -> dict:
+         torso_weight: float = 0.0, confirm_seeds: int = 0) -> dict:
     """Run CMA-ES from the current parameter file (or the defaults); return the best cost and parameters.
 
     A candidate's cost is the mean of its costs at the commanded ``speeds``, plus, for each
@@ -180,6 +198,12 @@ def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: 
     ``placement_saturated_fraction``; 1 where nothing was measured). ``fall_weight`` and
     ``torso_weight`` weigh the fraction of fallen seeds and the torso angle in single support
     above ``MAX_TORSO_ANGLE_RAD`` (1 rad where nothing was measured).
+
+    ``confirm_seeds`` > 0: the costs are noisy (a push trial over 6 seeds scores in steps of
+    1/6), so the generation's lowest cost is often a lucky draw. Its candidate then walks the
+    same trials again on ``confirm_seeds`` other seeds, and only this confirmed cost (the mean
+    over all its seeds) competes for the best that is written to the parameter file. CMA-ES
+    itself still sees the generation's own costs. The log marks the row ``confirm``.
     """
     _space(search)  # validates the names before any trial
     base = load_params("core-clipped", out_dir / "core_1.8m.json")
@@ -190,6 +214,15 @@ def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: 
     log_path = out_dir / "tuning_log.csv"
     new_log = not log_path.exists()
     t0 = time.time()
+    trials = dict(seconds=seconds, speeds=speeds, pushes=pushes, placement_weight=placement_weight,
+                  fall_weight=fall_weight, torso_weight=torso_weight)
+
+    def log(writer, gen, k, cost, res, params):
+        surv = np.mean([seconds if v is None else v for v in res["fell_at_s"]])
+        writer.writerow([seconds, gen, k, round(cost, 5), round(float(surv), 3), res.get("mean_speed_mps"),
+                         res.get("step_length_m"), res.get("cadence_steps_per_min"),
+                         *[round(_get(params, n), 6) for n in SEARCH_SPACE]])
+
     with log_path.open("a", newline="") as f:
         writer = csv.writer(f)
         if new_log:
@@ -198,28 +231,25 @@ def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: 
         for gen in range(generations):
             xs = es.ask()
             candidates = [decode(x, base, search) for x in xs]
-            per_speed = [evaluate(candidates, seconds, seeds, speed=v, seed0=seed, placement_weight=placement_weight,
-                                  fall_weight=fall_weight, torso_weight=torso_weight) for v in speeds]
-            per_push = [evaluate(candidates, seconds, seeds, seed0=seed, push=Push(f, d, start_s=PUSH_START_S))
-                        for f, d in pushes]
-            costs = []
-            for k, params in enumerate(candidates):
-                cost = float(np.mean([trials[k][0] for trials in per_speed]))
-                cost += float(sum(trials[k][0] for trials in per_push))
-                res = per_speed[0][k][1]
-                res = {**res, "fell_at_s": [f for trials in per_speed for f in trials[k][1]["fell_at_s"]]}
-                costs.append(cost)
-                surv = np.mean([seconds if v is None else v for v in res["fell_at_s"]])
-                writer.writerow([seconds, gen, k, round(cost, 5), round(float(surv), 3), res.get("mean_speed_mps"),
-                                 res.get("step_length_m"), res.get("cadence_steps_per_min"),
-                                 *[round(_get(params, n), 6) for n in SEARCH_SPACE]])
-                if cost < best_cost:
-                    best_cost, best = cost, params
+            scored = _candidate_costs(candidates, seeds=seeds, seed0=seed, **trials)
+            costs = [c for c, _ in scored]
+            for k, (params, (cost, res)) in enumerate(zip(candidates, scored)):
+                log(writer, gen, k, cost, res, params)
             es.tell(xs, costs)
+            k = int(np.argmin(costs))
+            if confirm_seeds > 0:
+                (again, res), = _candidate_costs([candidates[k]], seeds=confirm_seeds, seed0=seed + seeds, **trials)
+                confirmed = (costs[k] * seeds + again * confirm_seeds) / (seeds + confirm_seeds)
+                log(writer, gen, "confirm", confirmed, res, candidates[k])
+            else:
+                confirmed = costs[k]
+            if confirmed < best_cost:
+                best_cost, best = confirmed, candidates[k]
             f.flush()
             (out_dir / "core_1.8m.json").write_text(json.dumps(asdict(best), indent=2))
-            print(f"generation {gen}: best cost {best_cost:.4f}, this generation {min(costs):.4f}, "
-                  f"{time.time() - t0:.0f} s", flush=True)
+            print(f"generation {gen}: best cost {best_cost:.4f}, this generation {min(costs):.4f}"
+                  + (f" (confirmed {confirmed:.4f})" if confirm_seeds > 0 else "") + f", {time.time() - t0:.0f} s",
+                  flush=True)
             if budget_s is not None and time.time() - t0 > budget_s:
                 break
     return {"best_cost": best_cost, "params": asdict(best), "generations": gen + 1}

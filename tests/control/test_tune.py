@@ -69,3 +69,19 @@ def test_a_search_subset_varies_only_the_named_parameters():
     assert moved.swing_kp == base.swing_kp and moved.torso_freq_hz == base.torso_freq_hz
     with pytest.raises(ValueError, match="not in the search space"):
         encode(base, ("no_such_parameter",))
+
+
+def test_confirmation_rewalks_the_generation_best_on_other_seeds(tmp_path):
+    """With confirm_seeds, each generation's lowest cost is re-walked on other seeds and only
+    the confirmed mean competes for the written best; the log marks that row."""
+    import csv
+    import json
+
+    from research.control.tune import tune
+
+    result = tune(generations=2, popsize=2, seconds=0.3, seeds=1, sigma=0.05, out_dir=tmp_path, confirm_seeds=2)
+    rows = list(csv.DictReader((tmp_path / "tuning_log.csv").open()))
+    assert [r["candidate"] for r in rows] == ["0", "1", "confirm", "0", "1", "confirm"]
+    confirmed = [float(r["cost"]) for r in rows if r["candidate"] == "confirm"]
+    assert result["best_cost"] == pytest.approx(min(confirmed), abs=1e-5)
+    assert json.loads((tmp_path / "core_1.8m.json").read_text()) == result["params"]
