@@ -16,8 +16,9 @@ the command. Metrics, all measured from the simulation:
   swing (a shuffling gait would have ~0);
 * ``lateral_drift_m``: largest |lateral torso displacement| from the start;
 * ``max_torso_yaw_rad`` / ``torso_yaw_rms_rad``: largest and root-mean-square angle between
-  the torso's heading (yaw) and the controller's walking heading, over the measured window
-  (the swinging legs twist the armless torso about the vertical at every step);
+  the torso's heading (yaw) and the controller's walking heading (``ControllerState.heading``:
+  world +x unless a path follower steers it, also when ``heading_hold`` is off), over the
+  measured window (the swinging legs twist the armless torso about the vertical at every step);
 * ``placement_forward_m``: mean forward distance of Eq. 17's swing-foot target ahead of the
   COM at the tick before touchdown, and ``placement_saturated_fraction``: the fraction of
   touchdowns at which that target was clamped at the COM (Eq. 16's radicand <= 0: the COM

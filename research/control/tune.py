@@ -5,7 +5,7 @@ The paper's equations fix the structure; gains, timings and the gait's shape par
 tuned their reflex controller). Nothing is tuned per test or per stature.
 
 Objective of a candidate (lower is better), from ``seeds`` walking trials of ``seconds`` at
-the commanded speed, launched at that speed:
+the commanded speed, launched at ``walking.LAUNCH_SPEED_MPS`` (or the command, if lower):
 
     cost = -mean(time before falling) / seconds + 0.5 * |mean speed - command|
            + max(0, 0.45 m - step length) + max(0, step length - 0.85 m)
@@ -201,9 +201,11 @@ def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: 
 
     ``confirm_seeds`` > 0: the costs are noisy (a push trial over 6 seeds scores in steps of
     1/6), so the generation's lowest cost is often a lucky draw. Its candidate then walks the
-    same trials again on ``confirm_seeds`` other seeds, and only this confirmed cost (the mean
-    over all its seeds) competes for the best that is written to the parameter file. CMA-ES
-    itself still sees the generation's own costs. The log marks the row ``confirm``.
+    same speeds and pushes again on ``confirm_seeds`` other seeds (their push times step by
+    0.07 s per seed as usual), and only the confirmed cost, the seed-weighted average of its
+    two costs, competes for the best that is written to the parameter file. CMA-ES itself
+    still sees the generation's own costs. The log's ``confirm`` row holds the confirmed cost
+    beside the survival, speed, step and cadence of the confirming seeds alone.
     """
     _space(search)  # validates the names before any trial
     base = load_params("core-clipped", out_dir / "core_1.8m.json")
@@ -236,7 +238,7 @@ def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: 
             for k, (params, (cost, res)) in enumerate(zip(candidates, scored)):
                 log(writer, gen, k, cost, res, params)
             es.tell(xs, costs)
-            k = int(np.argmin(costs))
+            k = int(np.nanargmin(costs)) if not np.isnan(costs).all() else 0
             if confirm_seeds > 0:
                 (again, res), = _candidate_costs([candidates[k]], seeds=confirm_seeds, seed0=seed + seeds, **trials)
                 confirmed = (costs[k] * seeds + again * confirm_seeds) / (seeds + confirm_seeds)

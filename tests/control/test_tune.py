@@ -71,17 +71,40 @@ def test_a_search_subset_varies_only_the_named_parameters():
         encode(base, ("no_such_parameter",))
 
 
-def test_confirmation_rewalks_the_generation_best_on_other_seeds(tmp_path):
-    """With confirm_seeds, each generation's lowest cost is re-walked on other seeds and only
-    the confirmed mean competes for the written best; the log marks that row."""
+def test_confirmation_rewalks_the_generation_best_on_other_seeds(tmp_path, monkeypatch):
+    """With confirm_seeds, each generation's lowest cost is re-walked on other seeds, and only
+    the confirmed (seed-weighted) cost competes for the written best: a candidate that was
+    lucky on its first seeds is not written. Without it, no confirm rows are logged."""
     import csv
     import json
 
-    from research.control.tune import tune
+    import research.control.tune as tune_module
 
-    result = tune(generations=2, popsize=2, seconds=0.3, seeds=1, sigma=0.05, out_dir=tmp_path, confirm_seeds=2)
+    calls = []
+
+    def fake_costs(candidates, seconds, seeds, seed0, **_):
+        calls.append((len(candidates), seeds, seed0))
+        res = {"fell_at_s": [None] * seeds}
+        generation = sum(1 for c in calls if c[0] > 1)
+        if len(candidates) == 1:  # the confirmation: the lucky one scores badly, the honest one not
+            return [(10.0 if generation == 1 else -1.0, res)]
+        # generation 1: candidate 0 is lucky (-5); generation 2: candidate 1 is honest (-1)
+        costs = [-5.0, 0.0] if generation == 1 else [0.0, -1.0]
+        return [(c, res) for c in costs]
+
+    monkeypatch.setattr(tune_module, "_candidate_costs", fake_costs)
+    result = tune_module.tune(generations=2, popsize=2, seconds=1.0, seeds=2, sigma=0.05, out_dir=tmp_path,
+                              confirm_seeds=6)
     rows = list(csv.DictReader((tmp_path / "tuning_log.csv").open()))
     assert [r["candidate"] for r in rows] == ["0", "1", "confirm", "0", "1", "confirm"]
     confirmed = [float(r["cost"]) for r in rows if r["candidate"] == "confirm"]
-    assert result["best_cost"] == pytest.approx(min(confirmed), abs=1e-5)
+    assert confirmed == pytest.approx([(-5.0 * 2 + 10.0 * 6) / 8, -1.0])
+    assert result["best_cost"] == pytest.approx(-1.0)  # the honest candidate, not the lucky -5
+    assert (1, 6, 2) in calls  # confirmed on 6 seeds after the 2 it was scored on
     assert json.loads((tmp_path / "core_1.8m.json").read_text()) == result["params"]
+
+    plain = tmp_path / "plain"
+    calls.clear()
+    result = tune_module.tune(generations=1, popsize=2, seconds=1.0, seeds=2, sigma=0.05, out_dir=plain)
+    rows = list(csv.DictReader((plain / "tuning_log.csv").open()))
+    assert [r["candidate"] for r in rows] == ["0", "1"] and result["best_cost"] == -5.0
