@@ -24,7 +24,9 @@ falls into; 0.45-0.85 m and at most 140 steps/min are a normal gait at 1 m/s).
 The search starts from ``params/core_1.8m.json`` if it exists (so stages with longer trials
 can follow a first, short one), writes the best parameters so far back to it after every
 generation (the file ``core.load_params`` reads), and appends every evaluation to
-``params/tuning_log.csv``.
+``params/tuning_log.csv``. With ``--confirm-seeds K`` a generation's lowest cost is walked again on K
+other seeds before it can become the written best (see ``tune``): with 6 seeds per push
+trial, the lowest of 16 noisy costs is often a lucky draw.
 
     .venv/bin/research tune-core --generations 40 --popsize 12 --seconds 6 --seeds 4 --speeds 0.7,1.0,1.3
 """
