@@ -372,7 +372,7 @@ _CURVED_COPIES = 5
 """The first position copies, whose curvature qd^T (d^2 s/dq^2) qd is needed (all but V)."""
 
 
-THREADED_MIN_BATCH = 512
+THREADED_MIN_BATCH = 256
 """Batches at least this large keep the caller's intra-op threads (``single_threaded``)."""
 
 
@@ -393,10 +393,10 @@ def single_threaded(function: Callable) -> Callable:
 
     At B = 64 the hot path's tensors are too small to gain from threads, but some ops (sin,
     cos, the LU solves) pass ATen's parallel grain and wake the thread pool, which on a
-    loaded 2-core machine has been seen to stall a call from ~3 ms to ~90 ms. At B = 1024
-    two threads cut the controller's tick by about 30% (measured on the 2-core machine:
-    69-73 against 46-52 ms; at B = 256 the two were within noise, at B = 64 one thread was
-    faster, 10-13 against 16-18 ms).
+    loaded 2-core machine has been seen to stall a call from ~3 ms to ~90 ms. Larger batches
+    gain from two threads (the controller's tick on the idle 2-core machine: 69-73 against
+    46-52 ms at B = 1024, 18-19 against 15-16 ms at B = 256; at B = 128 and 64 the two were
+    within noise, 12-16 ms and 9-10 ms).
     """
 
     @wraps(function)
