@@ -37,7 +37,7 @@ from tqdm import tqdm
 
 from research.control.core import CoreController, load_params
 from research.control.gait import SINGLE
-from research.envs.exo_env import FALL_HEIGHT_M, EnvConfig, ExoBipedEnv
+from research.envs.exo_env import FALL_HEIGHT_M, EnvConfig, ExoBipedEnv, yaw
 
 CONTROL_DT = 0.02
 LAUNCH_SPEED_MPS = 0.2
@@ -130,8 +130,7 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
         angle = obs["torso_angle"][:, 0].numpy()
         measuring = t > settle_s
         max_angle = np.where(alive & single & measuring, np.maximum(max_angle, angle), max_angle)
-        w, qx, qy, qz = obs["torso_quat"].numpy().T
-        yaw_err = np.arctan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz)) - state.heading.numpy()
+        yaw_err = yaw(obs["torso_quat"].numpy()) - state.heading.numpy()
         yaw_err = np.abs(np.remainder(yaw_err + np.pi, 2 * np.pi) - np.pi)
         counted = alive & measuring
         max_yaw = np.where(counted, np.maximum(max_yaw, yaw_err), max_yaw)
@@ -185,7 +184,7 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
 
 
 def _summary(controller, height_m, speed_mps, seconds, seeds, seed0, settle_s, fell_at, times, com_x, torso_y,
-             start_xy, max_angle, touch_x, touch_side, clearances, placements, push, yaw):
+             start_xy, max_angle, touch_x, touch_side, clearances, placements, push, yaw_stats):
     alive = np.isnan(fell_at)
     window = times > settle_s
     res = {
@@ -215,7 +214,7 @@ def _summary(controller, height_m, speed_mps, seconds, seeds, seed0, settle_s, f
         clear = [min(c) for i, c in enumerate(clearances) if alive[i] and c]
         res["min_swing_clearance_m"] = round(float(min(clear)), 4) if clear else None
         res["lateral_drift_m"] = round(float(np.abs(torso_y[:, alive] - start_xy[alive, 1]).max()), 4)
-        max_yaw, yaw_sq, yaw_count = (a[alive] for a in yaw)
+        max_yaw, yaw_sq, yaw_count = (a[alive] for a in yaw_stats)
         res["max_torso_yaw_rad"] = round(float(max_yaw.max()), 4)
         res["torso_yaw_rms_rad"] = round(float(np.sqrt(yaw_sq.sum() / max(yaw_count.sum(), 1))), 4)
         place = np.concatenate([placements[i] for i in np.nonzero(alive)[0]] + [np.zeros(0)])

@@ -122,7 +122,8 @@ def _validate(config: EnvConfig) -> np.ndarray:
     return heights
 
 
-def _yaw(quat: np.ndarray) -> np.ndarray:
+def yaw(quat: np.ndarray) -> np.ndarray:
+    """(N,) heading angle about world z (rad) of (N, 4) quaternions w, x, y, z."""
     w, x, y, z = quat.T
     return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
@@ -224,7 +225,7 @@ class ExoBipedEnv(EnvBase):
         ctrl = self.control_from_action(tensordict)
         ph = self.physics
         x_before = ph.qpos[:, 0].copy()
-        force = self.perturbations.force(ph.time, _yaw(ph.qpos[:, 3:7]))
+        force = self.perturbations.force(ph.time, yaw(ph.qpos[:, 3:7]))
         unstable = ph.step(ctrl, force).unstable
         self.step_count += 1
         any_unstable = unstable.any()
