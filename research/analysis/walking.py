@@ -10,7 +10,8 @@ the command. Metrics, all measured from the simulation:
   averaged over seeds that did not fall (window: after ``settle_s``);
 * ``speed_std_mps``: standard deviation of the 1 s forward COM speeds in the window;
 * ``step_length_m``: mean forward distance between consecutive touchdown positions of
-  opposite feet; ``cadence_steps_per_min``: touchdowns per minute;
+  opposite feet; ``cadence_steps_per_min``: touchdowns per minute (both over the measured
+  window, as the speed: the launch's short first steps are not steady walking);
 * ``max_torso_angle_rad``: largest torso angle P during single support;
 * ``min_swing_clearance_m``: over all steps, the smallest peak sole height reached during a
   swing (a shuffling gait would have ~0);
@@ -142,9 +143,9 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
         td = state.gait.touchdown.numpy()
         stance = state.gait.stance.numpy()
         for i in np.nonzero(td & alive)[0]:
-            touch_x[i].append(soles[i, stance[i], 0])
-            touch_side[i].append(stance[i])
             if measuring:
+                touch_x[i].append(soles[i, stance[i], 0])
+                touch_side[i].append(stance[i])
                 clearances[i].append(peak[i])
                 placements[i].append(prev_place[i])
             peak[i] = 0.0
@@ -207,7 +208,7 @@ def _summary(controller, height_m, speed_mps, seconds, seeds, seed0, settle_s, f
             tx = np.array(touch_x[i])
             if tx.size > 2:
                 lengths.append(np.diff(tx).mean())
-                cadence.append(60.0 * tx.size / (seconds - 0.0))
+                cadence.append(60.0 * tx.size / (seconds - settle_s))
         res["step_length_m"] = round(float(np.mean(lengths)), 4) if lengths else None
         res["cadence_steps_per_min"] = round(float(np.mean(cadence)), 2) if cadence else None
         res["max_torso_angle_rad"] = round(float(max_angle[alive].max()), 4)

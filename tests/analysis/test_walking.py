@@ -10,6 +10,9 @@ def test_core_clipped_walks_six_seconds_on_three_seeds():
     assert res["min_swing_clearance_m"] > 0.01  # steps, not a shuffle
     assert res["max_torso_angle_rad"] < 0.15
     assert 0.0 < res["torso_yaw_rms_rad"] <= res["max_torso_yaw_rad"] < 0.8  # measured; the torso does not spin
+    # Steps, cadence and speed come from the same window: step x cadence is the speed.
+    stepping_speed = res["step_length_m"] * res["cadence_steps_per_min"] / 60.0
+    assert abs(stepping_speed - res["mean_speed_mps"]) < 0.05 * res["mean_speed_mps"], (stepping_speed, res)
 
 
 def test_placement_saturation_is_measured_at_touchdown():
