@@ -266,6 +266,12 @@ def _min_jerk_acc(s: torch.Tensor) -> torch.Tensor:
     return 60 * s * (1 - s) * (1 - 2 * s)
 
 
+_OBS_KEYS = ("torso_pos", "torso_quat", "torso_angvel", "torso_linvel", "joint_pos", "joint_vel", "contact",
+             "com_vel", "target_speed")
+"""The observations a tick reads (``contact_force`` too, with ``heading_hold``)."""
+_GAIT_FIELDS = tuple(f.name for f in fields(gait.GaitState))
+
+
 class CoreController:
     """The paper's core controller for a batch of exo-bipeds (statures may differ).
 
@@ -278,10 +284,15 @@ class CoreController:
             than in float64 at 1024 envs, and walking, pushes and statures gave the same
             outcomes in the acceptance runs (10 seeds x 60 s; see paper_figures/results.md).
             Tests that differentiate numerically ask for float64.
+        compile: run the tick's tensor arithmetic (``_tick``) through ``torch.compile``
+            (inductor, shapes fixed to this batch). Opt-in: the first call compiles for about a
+            minute on a 2-core CPU (less from inductor's on-disk cache); after that a tick at
+            B = 64 costs a fraction of the eager one. The outputs equal the eager ones to
+            float round-off.
     """
 
     def __init__(self, heights_m, params: CoreParams | Sequence[CoreParams] | None = None, dt: float = 0.02,
-                 dtype=torch.float32):
+                 dtype=torch.float32, compile: bool = False):
         self.dt, self.dtype = dt, dtype
         heights = torch.as_tensor(heights_m, dtype=torch.float64).reshape(-1)
         self.batch = heights.numel()
@@ -303,6 +314,10 @@ class CoreController:
         self.q_low = torch.tensor([j.range_rad[0] for j in JOINTS] * 2, **to)
         self.q_high = torch.tensor([j.range_rad[1] for j in JOINTS] * 2, **to)
         self.tau_limit = torch.tensor([j.torque_limit_nm for j in JOINTS] * 2, **to)
+        self._lateral_speedup = bool((p.lateral_swing_speedup_s_per_mps > 0).any())
+        """Whether any env shortens its swing with lateral speed (the parameters are fixed)."""
+        self.compiled = compile
+        self._tick_fn = torch.compile(self._tick, dynamic=False) if compile else self._tick
 
     # ---- state --------------------------------------------------------------------------------
     def initial_state(self, obs: TensorDict) -> ControllerState:
@@ -325,6 +340,22 @@ class CoreController:
     # ---- the tick -----------------------------------------------------------------------------
     @st.single_threaded
     def __call__(self, obs: TensorDict, state: ControllerState):
+        inputs = {k: obs[k] for k in _OBS_KEYS}
+        if self.p.heading_hold:
+            inputs["contact_force"] = obs["contact_force"]
+        gait_state = {f: getattr(state.gait, f) for f in _GAIT_FIELDS}
+        action, new_state, raw = self._tick_fn(inputs, gait_state, state.q_des, state.liftoff_xf, state.heading)
+        new_state = ControllerState(gait=gait.GaitState(**new_state.pop("gait")), **new_state)
+        return TensorDict(action, batch_size=[self.batch]), new_state, raw
+
+    def _tick(self, obs: dict[str, torch.Tensor], gait_state: dict[str, torch.Tensor], q_des: torch.Tensor,
+              liftoff_xf: torch.Tensor, heading: torch.Tensor):
+        """The tick on plain tensors: the observations ``_OBS_KEYS`` (and ``contact_force``
+        with ``heading_hold``), the state's fields; returns the action's, the new state's
+        (``gait`` a dict of the GaitState's fields) and the raw outputs, as dicts. Pure tensor
+        code without data-dependent Python branches, so that ``torch.compile`` takes it whole."""
+        state = ControllerState(gait=gait.GaitState(**gait_state), q_des=q_des, liftoff_xf=liftoff_xf,
+                                heading=heading)
         p, dt, dtype = self.p, self.dt, self.dtype
         B = self.batch
         get = lambda k: obs[k].to(dtype)  # noqa: E731
@@ -343,7 +374,7 @@ class CoreController:
 
         # Swing duration per env: linear in the commanded speed (quicker steps when faster).
         swing_s = p.gait.swing_s + p.gait.swing_per_speed_s * (speed_cmd - 1.0)
-        if bool((p.lateral_swing_speedup_s_per_mps > 0).any()):  # per env; skipped where all are off
+        if self._lateral_speedup:  # per env; skipped where all are off
             # Quicker swings while the COM moves sideways towards the swing leg faster than in
             # normal walking (after a lateral push): the foot lands before the body outruns it.
             v_lat = -sy * com_vel[:, 0] + cy * com_vel[:, 1]
@@ -373,8 +404,12 @@ class CoreController:
         leg_dir_rate = (hip_vel - (hip_vel * leg_dir).sum(-1, keepdim=True) * leg_dir) / leg_len
         torso_z = R[:, :, 2]
         q_p, qd_p = st.pendulum_state(leg_dir, leg_dir_rate, torso_z, torch.linalg.cross(w_world, torso_z))
-        pend = st.stance_torques(q_p, qd_p, self.pendulum, self.torso_gains, mu=p.friction_mu, clip=p.clip,
-                                 decay=p.decay)
+        if self.compiled:
+            pend = st._stance_torques(q_p, qd_p, self.pendulum, self.torso_gains, mu=p.friction_mu, clip=p.clip,
+                                      decay=p.decay, max_iters=20, traced=True)
+        else:
+            pend = st.stance_torques(q_p, qd_p, self.pendulum, self.torso_gains, mu=p.friction_mu, clip=p.clip,
+                                     decay=p.decay)
         axes_w = R[:, None] @ kin.joint_axis[..., None]  # (B, 12, 3, 1) world axes
         axes_w = axes_w[..., 0]
 
@@ -442,16 +477,16 @@ class CoreController:
         # Integrated targets: swing leg from Eq. 26; the other leg follows its measurement.
         q_des = _assemble(q_st, torch.where(single[:, None], q_des_swing, tr_q), stance)
         q_des = torch.where(g_state.touchdown[:, None], q, q_des)  # freeze the landing pose for DS
-        new_state = ControllerState(gait=g_state, q_des=q_des,
-                                    liftoff_xf=torch.where(g_state.liftoff[:, None], xf_now, state.liftoff_xf),
-                                    heading=state.heading)
+        new_state = dict(gait={f: getattr(g_state, f) for f in _GAIT_FIELDS}, q_des=q_des,
+                         liftoff_xf=torch.where(g_state.liftoff[:, None], xf_now, state.liftoff_xf),
+                         heading=state.heading)
         f32 = torch.float32
-        action = TensorDict({
+        action = {
             "q_target": cmd["q"].clamp(self.q_low, self.q_high).to(f32),
             "qd_target": cmd["qd"].clamp(-20, 20).to(f32),
             "tau_ff": cmd["tau"].clamp(-self.tau_limit, self.tau_limit).to(f32),
             "kp": cmd["kp"].to(f32), "kd": cmd["kd"].to(f32),
-        }, batch_size=[B])
+        }
         raw = {"stance_pendulum_torque": pend.torque, "stance_hip_torque": hip_tau, "foot_target": xf_target,
                "swing_foot": xf_now, "swing_foot_traj": xf_traj, "swing_foot_model": xf_model,
                "grf": pend.grf, "clip_iterations": pend.iterations, "torso_angle_P": st.torso_angle(q_p),

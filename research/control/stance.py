@@ -423,6 +423,56 @@ def _requires_grad(*tensors: torch.Tensor) -> bool:
     return torch.is_grad_enabled() and any(t.requires_grad for t in tensors)
 
 
+class _CopySetup:
+    """The constant weights of ``_stance_terms``' copies, for one (q, qd) of B envs."""
+
+    def __init__(self, q: torch.Tensor, qd: torch.Tensor):
+        n_kinetic, n_position = _KINETIC_COPIES, _POSITION_COPIES
+        to = dict(dtype=q.dtype, device=q.device)
+        self.select = torch.eye(n_position, **to).unsqueeze(-1)  # scalar c from copy c
+        self.momentum_select = torch.eye(4, **to).unsqueeze(-1)  # p_i from copy i
+        self.rates = qd.T.unsqueeze(1)  # (4, 1, B)
+        self.curvature_weight = torch.zeros(4, n_kinetic + n_position, q.shape[0], **to)
+        self.curvature_weight[:, n_kinetic:n_kinetic + _CURVED_COPIES] = self.rates
+        # Joint index first, as _frame_columns and _kinetic_energy take it: q (4, copies, B),
+        # qd (4, n_kinetic, B).
+        self.q_copies = q.T.unsqueeze(1).repeat(1, n_kinetic + n_position, 1)
+        self.qd_copies = qd.T.unsqueeze(1).repeat(1, n_kinetic, 1)
+
+
+def _copy_kinetic_energy(frames, qd_copies, p) -> torch.Tensor:
+    """The sum over the kinetic copies and the batch of T, from ``_frame_columns`` of every
+    copy's q and the kinetic copies' qd (as in ``_CopySetup``)."""
+    n_kinetic = _KINETIC_COPIES
+    kinetic_p = tuple(t.expand(n_kinetic, *t.shape) for t in p)  # the batch shape (n_kinetic, B)
+    kinetic_frames = tuple(tuple(column[:, :n_kinetic] for column in frame) for frame in frames)
+    return _kinetic_energy(kinetic_frames, qd_copies, kinetic_p).sum()
+
+
+def _copy_positions(frames, p, select) -> tuple[torch.Tensor, torch.Tensor]:
+    """The position copies' own scalar (X, Y, COM x, y, z, V), summed, and their tilt vector
+    (3, position copies, B), from ``_frame_columns`` of every copy's q."""
+    n_kinetic = _KINETIC_COPIES
+    tilt, com = frames[2][2][:, n_kinetic:], _com(frames, p)[:, n_kinetic:]
+    tilt_x, tilt_y, _ = tilt.unbind(0)
+    positions = torch.stack([tilt_x, tilt_y, *com.unbind(0), _potential_energy(com, p)])
+    return (positions * select).sum(), tilt
+
+
+def _assemble_terms(qd, setup, tilt, dq, ddq, ddqd) -> _StanceTerms:
+    """_StanceTerms from the three derivative passes of ``_stance_terms`` (copy-first layouts)."""
+    n_kinetic = _KINETIC_COPIES
+    rows = lambda x: x.permute(2, 1, 0)  # noqa: E731  (4, copies, B) -> (B, copies, 4): row c from copy c
+    momentum_jacobian = rows(ddq[:, :n_kinetic])  # dp/dq
+    momentum_rate = (momentum_jacobian @ qd.unsqueeze(-1)).squeeze(-1)  # (dp/dq) qd
+    kinetic_q = 0.5 * (qd.unsqueeze(-2) @ momentum_jacobian).squeeze(-2)  # dT/dq
+    jacobian = rows(dq[:, n_kinetic:])  # (B, 6, 4): X, Y, com, V
+    curvature = (ddq[:, n_kinetic:n_kinetic + _CURVED_COPIES] * setup.rates).sum(0).T  # (B, 5)
+    return _StanceTerms(D=rows(ddqd), bias_force=momentum_rate - kinetic_q + jacobian[:, 5],
+                        tilt_xy=tilt[:2, 0].T, tilt_jacobian=jacobian[:, :2], tilt_curvature=curvature[:, :2],
+                        com_jacobian=jacobian[:, 2:5], com_bias=curvature[:, 2:])
+
+
 def _stance_terms(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams) -> _StanceTerms:
     """D and C qd + G of Eq. 2 by automatic differentiation of T and V (Eq. 1), the X, Y terms
     of Eq. 8 and the COM Jacobian and bias, from q, qd (B, 4) (rad, rad/s), by batched
@@ -449,43 +499,45 @@ def _stance_terms(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams) -> 
     differentiable = _requires_grad(q, qd, *p)
     if not differentiable:
         q, qd, p = q.detach(), qd.detach(), tuple(t.detach() for t in p)
-    n_kinetic, n_position = _KINETIC_COPIES, _POSITION_COPIES
-    kinetic_p = tuple(t.expand(n_kinetic, *t.shape) for t in p)  # the batch shape (n_kinetic, B)
-    select = torch.eye(n_position, dtype=q.dtype, device=q.device).unsqueeze(-1)  # scalar c from copy c
-    momentum_select = torch.eye(4, dtype=q.dtype, device=q.device).unsqueeze(-1)  # p_i from copy i
-    rates = qd.T.unsqueeze(1)  # (4, 1, B)
-    curvature_weight = torch.zeros(4, n_kinetic + n_position, q.shape[0], dtype=q.dtype, device=q.device)
-    curvature_weight[:, n_kinetic:n_kinetic + _CURVED_COPIES] = rates
+    setup = _CopySetup(q, qd)
+    q_copies, qd_copies = setup.q_copies, setup.qd_copies
     with torch.enable_grad():
-        # Joint index first, as _frame_columns and _kinetic_energy take it: q (4, copies, B),
-        # qd (4, n_kinetic, B).
-        q_copies = q.T.unsqueeze(1).repeat(1, n_kinetic + n_position, 1)
-        qd_copies = qd.T.unsqueeze(1).repeat(1, n_kinetic, 1)
         for x in (q_copies, qd_copies):
             if not x.requires_grad:
                 x.requires_grad_()
         frames = _frame_columns(q_copies)
-        kinetic_frames = tuple(tuple(column[:, :n_kinetic] for column in frame) for frame in frames)
-        tilt, com = frames[2][2][:, n_kinetic:], _com(frames, p)[:, n_kinetic:]
-        tilt_x, tilt_y, _ = tilt.unbind(0)
-        positions = torch.stack([tilt_x, tilt_y, *com.unbind(0), _potential_energy(com, p)])
-        momentum, = torch.autograd.grad(_kinetic_energy(kinetic_frames, qd_copies, kinetic_p).sum(), qd_copies,
-                                        create_graph=True)
-        dq, = torch.autograd.grad((positions * select).sum(), q_copies, create_graph=True)
-        second = (momentum * momentum_select).sum() + (dq * curvature_weight).sum()
+        position_sum, tilt = _copy_positions(frames, p, setup.select)
+        momentum, = torch.autograd.grad(_copy_kinetic_energy(frames, qd_copies, p), qd_copies, create_graph=True)
+        dq, = torch.autograd.grad(position_sum, q_copies, create_graph=True)
+        second = (momentum * setup.momentum_select).sum() + (dq * setup.curvature_weight).sum()
         ddq, ddqd = torch.autograd.grad(second, (q_copies, qd_copies), create_graph=differentiable)
-    rows = lambda x: x.permute(2, 1, 0)  # noqa: E731  (4, copies, B) -> (B, copies, 4): row c from copy c
-    momentum_jacobian = rows(ddq[:, :n_kinetic])  # dp/dq
-    momentum_rate = (momentum_jacobian @ qd.unsqueeze(-1)).squeeze(-1)  # (dp/dq) qd
-    kinetic_q = 0.5 * (qd.unsqueeze(-2) @ momentum_jacobian).squeeze(-2)  # dT/dq
-    jacobian = rows(dq[:, n_kinetic:])  # (B, 6, 4): X, Y, com, V
-    curvature = (ddq[:, n_kinetic:n_kinetic + _CURVED_COPIES] * rates).sum(0).T  # (B, 5)
-    terms = _StanceTerms(D=rows(ddqd), bias_force=momentum_rate - kinetic_q + jacobian[:, 5],
-                         tilt_xy=tilt[:2, 0].T, tilt_jacobian=jacobian[:, :2], tilt_curvature=curvature[:, :2],
-                         com_jacobian=jacobian[:, 2:5], com_bias=curvature[:, 2:])
+    terms = _assemble_terms(qd, setup, tilt, dq, ddq, ddqd)
     if differentiable:
         return terms
     return _StanceTerms(*(t.detach() for t in _shallow_tuple(terms)))
+
+
+def _stance_terms_func(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams) -> _StanceTerms:
+    """``_stance_terms`` by ``torch.func.grad`` instead of ``torch.autograd.grad``: the same
+    three derivative passes of T and the position scalars, as pure functions, so that
+    ``torch.compile`` traces them into one graph (the controller's ``compile=True``). No graph
+    is returned. Slower than ``_stance_terms`` in eager mode (tested equal)."""
+    p = tuple(t.detach() for t in _shallow_tuple(params))
+    q, qd = q.detach(), qd.detach()
+    setup = _CopySetup(q, qd)
+
+    def positions(q_copies):
+        return _copy_positions(_frame_columns(q_copies), p, setup.select)
+
+    def second(q_copies, qd_copies):
+        frames = _frame_columns(q_copies)
+        momentum = grad(lambda qd_: _copy_kinetic_energy(frames, qd_, p))(qd_copies)
+        dq, tilt = grad(positions, has_aux=True)(q_copies)
+        total = (momentum * setup.momentum_select).sum() + (dq * setup.curvature_weight).sum()
+        return total, (dq, tilt)
+
+    (ddq, ddqd), (dq, tilt) = grad(second, argnums=(0, 1), has_aux=True)(setup.q_copies, setup.qd_copies)
+    return _assemble_terms(qd, setup, tilt, dq, ddq, ddqd)
 
 
 def _constrained_accelerations(qd: torch.Tensor, terms: _StanceTerms, gains: StanceGains) -> torch.Tensor:
@@ -608,12 +660,21 @@ def stance_torques(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams, ga
         decay: lambda of Eq. 14, in (0, 1).
         max_iters: bound on the decay steps.
     """
-    terms = _stance_terms(q, qd, params)
+    return _stance_torques(q, qd, params, gains, mu, clip, decay, max_iters)
+
+
+def _stance_torques(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams, gains: StanceGains, mu: float,
+                    clip: bool, decay: float, max_iters: int, traced: bool = False) -> StanceOutput:
+    """``stance_torques`` without its thread and grad settings. ``traced=True`` is the form
+    ``torch.compile`` takes whole: the terms by ``_stance_terms_func`` and the decay loop run
+    on every call, without the data-dependent check of whether any env left the cone (the
+    outputs are the same: an env inside the cone keeps n = 0 and its qdd)."""
+    terms = (_stance_terms_func if traced else _stance_terms)(q, qd, params)
     qdd = _constrained_accelerations(qd, terms, gains)
     total_mass = params.leg_mass + params.upper_mass
     grf = _grf(terms, qdd, total_mass)
     iterations = torch.zeros(q.shape[0], dtype=torch.int64, device=q.device)
-    if clip and not bool(_in_friction_cone(grf, mu).all()):
+    if clip and (traced or not bool(_in_friction_cone(grf, mu).all())):
         qdd0 = torch.linalg.solve(terms.D, -terms.bias_force)
         shrink = 1 - (1 - decay) ** torch.arange(max_iters + 1, dtype=q.dtype, device=q.device)  # after n steps
         grf_steps = grf - shrink[:, None, None] * (grf - _grf(terms, qdd0, total_mass))  # (max_iters + 1, B, 3)
