@@ -40,7 +40,8 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def bench_env(num_envs: int = 64, seconds: float = 20.0, threads: int = 2, heights_m=(1.8,)) -> dict:
+def bench_env(num_envs: int = 64, seconds: float = 20.0, threads: int = 2, heights_m=(1.8,),
+              compile_controller: bool = False) -> dict:
     """Raw MuJoCo stepping and the env's control steps, on the same models, batch and threads.
 
     physics_steps_per_s: ``mujoco.rollout`` advancing the batch's standing states with the
@@ -50,6 +51,8 @@ def bench_env(num_envs: int = 64, seconds: float = 20.0, threads: int = 2, heigh
         joints held at zero (the same standing physics), observation, rewards and
         bookkeeping included.
     env_vs_physics: env_steps_per_s * substeps / physics_steps_per_s (1.0 = no overhead).
+    compile_controller: time the core controller built with ``compile=True`` (its compile,
+        in the warm-up, is not timed).
     """
     import mujoco
 
@@ -96,7 +99,7 @@ def bench_env(num_envs: int = 64, seconds: float = 20.0, threads: int = 2, heigh
     env_steps_per_s = env_steps / env_time
     fell = int((ph.qpos[:, 2] < 0.6 * env.scale).sum())
     raw_fell = int((raw_state[:, ph._qpos0 + 2] < 0.6 * env.scale).sum())
-    controller = _bench_controller(env, td, seconds=min(5.0, seconds / 4))
+    controller = _bench_controller(env, td, seconds=min(5.0, seconds / 4), compile=compile_controller)
     env.close()
     return {
         "num_envs": num_envs,
@@ -109,6 +112,7 @@ def bench_env(num_envs: int = 64, seconds: float = 20.0, threads: int = 2, heigh
         "fallen_during_bench": fell,
         "raw_fallen_during_bench": raw_fell,
         "controller_ms_per_step": controller["ms_per_step"],
+        "controller_compiled": compile_controller,
         "env_plus_controller_vs_physics": round(
             num_envs * ph.substeps / physics_steps_per_s * 1e3
             / (1e3 * num_envs / env_steps_per_s + controller["ms_per_step"]), 4),
@@ -116,14 +120,14 @@ def bench_env(num_envs: int = 64, seconds: float = 20.0, threads: int = 2, heigh
     }
 
 
-def _bench_controller(env, td, seconds: float) -> dict:
+def _bench_controller(env, td, seconds: float, compile: bool = False) -> dict:
     """Milliseconds per control tick of the core controller for the env's whole batch."""
     from research.control.core import CoreController
 
-    ctrl = CoreController(env.heights)
+    ctrl = CoreController(env.heights, compile=compile)
     obs = env.reset()
     state = ctrl.initial_state(obs)
-    ctrl(obs, state)  # warm-up
+    ctrl(obs, ctrl(obs, state)[1])  # warm-up (and compilation)
     ticks, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds or ticks < 3:
         _, state, _ = ctrl(obs, state)

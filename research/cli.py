@@ -92,7 +92,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     from research.bench import bench_env, bench_kinematics
 
-    result = {} if args.kinematics_only else bench_env(args.num_envs, args.seconds, threads=args.threads)
+    result = {} if args.kinematics_only else bench_env(args.num_envs, args.seconds, threads=args.threads,
+                                                       compile_controller=args.compile_controller)
     kin = bench_kinematics(args.num_envs, min(args.seconds, 2.0), dtype=getattr(torch, args.dtype))
     result["kinematics_ms_per_call"] = kin["kinematics_ms_per_call"]
     result.setdefault("num_envs", args.num_envs)
@@ -252,6 +253,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seconds", type=_positive_float, default=20.0, help="total measuring time (default 20)")
     p.add_argument("--threads", type=_positive_int, default=2, help="physics threads (default 2)")
     p.add_argument("--kinematics-only", action="store_true", help="time only the kinematics call")
+    p.add_argument("--compile-controller", action="store_true",
+                   help="time the core controller with torch.compile (compiles first, about a minute)")
     p.add_argument("--dtype", choices=("float32", "float64"), default="float32")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_bench)

@@ -1,5 +1,7 @@
 """The composed core controller: one batched call, valid commands, both variants, resets."""
 
+import os
+
 import numpy as np
 import pytest
 import torch
@@ -252,3 +254,26 @@ def test_lateral_swing_speedup_acts_per_env_in_a_mixed_batch():
     _, _, raw = both(torch.cat([pushed, pushed]), _twice(state))
     _, _, alone = CoreController([1.8], quick)(pushed, state)
     assert torch.allclose(raw["swing_foot_traj"][1], alone["swing_foot_traj"][0], atol=1e-6)
+
+
+@pytest.mark.skipif(not os.environ.get("RESEARCH_TEST_COMPILE"),
+                    reason="torch.compile takes about a minute; set RESEARCH_TEST_COMPILE=1")
+def test_compiled_tick_equals_the_eager_one():
+    """compile=True gives the eager tick's commands and state to float32 round-off while walking."""
+    env = ExoBipedEnv(EnvConfig(num_envs=4, heights_m=(1.6, 1.8, 2.0, 1.8), init_forward_speed_mps=(0.2, 0.2)),
+                      seed=3)
+    eager, compiled = CoreController(env.heights), CoreController(env.heights, compile=True)
+    obs = env.reset()
+    state = eager.initial_state(obs)
+    for _ in range(60):
+        action, next_state, raw = eager(obs, state)
+        a_c, s_c, r_c = compiled(obs, state)
+        for key in ("q_target", "kp", "kd"):
+            torch.testing.assert_close(a_c[key], action[key], rtol=0, atol=1e-3)
+        for key in ("qd_target", "tau_ff"):  # the damped-least-squares IK amplifies round-off
+            torch.testing.assert_close(a_c[key], action[key], rtol=1e-3, atol=0.05)
+        assert torch.equal(s_c.gait.stance, next_state.gait.stance) and torch.equal(s_c.gait.phase,
+                                                                                    next_state.gait.phase)
+        assert torch.equal(r_c["clip_iterations"], raw["clip_iterations"])
+        state = next_state
+        obs = env.step(obs.update(action))["next"]

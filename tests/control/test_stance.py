@@ -393,6 +393,27 @@ def test_hot_path_matches_the_full_matrix_reference():
     close(stance_torques(q, qd, params, gains, clip=False).torque, (D @ qdd.unsqueeze(-1)).squeeze(-1) + bias)
 
 
+def test_traced_form_equals_the_autograd_hot_path():
+    """The form the controller's ``compile=True`` traces (terms by torch.func.grad, the decay
+    loop always run) gives what ``stance_torques`` does, both branches of the loop included."""
+    from research.control.stance import _stance_torques
+
+    rng = np.random.default_rng(6)
+    params = pendulum_params([1.3, 1.6, 1.8, 2.0, 2.3, 1.7, 1.9])
+    q, qd = _random_states(rng, 7)
+    q[0], qd[0] = 0.02, 0.0  # inside the friction cone
+    gains = StanceGains.from_poles(1.5, 1.2)
+    for clip in (True, False):
+        reference = stance_torques(q, qd, params, gains, clip=clip)
+        traced = _stance_torques(q, qd, params, gains, 0.8, clip, 0.5, 20, traced=True)
+        for f in fields(StanceOutput):
+            torch.testing.assert_close(getattr(traced, f.name), getattr(reference, f.name), rtol=1e-12, atol=1e-9)
+    inside = stance_torques(q[:1], qd[:1], _select(params, [0]), gains)
+    assert int(inside.iterations[0]) == 0
+    traced = _stance_torques(q[:1], qd[:1], _select(params, [0]), gains, 0.8, True, 0.5, 20, traced=True)
+    assert torch.equal(traced.qdd, inside.qdd)  # n = 0 keeps qdd exactly
+
+
 def test_stance_torques_needs_no_grad_and_returns_no_graph():
     params = pendulum_params([1.8] * 4)
     q, qd = _random_states(np.random.default_rng(7), 4)
