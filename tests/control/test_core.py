@@ -270,8 +270,10 @@ def test_compiled_tick_equals_the_eager_one():
         a_c, s_c, r_c = compiled(obs, state)
         for key in ("q_target", "kp", "kd"):
             torch.testing.assert_close(a_c[key], action[key], rtol=0, atol=1e-3)
-        for key in ("qd_target", "tau_ff"):  # the damped-least-squares IK amplifies round-off
-            torch.testing.assert_close(a_c[key], action[key], rtol=1e-3, atol=0.05)
+        # The damped-least-squares IK amplifies round-off: the eager float32 tick itself differs
+        # from a float64 one by up to 0.007 rad/s and 0.23 N m on a 64-env walk.
+        torch.testing.assert_close(a_c["qd_target"], action["qd_target"], rtol=0, atol=0.03)
+        torch.testing.assert_close(a_c["tau_ff"], action["tau_ff"], rtol=0, atol=0.5)
         assert torch.equal(s_c.gait.stance, next_state.gait.stance) and torch.equal(s_c.gait.phase,
                                                                                     next_state.gait.phase)
         assert torch.equal(r_c["clip_iterations"], raw["clip_iterations"])
