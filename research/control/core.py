@@ -126,6 +126,12 @@ class CoreParams:
     """Feedback keeping the swing foot level and pointing along the heading (1/s)."""
     midstance_speed_ratio: float = 0.85
     """Forward orbital energy: that of a LIPM passing the stance foot at this fraction of the command."""
+    forward_target_offset_m: float = 0.0
+    """Added to Eq. 17's forward target (m): a constant term, as in SIMBICON's foot placement
+    (0: the paper's Eq. 17). Not used by the committed gait (see paper_figures/results.md)."""
+    forward_target_per_mps: float = 0.0
+    """Added to Eq. 17's forward target per m/s of forward COM speed (s): SIMBICON's velocity
+    term c_v (0: the paper's Eq. 17). Not used by the committed gait."""
     lateral_energy: float = -0.08
     """Lateral orbital energy (J/kg): negative, so the COM does not cross the stance foot."""
     reflex_knee_nm: float = 40.0
@@ -553,6 +559,8 @@ class CoreController:
         energy = fp.desired_energies(speed_cmd, p.midstance_speed_ratio, p.lateral_energy)
         place = fp.foot_placement(v_head, com_height, st.torso_angle(q_p), energy, self.hip_lateral,
                                   side == gait.LEFT)
+        place = torch.stack([place[:, 0] + p.forward_target_offset_m + p.forward_target_per_mps * v_head[:, 0],
+                             place[:, 1]], -1)
         if p.no_crossing:
             stance_rel = sw.foot_position_rel_com(kin, R, com[:, 2], g_state.stance)
             stance_lateral = -sy * stance_rel[:, 0] + cy * stance_rel[:, 1]

@@ -211,6 +211,19 @@ def test_no_crossing_keeps_the_swing_target_beside_the_stance_foot():
     assert side * (float(raw["foot_target"][0, 1]) - stance_y) == pytest.approx(0.1, abs=0.01)
 
 
+def test_forward_target_terms_add_to_eq_17_forward_target():
+    """forward_target_offset_m + forward_target_per_mps x forward COM speed, on Eq. 17's target."""
+    from dataclasses import replace
+
+    ctrl, obs, state = _single_support_obs(0.0)
+    v_forward = float((obs["com_vel"] + obs["torso_linvel"])[0, 0])
+    assert v_forward > 0.1 and float(state.heading[0]) == 0.0  # heading frame = world frame
+    plain = CoreController([1.8], replace(ctrl.params, forward_target_offset_m=0.0, forward_target_per_mps=0.0))
+    shifted = CoreController([1.8], replace(ctrl.params, forward_target_offset_m=0.03, forward_target_per_mps=0.05))
+    moved = float(shifted(obs, state)[2]["foot_target"][0, 0] - plain(obs, state)[2]["foot_target"][0, 0])
+    assert moved == pytest.approx(0.03 + 0.05 * v_forward, abs=1e-5)
+
+
 def test_lateral_swing_speedup_is_a_shorter_swing():
     """With the COM moving towards the swing leg at v, the swing follows the trajectory of a
     swing shorter by k (v - v0)."""
