@@ -412,7 +412,7 @@ class CoreController:
         q_p, qd_p = st.pendulum_state(leg_dir, leg_dir_rate, torso_z, torch.linalg.cross(w_world, torso_z))
         if self.compiled:
             pend = st._stance_torques(q_p, qd_p, self.pendulum, self.torso_gains, mu=p.friction_mu, clip=p.clip,
-                                      decay=p.decay, max_iters=20, traced=True)
+                                      decay=p.decay, max_iters=st.MAX_DECAY_ITERS, traced=True)
         else:
             pend = st.stance_torques(q_p, qd_p, self.pendulum, self.torso_gains, mu=p.friction_mu, clip=p.clip,
                                      decay=p.decay)

@@ -632,8 +632,13 @@ def _torso_torque_world(q: torch.Tensor, hip_torque: torch.Tensor) -> torch.Tens
 
 @single_threaded
 @torch.no_grad()
+MAX_DECAY_ITERS = 20
+"""Bound on the decay steps of Eq. 14."""
+
+
 def stance_torques(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams, gains: StanceGains,
-                   mu: float = 0.8, clip: bool = True, decay: float = 0.5, max_iters: int = 20) -> StanceOutput:
+                   mu: float = 0.8, clip: bool = True, decay: float = 0.5,
+                   max_iters: int = MAX_DECAY_ITERS) -> StanceOutput:
     """The stance-leg core controller: Eq. 10 for qdd, Eq. 2 for the torques, Eq. 11/14 for
     the friction cone. Runs with or without grad enabled; the outputs carry no graph.
 
