@@ -630,12 +630,12 @@ def _torso_torque_world(q: torch.Tensor, hip_torque: torch.Tensor) -> torch.Tens
     return (hip_torque[:, :1] * a_hy_cross_k + hip_torque[:, 1:] * k_cross_a_hx) / determinant
 
 
-@single_threaded
-@torch.no_grad()
 MAX_DECAY_ITERS = 20
 """Bound on the decay steps of Eq. 14."""
 
 
+@single_threaded
+@torch.no_grad()
 def stance_torques(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams, gains: StanceGains,
                    mu: float = 0.8, clip: bool = True, decay: float = 0.5,
                    max_iters: int = MAX_DECAY_ITERS) -> StanceOutput:
