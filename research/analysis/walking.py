@@ -108,7 +108,6 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
     max_angle = np.zeros(n)
     max_yaw, yaw_sq, yaw_count = np.zeros(n), np.zeros(n), np.zeros(n)
     touch_x = [[] for _ in range(n)]
-    touch_side = [[] for _ in range(n)]
     peak = np.zeros(n)
     clearances = [[] for _ in range(n)]
     placements = [[] for _ in range(n)]
@@ -145,7 +144,6 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
         for i in np.nonzero(td & alive)[0]:
             if measuring:
                 touch_x[i].append(soles[i, stance[i], 0])
-                touch_side[i].append(stance[i])
                 clearances[i].append(peak[i])
                 placements[i].append(prev_place[i])
             peak[i] = 0.0
@@ -172,20 +170,20 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
     times, com_x, torso_y = np.array(times), np.array(com_x), np.array(torso_y)
     if not groups:
         res = _summary(controller, height_m, speed_mps, seconds, seeds, seed0, settle_s, fell_at, times, com_x,
-                       torso_y, start_xy, max_angle, touch_x, touch_side, clearances, placements, push,
+                       torso_y, start_xy, max_angle, touch_x, clearances, placements, push,
                        (max_yaw, yaw_sq, yaw_count))
         return {**res, "launch_speed_mps": launch}
     out = []
     for k in range(groups):
         g = slice(k * seeds, (k + 1) * seeds)
         out.append(_summary(controller, height_m, speed_mps, seconds, seeds, seed0, settle_s, fell_at[g], times,
-                            com_x[:, g], torso_y[:, g], start_xy[g], max_angle[g], touch_x[g], touch_side[g],
+                            com_x[:, g], torso_y[:, g], start_xy[g], max_angle[g], touch_x[g],
                             clearances[g], placements[g], push, (max_yaw[g], yaw_sq[g], yaw_count[g])))
     return out
 
 
 def _summary(controller, height_m, speed_mps, seconds, seeds, seed0, settle_s, fell_at, times, com_x, torso_y,
-             start_xy, max_angle, touch_x, touch_side, clearances, placements, push, yaw_stats):
+             start_xy, max_angle, touch_x, clearances, placements, push, yaw_stats):
     alive = np.isnan(fell_at)
     window = times > settle_s
     res = {
