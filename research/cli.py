@@ -134,7 +134,7 @@ def _positive_float(text: str) -> float:
 
 
 def _controller(text: str) -> str:
-    from research.control.core import CONTROLLERS
+    from research.analysis.walking import CONTROLLERS
 
     if text not in CONTROLLERS:
         raise argparse.ArgumentTypeError(f"unknown controller {text!r}; choose one of {', '.join(CONTROLLERS)}")
@@ -168,13 +168,29 @@ def _check_output(parser, path) -> None:
         parser.error(f"cannot write {path}: {e.strerror}")
 
 
+def _check_checkpoint(args: argparse.Namespace) -> None:
+    """A learned controller's policy file must exist and load; a core controller takes none."""
+    if args.checkpoint is None:
+        if args.controller != "global":
+            return
+    elif args.controller != "global":
+        args.parser.error(f"--checkpoint is for a learned controller (global), not {args.controller}")
+    from research.algos.policy import DEFAULT_CHECKPOINTS, CheckpointError, load_policy_file
+
+    try:
+        load_policy_file(args.checkpoint or DEFAULT_CHECKPOINTS[args.controller])
+    except CheckpointError as e:
+        args.parser.error(str(e))
+
+
 def cmd_walk(args: argparse.Namespace) -> int:
     from research.analysis.walking import run_walk
 
+    _check_checkpoint(args)
     _check_output(args.parser, args.log)
     _check_output(args.parser, args.video)
     result = run_walk(args.controller, args.height, args.speed, args.seconds, args.seeds, log_path=args.log,
-                      video_path=args.video, seed0=args.seed)
+                      video_path=args.video, seed0=args.seed, checkpoint=args.checkpoint)
     print(json.dumps(result, indent=2) if args.json else result)
     return 0
 
@@ -182,9 +198,10 @@ def cmd_walk(args: argparse.Namespace) -> int:
 def cmd_push(args: argparse.Namespace) -> int:
     from research.analysis.walking import Push, run_walk
 
+    _check_checkpoint(args)
     push = Push(force_n=args.force, direction_rad=args.direction, duration_s=args.duration)
     result = run_walk(args.controller, args.height, args.speed, push.start_s + 0.07 * args.seeds + args.after,
-                      args.seeds, push=push, seed0=args.seed)
+                      args.seeds, push=push, seed0=args.seed, checkpoint=args.checkpoint)
     keys = ("controller", "height_m", "speed_cmd_mps", "force_n", "direction_rad", "duration_s", "seeds",
             "survived", "falls", "fell_at_s")
     out = {k: result[k] for k in keys}
@@ -205,6 +222,59 @@ def cmd_tune_core(args: argparse.Namespace) -> int:
                   torso_weight=args.torso_weight, confirm_seeds=args.confirm_seeds, **kwargs)
     print(json.dumps(result, indent=2))
     return 0
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from research.algos.train import RunError, resolve, resume, train
+
+    parser = args.parser
+    try:
+        if args.resume:
+            if args.run_dir or args.method or args.env:
+                parser.error("--resume DIR continues a run with its own config; give only --iterations or --steps")
+            result = resume(args.resume, _iterations_for(args, Path(args.resume)), wandb_mode=args.wandb,
+                            progress=not args.no_progress)
+        else:
+            if not args.run_dir:
+                parser.error("give --run-dir DIR for a new run (or --resume DIR)")
+            if bool(args.method) == bool(args.env):
+                parser.error("give one of --method global or --env gym:NAME")
+            if args.iterations is None and args.steps is None:
+                parser.error("give --iterations K or --steps S")
+            cfg = resolve(args.method, args.env, args.preset, num_envs=args.num_envs, seed=args.seed,
+                          heights_m=args.height, reward=args.reward, compile=args.compile or None, iterations=1)
+            iterations = args.iterations or -(-args.steps // cfg.ppo.frames_per_iteration)
+            from dataclasses import replace
+
+            result = train(replace(cfg, iterations=iterations), args.run_dir, wandb_mode=args.wandb,
+                           progress=not args.no_progress)
+    except RunError as e:
+        parser.error(str(e))
+    print(json.dumps(result, indent=2) if args.json else result)
+    return 0
+
+
+def _iterations_for(args, run_dir: Path) -> int | None:
+    """--iterations, or --steps converted with the run's own collection size."""
+    if args.steps is None:
+        return args.iterations
+    conf = run_dir / "config.json"
+    if not conf.exists():
+        return None  # resume() reports the missing run
+    p = json.loads(conf.read_text())["ppo"]
+    return -(-args.steps // (p["num_envs"] * p["steps_per_env"]))
+
+
+def _height_list(text: str) -> tuple[float, ...]:
+    return tuple(_height(v) for v in text.split(","))
+
+
+def _reward(text: str) -> str:
+    from research.envs.rewards import REWARD_PRESETS
+
+    if text not in REWARD_PRESETS:
+        raise argparse.ArgumentTypeError(f"unknown reward preset {text!r}; choose one of {', '.join(REWARD_PRESETS)}")
+    return text
 
 
 def _speed_list(text: str) -> tuple[float, ...]:
@@ -260,11 +330,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_bench)
 
     def walking_args(p):
-        p.add_argument("--controller", type=_controller, default="core-clipped", help="core-clipped or raw-core")
+        p.add_argument("--controller", type=_controller, default="core-clipped",
+                       help="core-clipped, raw-core or global (the learned residual policy)")
         p.add_argument("--height", type=_height, default=1.8, help="stature in m (default 1.8)")
         p.add_argument("--speed", type=_positive_float, default=1.0, help="commanded speed, m/s (default 1.0)")
         p.add_argument("--seeds", type=_positive_int, default=10, help="envs, one seed each (default 10)")
         p.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+        p.add_argument("--checkpoint", help="policy file of a learned controller (default: the committed one)")
         p.add_argument("--json", action="store_true", help="print JSON")
         p.set_defaults(parser=p)
 
@@ -283,6 +355,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=_positive_float, default=0.1, help="push duration, s (default 0.1)")
     p.add_argument("--after", type=_positive_float, default=5.0, help="walking time after the last push, s")
     p.set_defaults(func=cmd_push)
+
+    p = sub.add_parser("train", help="train a residual PPO policy (or PPO on a gymnasium task)")
+    p.add_argument("--method", choices=("global",), help="residual method on the core controller")
+    p.add_argument("--env", help="gym:NAME, e.g. gym:Hopper-v5 (PPO alone, no residual layer)")
+    p.add_argument("--preset", help="PPO preset: paper (default with --method) or gym_mujoco (default with --env)")
+    p.add_argument("--height", type=_height_list, default=None,
+                   help="training stature(s) in m, comma-separated to mix them (default 1.8)")
+    p.add_argument("--num-envs", type=_positive_int, default=None, help="envs collected in parallel (preset's)")
+    p.add_argument("--iterations", type=_positive_int, help="train to this many iterations")
+    p.add_argument("--steps", type=_positive_int, help="train to at least this many env steps")
+    p.add_argument("--seed", type=int, default=None, help="training seed (default 0)")
+    p.add_argument("--reward", type=_reward, default=None, help="exo env reward preset (default eq28_tracking)")
+    p.add_argument("--compile", action="store_true", help="compile the core controller's tick (about a minute)")
+    p.add_argument("--run-dir", help="new run directory (must not hold a run)")
+    p.add_argument("--resume", metavar="DIR", help="continue the run in DIR to --iterations / --steps")
+    p.add_argument("--wandb", choices=("offline", "disabled"), default="offline",
+                   help="wandb run under the run dir, offline (default), or none")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(func=cmd_train, parser=p)
 
     p = sub.add_parser("tune-core", help="CMA-ES on the core controller's free parameters (1.8 m model)")
     p.add_argument("--generations", type=_positive_int, default=40)

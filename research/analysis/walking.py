@@ -36,11 +36,14 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from research.control.core import CONTROLLERS as CORE_CONTROLLERS
 from research.control.core import CoreController, load_params
 from research.control.gait import SINGLE
 from research.envs.exo_env import FALL_HEIGHT_M, EnvConfig, ExoBipedEnv, yaw
 
 CONTROL_DT = 0.02
+CONTROLLERS = (*CORE_CONTROLLERS, "global")
+"""Every controller the trials run: the core ones and the learned ones."""
 LAUNCH_SPEED_MPS = 0.2
 """Initial torso speed of a trial (or the command, if lower), m/s: the feet planted side by
 side, the first steps accelerate the body to the command. None launches at the command.
@@ -65,11 +68,17 @@ class Push:
     phase_step_s: float = 0.07
 
 
-def make_controller(name: str, heights, params_path=None, params=None):
-    """The named controller with the committed parameters, or with ``params`` if given: one
-    CoreParams for every env, or a list of one per env."""
+def make_controller(name: str, heights, params_path=None, params=None, checkpoint=None):
+    """The named controller: a core one with the committed parameters (or ``params``: one
+    CoreParams for every env, or a list of one per env), or a learned one from ``checkpoint``
+    (default: the committed policy). Every one is called ``action, state, raw = c(obs, state)``."""
+    if name not in CONTROLLERS:
+        raise ValueError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}")
+    if name == "global":
+        from research.algos.policy import GlobalPolicy
+
+        return GlobalPolicy(heights, checkpoint)
     if params is not None:
-        load_params(name)  # validates the name
         clip = name == "core-clipped"
         if isinstance(params, (list, tuple)):
             return CoreController(heights, [replace(p, clip=clip) for p in params])
@@ -77,113 +86,144 @@ def make_controller(name: str, heights, params_path=None, params=None):
     return CoreController(heights, load_params(name, params_path))
 
 
+def trial_loop(env, controller, obs, steps: int, on_step, desc: str = "trial", progress: bool = True, stop=None):
+    """The one trial loop for any controller ``(obs, state) -> (action, state, raw)``: ``steps``
+    control steps of the batched ``env`` from its reset observations ``obs``;
+    ``on_step(k, obs, state, raw)`` sees every step's result, and the loop ends early when
+    ``stop()`` is true."""
+    state = controller.initial_state(obs)
+    for k in tqdm(range(steps), desc=desc, disable=not progress, mininterval=2.0):
+        action, state, raw = controller(obs, state)
+        obs = env.step(obs.update(action))["next"]
+        on_step(k, obs, state, raw)
+        if stop is not None and stop():
+            break
+
+
+class GaitRecorder:
+    """Accumulates the gait metrics of the module docstring from a trial's steps (n envs)."""
+
+    def __init__(self, n: int, height_m: float, settle_s: float, start_xy: np.ndarray, seed0: int = 0,
+                 log: bool = False):
+        self.n, self.settle_s, self.seed0 = n, settle_s, seed0
+        self.fall_h = FALL_HEIGHT_M * height_m / 1.8
+        self.start_xy = start_xy
+        self.fell_at = np.full(n, np.nan)
+        self.com_x, self.torso_y, self.times = [], [], []
+        self.max_angle = np.zeros(n)
+        self.max_yaw, self.yaw_sq, self.yaw_count = np.zeros(n), np.zeros(n), np.zeros(n)
+        self.touch_x = [[] for _ in range(n)]
+        self.peak = np.zeros(n)
+        self.clearances = [[] for _ in range(n)]
+        self.placements = [[] for _ in range(n)]
+        self.prev_place = np.zeros(n)
+        self.rows = [] if log else None
+
+    def alive(self) -> np.ndarray:
+        return np.isnan(self.fell_at)
+
+    def __call__(self, k, obs, state, raw) -> None:
+        n = self.n
+        t = (k + 1) * CONTROL_DT
+        pos = obs["torso_pos"].numpy()
+        com = pos + obs["com_pos"].numpy()
+        alive = self.alive()
+        newly = alive & (pos[:, 2] < self.fall_h)
+        self.fell_at[newly] = t
+        alive &= ~newly
+        single = (state.gait.phase == SINGLE).numpy()
+        angle = obs["torso_angle"][:, 0].numpy()
+        measuring = t > self.settle_s
+        self.max_angle = np.where(alive & single & measuring, np.maximum(self.max_angle, angle), self.max_angle)
+        yaw_err = yaw(obs["torso_quat"].numpy()) - state.heading.numpy()
+        yaw_err = np.abs(np.remainder(yaw_err + np.pi, 2 * np.pi) - np.pi)
+        counted = alive & measuring
+        self.max_yaw = np.where(counted, np.maximum(self.max_yaw, yaw_err), self.max_yaw)
+        self.yaw_sq += np.where(counted, yaw_err**2, 0.0)
+        self.yaw_count += counted
+        soles = obs["sole_pos"].numpy().reshape(n, 2, 3)
+        swing = state.gait.swing.numpy()
+        self.peak = np.where(single, np.maximum(self.peak, soles[np.arange(n), swing, 2]), self.peak)
+        td = state.gait.touchdown.numpy()
+        stance = state.gait.stance.numpy()
+        for i in np.nonzero(td & alive)[0]:
+            if measuring:
+                self.touch_x[i].append(soles[i, stance[i], 0])
+                self.clearances[i].append(self.peak[i])
+                self.placements[i].append(self.prev_place[i])
+            self.peak[i] = 0.0
+        heading = state.heading.numpy()
+        target = raw["foot_target"].numpy()
+        self.prev_place = np.cos(heading) * target[:, 0] + np.sin(heading) * target[:, 1]
+        self.com_x.append(com[:, 0].copy())
+        self.torso_y.append(pos[:, 1].copy())
+        self.times.append(t)
+        if self.rows is not None:
+            contact = obs["contact"].numpy()
+            for i in range(n):
+                self.rows.append((self.seed0 + i, round(t, 4), *pos[i], *com[i], int(contact[i, 0]),
+                                  int(contact[i, 1]), float(angle[i]), int(single[i]), int(stance[i])))
+
+    def summary(self, envs: slice, **info) -> dict:
+        """The metrics of the envs ``envs`` (a slice: one group of seeds)."""
+        times, com_x, torso_y = np.array(self.times), np.array(self.com_x), np.array(self.torso_y)
+        g = envs
+        return _summary(info, self.settle_s, self.fell_at[g], times, com_x[:, g], torso_y[:, g], self.start_xy[g],
+                        self.max_angle[g], self.touch_x[g], self.clearances[g], self.placements[g],
+                        (self.max_yaw[g], self.yaw_sq[g], self.yaw_count[g]))
+
+
 def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps: float = 1.0, seconds: float = 60.0,
              seeds: int = 10, push: Push | None = None, log_path: str | Path | None = None, settle_s: float = 5.0,
              seed0: int = 0, params_path=None, video_path: str | Path | None = None, progress: bool = True,
-             params=None, stop_when_all_fell: bool = False, launch_speed_mps: float | None = LAUNCH_SPEED_MPS):
+             params=None, stop_when_all_fell: bool = False, launch_speed_mps: float | None = LAUNCH_SPEED_MPS,
+             checkpoint=None):
     """Walk ``seeds`` envs for ``seconds`` and return the metrics (see module docstring).
 
     ``params`` may be a list of K CoreParams (e.g. CMA-ES candidates): the K groups of
     ``seeds`` envs then walk in one batch, and the result is a list of K metric dicts.
+    ``checkpoint``: the policy file of a learned controller (default: the committed one).
     """
     groups = len(params) if isinstance(params, (list, tuple)) else None
     n = seeds * (groups or 1)
     if groups:
         params = [p for p in params for _ in range(seeds)]
+    ctrl = make_controller(controller, [height_m] * n, params_path, params, checkpoint)
     launch = speed_mps if launch_speed_mps is None else min(speed_mps, launch_speed_mps)
     cfg = EnvConfig(num_envs=n, heights_m=(height_m,), target_speed_range_mps=(speed_mps, speed_mps),
                     init_forward_speed_mps=(launch, launch), max_forward_m=1e6, max_episode_steps=10**9)
     env = ExoBipedEnv(cfg, seed=seed0)
-    ctrl = make_controller(controller, [height_m] * n, params_path, params)
     obs = env.reset()
-    state = ctrl.initial_state(obs)
     if push is not None:
         env.perturbations.add(np.arange(n), push.force_n, push.direction_rad,
                               push.start_s + push.phase_step_s * (np.arange(n) % seeds), push.duration_s)
-    steps = int(round(seconds / CONTROL_DT))
-    fell_at = np.full(n, np.nan)
-    fall_h = FALL_HEIGHT_M * height_m / 1.8
     start_xy = obs["torso_pos"][:, :2].numpy().copy()
-    com_x, torso_y, times = [], [], []
-    max_angle = np.zeros(n)
-    max_yaw, yaw_sq, yaw_count = np.zeros(n), np.zeros(n), np.zeros(n)
-    touch_x = [[] for _ in range(n)]
-    peak = np.zeros(n)
-    clearances = [[] for _ in range(n)]
-    placements = [[] for _ in range(n)]
-    prev_place = np.zeros(n)
-    rows = [] if log_path else None
-    frames = [] if video_path else None
-    renderer = _Renderer(env) if video_path else None
-    for k in tqdm(range(steps), desc=f"walk {controller} {height_m} m {speed_mps} m/s", disable=not progress,
-                  mininterval=2.0):
-        action, state, raw = ctrl(obs, state)
-        obs = env.step(obs.update(action))["next"]
-        t = (k + 1) * CONTROL_DT
-        pos = obs["torso_pos"].numpy()
-        com = pos + obs["com_pos"].numpy()
-        alive = np.isnan(fell_at)
-        newly = alive & (pos[:, 2] < fall_h)
-        fell_at[newly] = t
-        alive &= ~newly
-        single = (state.gait.phase == SINGLE).numpy()
-        angle = obs["torso_angle"][:, 0].numpy()
-        measuring = t > settle_s
-        max_angle = np.where(alive & single & measuring, np.maximum(max_angle, angle), max_angle)
-        yaw_err = yaw(obs["torso_quat"].numpy()) - state.heading.numpy()
-        yaw_err = np.abs(np.remainder(yaw_err + np.pi, 2 * np.pi) - np.pi)
-        counted = alive & measuring
-        max_yaw = np.where(counted, np.maximum(max_yaw, yaw_err), max_yaw)
-        yaw_sq += np.where(counted, yaw_err**2, 0.0)
-        yaw_count += counted
-        soles = obs["sole_pos"].numpy().reshape(n, 2, 3)
-        swing = state.gait.swing.numpy()
-        peak = np.where(single, np.maximum(peak, soles[np.arange(n), swing, 2]), peak)
-        td = state.gait.touchdown.numpy()
-        stance = state.gait.stance.numpy()
-        for i in np.nonzero(td & alive)[0]:
-            if measuring:
-                touch_x[i].append(soles[i, stance[i], 0])
-                clearances[i].append(peak[i])
-                placements[i].append(prev_place[i])
-            peak[i] = 0.0
-        heading = state.heading.numpy()
-        target = raw["foot_target"].numpy()
-        prev_place = np.cos(heading) * target[:, 0] + np.sin(heading) * target[:, 1]
-        com_x.append(com[:, 0].copy())
-        torso_y.append(pos[:, 1].copy())
-        times.append(t)
-        if rows is not None:
-            contact = obs["contact"].numpy()
-            for i in range(n):
-                rows.append((seed0 + i, round(t, 4), *pos[i], *com[i], int(contact[i, 0]), int(contact[i, 1]),
-                             float(angle[i]), int(single[i]), int(stance[i])))
+    rec = GaitRecorder(n, height_m, settle_s, start_xy, seed0, log=log_path is not None)
+    frames, renderer = ([], _Renderer(env)) if video_path else (None, None)
+
+    def on_step(k, obs, state, raw):
+        rec(k, obs, state, raw)
         if frames is not None and k % 2 == 0:
             frames.append(renderer.frame(0))
-        if stop_when_all_fell and not alive.any():
-            break
+
+    trial_loop(env, ctrl, obs, int(round(seconds / CONTROL_DT)), on_step, f"walk {controller} {height_m} m {speed_mps} m/s",
+               progress, stop=(lambda: not rec.alive().any()) if stop_when_all_fell else None)
     env.close()
-    if rows is not None:
-        _write_csv(log_path, rows)
+    if rec.rows is not None:
+        _write_csv(log_path, rec.rows)
     if frames is not None:
         _write_video(video_path, frames)
-    times, com_x, torso_y = np.array(times), np.array(com_x), np.array(torso_y)
+    info = dict(controller=controller, height_m=height_m, speed_cmd_mps=speed_mps, seconds=seconds, seeds=seeds,
+                seed0=seed0, push=push)
     if not groups:
-        res = _summary(controller, height_m, speed_mps, seconds, seeds, seed0, settle_s, fell_at, times, com_x,
-                       torso_y, start_xy, max_angle, touch_x, clearances, placements, push,
-                       (max_yaw, yaw_sq, yaw_count))
-        return {**res, "launch_speed_mps": launch}
-    out = []
-    for k in range(groups):
-        g = slice(k * seeds, (k + 1) * seeds)
-        out.append(_summary(controller, height_m, speed_mps, seconds, seeds, seed0, settle_s, fell_at[g], times,
-                            com_x[:, g], torso_y[:, g], start_xy[g], max_angle[g], touch_x[g],
-                            clearances[g], placements[g], push, (max_yaw[g], yaw_sq[g], yaw_count[g])))
-    return out
+        return {**rec.summary(slice(None), **info), "launch_speed_mps": launch}
+    return [rec.summary(slice(k * seeds, (k + 1) * seeds), **info) for k in range(groups)]
 
 
-def _summary(controller, height_m, speed_mps, seconds, seeds, seed0, settle_s, fell_at, times, com_x, torso_y,
-             start_xy, max_angle, touch_x, clearances, placements, push, yaw_stats):
+def _summary(info, settle_s, fell_at, times, com_x, torso_y, start_xy, max_angle, touch_x, clearances, placements,
+             yaw_stats):
+    controller, height_m, speed_mps, seconds = info["controller"], info["height_m"], info["speed_cmd_mps"], info["seconds"]
+    seeds, seed0, push = info["seeds"], info["seed0"], info["push"]
     alive = np.isnan(fell_at)
     window = times > settle_s
     res = {

@@ -218,6 +218,27 @@ def _per_env_params(per_env: Sequence[CoreParams], dtype) -> CoreParams:
 
 
 @dataclass(frozen=True)
+class Residual:
+    """What a residual policy adds to the core's own quantities (Fig. 4), batch B.
+
+    The core's trajectory, IK and integrators see the sum, so the residual changes what the
+    core does rather than overriding its joint commands.
+    """
+
+    foot: torch.Tensor
+    """(B, 3) swing-foot placement residual (m), heading frame (forward, left, up): added to
+    Eq. 17's target (after its corrections) before the swing trajectory and Eq. 26."""
+    stance_qd: torch.Tensor
+    """(B, 3) stance-leg joint-velocity residual (rad/s) of hip-y, hip-x and knee. The core
+    drives the stance hips by torque (Eqs. 10-14) with damping ``stance_hip_kd``, and the
+    knee by a damped PD: the residual is their velocity target, acting through that damping
+    (tau += kd * residual). Integrated into a position target instead, it would have to fight
+    the hips' torque control (which has no position target) and carry an integrator that the
+    stance-swing switches must reset; through the damping it acts at once, needs no state, and
+    its torque is bounded by kd times the residual's bound."""
+
+
+@dataclass(frozen=True)
 class ControllerState:
     """Per-env memory of the controller (leading batch dimension B)."""
 
@@ -345,21 +366,29 @@ class CoreController:
 
     # ---- the tick -----------------------------------------------------------------------------
     @st.single_threaded
-    def __call__(self, obs: TensorDict, state: ControllerState):
+    def __call__(self, obs: TensorDict, state: ControllerState, residual: Residual | None = None):
+        """One tick: ``(action, new_state, raw)``; ``residual`` (optional) enters the core's own
+        quantities (see ``Residual``). Without it, or with zeros, the core's actions are unchanged
+        bitwise."""
         inputs = {k: obs[k] for k in _OBS_KEYS}
         if self.p.heading_hold:
             inputs["contact_force"] = obs["contact_force"]
         gait_state = {f: getattr(state.gait, f) for f in _GAIT_FIELDS}
-        action, new_state, raw = self._tick_fn(inputs, gait_state, state.q_des, state.liftoff_xf, state.heading)
+        foot, stance_qd = (None, None) if residual is None else (residual.foot.to(self.dtype),
+                                                                 residual.stance_qd.to(self.dtype))
+        action, new_state, raw = self._tick_fn(inputs, gait_state, state.q_des, state.liftoff_xf, state.heading,
+                                               foot, stance_qd)
         new_state = ControllerState(gait=gait.GaitState(**new_state.pop("gait")), **new_state)
         return TensorDict(action, batch_size=[self.batch]), new_state, raw
 
     def _tick(self, obs: dict[str, torch.Tensor], gait_state: dict[str, torch.Tensor], q_des: torch.Tensor,
-              liftoff_xf: torch.Tensor, heading: torch.Tensor):
+              liftoff_xf: torch.Tensor, heading: torch.Tensor, foot_residual: torch.Tensor | None = None,
+              stance_qd_residual: torch.Tensor | None = None):
         """The tick on plain tensors: the observations ``_OBS_KEYS`` (and ``contact_force``
-        with ``heading_hold``), the state's fields; returns the action's, the new state's
-        (``gait`` a dict of the GaitState's fields) and the raw outputs, as dicts. Pure tensor
-        code without data-dependent Python branches, so that ``torch.compile`` takes it whole."""
+        with ``heading_hold``), the state's fields and the residual's (None: none); returns the
+        action's, the new state's (``gait`` a dict of the GaitState's fields) and the raw
+        outputs, as dicts. Pure tensor code without data-dependent Python branches, so that
+        ``torch.compile`` takes it whole."""
         state = ControllerState(gait=gait.GaitState(**gait_state), q_des=q_des, liftoff_xf=liftoff_xf,
                                 heading=heading)
         p, dt, dtype = self.p, self.dt, self.dtype
@@ -421,7 +450,8 @@ class CoreController:
 
         # Swing leg command first: its hip reaction on the torso is cancelled by the stance hip.
         swing_cmd, xf_target, q_des_swing, xf_now, xf_traj, xf_model = self._swing(
-            state, g_state, kin, kin_des, q_prev, R, w_world, com, com_vel, qd, cy, sy, q_p, swing_s, speed_cmd)
+            state, g_state, kin, kin_des, q_prev, R, w_world, com, com_vel, qd, cy, sy, q_p, swing_s, speed_cmd,
+            foot_residual)
         swing_tau_est = (swing_cmd["kp"] * (swing_cmd["q"] - _leg(q[..., None], swing_side)[..., 0])
                          + swing_cmd["kd"] * (swing_cmd["qd"] - _leg(qd[..., None], swing_side)[..., 0])
                          + swing_cmd["tau"])
@@ -439,6 +469,8 @@ class CoreController:
         st_kp, st_kd = zeros6.clone(), zeros6.clone()
         st_tau[:, HIP_Y], st_tau[:, HIP_X] = hip_tau[:, 1], hip_tau[:, 2]
         st_kd[:, HIP_Y] = st_kd[:, HIP_X] = p.stance_hip_kd
+        if stance_qd_residual is not None:  # velocity targets through the joints' damping (Residual)
+            st_qd[:, [HIP_Y, HIP_X, KNEE]] = stance_qd_residual
         if p.heading_hold:
             # Stance hip yaw: a PD whose target turns the torso (the stance foot held by friction)
             # to the walking heading: foot yaw = torso yaw + a_z q_z, a_z the hip-z axis' vertical
@@ -547,8 +579,9 @@ class CoreController:
         return type(both)(**halves[0]), type(both)(**halves[1])
 
     def _swing(self, state, g_state, kin, kin_des, q_prev, R, w_world, com, com_vel, qd, cy, sy, q_p, swing_s,
-               speed_cmd):
-        """Swing-leg command: Eq. 17 target, a clearance trajectory in X_f, Eq. 26 velocities."""
+               speed_cmd, foot_residual=None):
+        """Swing-leg command: Eq. 17 target (plus the foot residual, heading frame), a clearance
+        trajectory in X_f, Eq. 26 velocities."""
         p, dt = self.p, self.dt
         B, dtype = self.batch, self.dtype
         side = g_state.swing
@@ -567,8 +600,12 @@ class CoreController:
             sign = torch.where(side == gait.LEFT, 1.0, -1.0).to(dtype)
             lateral = sign * torch.maximum(sign * place[:, 1], sign * stance_lateral + p.min_foot_separation_m)
             place = torch.stack([place[:, 0], lateral], -1)
+        depth = -p.touchdown_depth_m
+        if foot_residual is not None:
+            place = place + foot_residual[:, :2]
+            depth = depth + foot_residual[:, 2]
         target_xy = torch.stack([cy * place[:, 0] - sy * place[:, 1], sy * place[:, 0] + cy * place[:, 1]], -1)
-        target = torch.cat([target_xy, -p.touchdown_depth_m[:, None]], -1)
+        target = torch.cat([target_xy, depth[:, None]], -1)
 
         start = torch.where(g_state.liftoff[:, None], xf_now, state.liftoff_xf)
         s = (g_state.t_phase / swing_s).clamp(0.0, 1.0)

@@ -60,7 +60,7 @@ OBS_SIZES = {
     "com_pos": 3, "com_vel": 3, "joint_pos": 12, "joint_vel": 12, "contact": 2,
     "contact_force": 2, "sole_pos": 6, "target_xy": 2, "target_speed": 1, "time": 1,
 }
-REWARD_TERMS = ("height", "target", "speed", "speed_abs", "forward_travel", "torso_stability")
+REWARD_TERMS = ("height", "target", "speed", "speed_abs", "speed_tracking", "forward_travel", "torso_stability")
 
 
 @dataclass(frozen=True)
@@ -83,6 +83,9 @@ class EnvConfig:
     """None: random targets (training); else a Fig. 10 path preset of commands.PATHS."""
     target_speed_range_mps: tuple[float, float] = commands.TARGET_SPEED_RANGE_MPS
     """Target speeds are drawn uniformly from this range at reset (m/s)."""
+    resample_speed_with_target: bool = False
+    """Draw a new target speed with every new random target as well (training: speed changes
+    every few metres, not once per episode)."""
     init_joint_noise_rad: float = 0.02
     """Initial joint angles are uniform in +-this (rad)."""
     init_yaw_noise_rad: float = 0.05
@@ -245,6 +248,9 @@ class ExoBipedEnv(EnvBase):
             ids = np.nonzero(passed)[0]
             self.waypoint_index[ids] += 1
             self.target_xy[ids] = self._new_targets(ids)
+            if self.config.resample_speed_with_target and self.path is None:
+                self.target_speed[ids] = commands.sample_target_speed(self.rng, len(ids),
+                                                                      self.config.target_speed_range_mps)
         fallen = torso[:, 2] < self._fall_height
         terminated = (fallen | (torso[:, 0] > self.config.max_forward_m)) & ~unstable
         truncated = (self.step_count >= self.config.max_episode_steps) | unstable
@@ -258,6 +264,8 @@ class ExoBipedEnv(EnvBase):
             "target": rewards.target_error(torso_xy, self.target_xy),
             "speed": rewards.speed(vel_xy, self.target_speed),
             "speed_abs": rewards.speed(vel_xy, self.target_speed, absolute=True),
+            "speed_tracking": rewards.speed(vel_xy, self.target_speed, absolute=True,
+                                            weight=rewards.SPEED_TRACKING_WEIGHT),
             "forward_travel": rewards.forward_travel(x_before, ph.qpos[:, 0]),
             "torso_stability": rewards.torso_stability(self.torso_angle(), ph.qvel[:, 3:6]),
         }

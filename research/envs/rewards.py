@@ -6,7 +6,10 @@ Eq. 28 (global method, waypoint following), exactly as printed::
         - 0.05 (sqrt(v_x^2 + v_y^2) - v_target)
 
 The printed speed term is signed: it rewards walking *slower* than the target. The preset
-``eq28_abs_speed`` reads it as the absolute error ``-0.05 |speed - v_target|`` instead.
+``eq28_abs_speed`` reads it as the absolute error ``-0.05 |speed - v_target|`` instead, and
+``eq28_tracking`` weighs that absolute error by 1.0 instead of 0.05 (``speed_tracking``): at
+0.05 a 0.3 m/s error costs 1% of the height term, too little for a policy to learn to walk
+at the commanded speed, which the paper reports its global policy doing.
 The height cap 1.2 m belongs to the 1.8 m model; it scales with stature (1.2 h / 1.8), so at
 1.8 m the term is exactly as printed. Target coordinates are in the world frame whose origin
 is the episode's start.
@@ -24,6 +27,8 @@ HEIGHT_CAP_M = 1.2
 """Eq. 28's torso-height cap for the 1.8 m model (m)."""
 SPEED_WEIGHT = 0.05
 """Eq. 28's speed coefficient."""
+SPEED_TRACKING_WEIGHT = 1.0
+"""The speed coefficient of the ``eq28_tracking`` preset."""
 
 
 def height(torso_z: np.ndarray, scale: np.ndarray) -> np.ndarray:
@@ -36,10 +41,12 @@ def target_error(torso_xy: np.ndarray, target_xy: np.ndarray) -> np.ndarray:
     return -((torso_xy - target_xy) ** 2).sum(-1) / np.maximum((target_xy**2).sum(-1), 1e-9)
 
 
-def speed(torso_vel_xy: np.ndarray, target_speed: np.ndarray, absolute: bool = False) -> np.ndarray:
-    """-0.05 (|v| - v_target), or -0.05 ||v| - v_target| when ``absolute``; v (N, 2) m/s."""
+def speed(torso_vel_xy: np.ndarray, target_speed: np.ndarray, absolute: bool = False,
+          weight: float = SPEED_WEIGHT) -> np.ndarray:
+    """-w (|v| - v_target), or -w ||v| - v_target| when ``absolute``; v (N, 2) m/s, w = 0.05
+    (Eq. 28) unless given."""
     err = np.linalg.norm(torso_vel_xy, axis=-1) - target_speed
-    return -SPEED_WEIGHT * (np.abs(err) if absolute else err)
+    return -weight * (np.abs(err) if absolute else err)
 
 
 def forward_travel(x_before: np.ndarray, x_after: np.ndarray) -> np.ndarray:
@@ -55,6 +62,7 @@ def torso_stability(torso_angle: np.ndarray, torso_angvel: np.ndarray) -> np.nda
 REWARD_PRESETS = {
     "eq28": ("height", "target", "speed"),
     "eq28_abs_speed": ("height", "target", "speed_abs"),
+    "eq28_tracking": ("height", "target", "speed_tracking"),
     "local_swing": ("forward_travel",),
     "local_stance": ("torso_stability",),
 }

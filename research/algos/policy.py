@@ -1,0 +1,75 @@
+"""A trained residual policy as a controller: ``action, state, raw = policy(obs, state)``.
+
+The same call as ``CoreController``'s, on the exo env's observations, so that every trial
+loop and protocol runs core and learned controllers alike. The policy acts
+deterministically (the Gaussian's mean) through the frozen observation normaliser saved
+with it; the core under it and the residual bounds come from the checkpoint's config.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+from tensordict import TensorDict
+
+from research.algos.networks import ObsNorm, make_actor
+from research.algos.residual import ACTION_SIZE, POLICY_INPUT_SIZE, LayerState, ResidualLayer
+
+CHECKPOINT_DIR = Path(__file__).with_name("checkpoints")
+DEFAULT_CHECKPOINTS = {"global": CHECKPOINT_DIR / "global_1.8m.pt"}
+"""The committed policy of each learned controller."""
+
+
+class CheckpointError(Exception):
+    """A missing or unreadable policy checkpoint."""
+
+
+def load_policy_file(path: str | Path) -> dict:
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"no policy checkpoint at {path}")
+    try:
+        data = torch.load(path, weights_only=False, map_location="cpu")
+    except Exception as e:  # a truncated or foreign file
+        raise CheckpointError(f"cannot read the policy checkpoint {path}: {e}") from None
+    if not isinstance(data, dict) or not {"actor", "norm", "config"} <= set(data):
+        raise CheckpointError(f"{path} is not a policy checkpoint (needs actor, norm and config)")
+    return data
+
+
+class GlobalPolicy:
+    """The global residual policy on the core controller, for B envs.
+
+    Args:
+        heights_m: (B,) statures.
+        checkpoint: a ``policy.pt`` of a training run (default: the committed one).
+    """
+
+    def __init__(self, heights_m, checkpoint: str | Path | None = None):
+        from research.algos.train import TrainConfig
+
+        self.checkpoint = Path(checkpoint) if checkpoint else DEFAULT_CHECKPOINTS["global"]
+        data = load_policy_file(self.checkpoint)
+        cfg = TrainConfig.from_dict(data["config"])
+        self.config, self.iteration = cfg, data.get("iteration")
+        self.layer = ResidualLayer(heights_m, cfg.controller, cfg.bounds)
+        self.batch = self.layer.batch
+        self.norm = ObsNorm(POLICY_INPUT_SIZE)
+        self.norm.load_state_dict(data["norm"])
+        actor = make_actor(POLICY_INPUT_SIZE, ACTION_SIZE, cfg.ppo.hidden, cfg.ppo.activation, cfg.ppo.init_std)
+        actor.load_state_dict(data["actor"])
+        self.mean = actor.module[0]  # obs_norm -> loc, scale
+        self.mean.eval()
+
+    def initial_state(self, obs: TensorDict) -> LayerState:
+        return self.layer.initial_state(obs)
+
+    def reset_where(self, state: LayerState, mask: torch.Tensor, obs: TensorDict) -> LayerState:
+        return self.layer.reset_where(state, mask, obs)
+
+    @torch.no_grad()
+    def __call__(self, obs: TensorDict, state: LayerState):
+        x, state = self.layer.observe(obs, state)
+        loc = self.mean(TensorDict({"obs_norm": self.norm(x)}, batch_size=[self.batch]))["loc"]
+        return self.layer.act(obs, state, loc)

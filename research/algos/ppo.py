@@ -1,0 +1,153 @@
+"""PPO with TorchRL: the settings (named presets), the loss, GAE, two optimisers, one update.
+
+Table 2 of the paper, and how this codebase reads it (preset ``paper``):
+
+=====================  ======================  =============================================
+Table 2                here                    reading
+=====================  ======================  =============================================
+clipped surrogate 0.2  ``ClipPPOLoss`` 0.2     as printed
+discount 0.995         GAE gamma 0.995         as printed
+GAE lambda 0.95        GAE lambda 0.95         as printed
+actor lr 1e-5          Adam 1e-5 (actor)       two optimisers, one per network, grouped;
+critic lr 1e-4         Adam 1e-4 (critic)      nothing rewrites one rate into both
+minibatch 512          512                     as printed
+100 minibatches        100 per iteration       as printed
+3 x 400 Leaky-ReLU     actor and critic        as printed (``torchrl.modules.MLP``)
+max episode 32,000     EnvConfig 32,000        truncation, bootstrapped
+(collected / iter)     256 envs x 20 steps     not in the paper. Its global method reached a
+                                               stable gait at ~100 iterations / 500k steps:
+                                               ~5,000 steps per iteration. 5,120 here, so the
+                                               100 minibatches of 512 are 10 epochs.
+(epochs)               10                      follows from the two lines above
+(value loss)           L1                      the paper's critic loss (TorchRL's default
+                                               is smooth L1); no value clipping
+(entropy bonus)        0                       not in the paper
+(advantages)           normalised per minibatch
+(gradient clipping)    1.0 per network         not in the paper; a common safeguard
+(initial std)          0.1 (action units)      small, so iteration 0 walks as the core does
+=====================  ======================  =============================================
+
+Preset ``gym_mujoco``: the standard PPO settings for gymnasium MuJoCo tasks (Schulman et al.
+2017; CleanRL's ``ppo_continuous_action``): 1 env x 2048 steps, 10 epochs of 32 minibatches
+of 64, Adam 3e-4 for both networks, gamma 0.99, lambda 0.95, clip 0.2, 2 x 64 tanh, MSE value
+loss x 0.5, gradient clipping 0.5, initial std 1, no learning-rate annealing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, replace
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.objectives import ClipPPOLoss, group_optimizers
+from torchrl.objectives.value import GAE
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PPO settings (see the module docstring for the presets' reading of Table 2)."""
+
+    num_envs: int = 256
+    """Envs collected in parallel (one batched env)."""
+    steps_per_env: int = 20
+    """Control steps per env per iteration; an iteration collects num_envs x steps_per_env."""
+    minibatch_size: int = 512
+    minibatches_per_iteration: int = 100
+    actor_lr: float = 1e-5
+    critic_lr: float = 1e-4
+    gamma: float = 0.995
+    lmbda: float = 0.95
+    clip_epsilon: float = 0.2
+    entropy_coeff: float = 0.0
+    critic_loss: str = "l1"
+    """``l1``, ``l2`` or ``smooth_l1``."""
+    critic_coeff: float = 1.0
+    max_grad_norm: float = 1.0
+    """Gradient-norm clip, applied to each network separately."""
+    hidden: tuple[int, ...] = (400, 400, 400)
+    activation: str = "leaky_relu"
+    init_std: float = 0.1
+    """Initial standard deviation of the Gaussian actor (action units)."""
+
+    @property
+    def frames_per_iteration(self) -> int:
+        return self.num_envs * self.steps_per_env
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+PRESETS = {
+    "paper": PPOConfig(),
+    "gym_mujoco": PPOConfig(num_envs=1, steps_per_env=2048, minibatch_size=64, minibatches_per_iteration=320,
+                            actor_lr=3e-4, critic_lr=3e-4, gamma=0.99, critic_loss="l2", critic_coeff=0.5,
+                            max_grad_norm=0.5, hidden=(64, 64), activation="tanh", init_std=1.0),
+}
+
+
+def preset(name: str, **overrides) -> PPOConfig:
+    if name not in PRESETS:
+        raise ValueError(f"unknown PPO preset {name!r}; choose one of {', '.join(PRESETS)}")
+    return replace(PRESETS[name], **overrides)
+
+
+def make_loss(actor, critic, cfg: PPOConfig) -> tuple[ClipPPOLoss, GAE]:
+    """The clipped-surrogate loss and GAE (value targets recomputed under no_grad)."""
+    loss = ClipPPOLoss(actor, critic, clip_epsilon=cfg.clip_epsilon, entropy_coeff=cfg.entropy_coeff,
+                       critic_coeff=cfg.critic_coeff, loss_critic_type=cfg.critic_loss, normalize_advantage=True,
+                       clip_value=False)
+    gae = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=critic, average_gae=False)
+    return loss, gae
+
+
+def make_optimizer(actor, critic, cfg: PPOConfig) -> torch.optim.Optimizer:
+    """One Adam per network, grouped: each param group keeps its own learning rate."""
+    return group_optimizers(torch.optim.Adam(actor.parameters(), lr=cfg.actor_lr),
+                            torch.optim.Adam(critic.parameters(), lr=cfg.critic_lr))
+
+
+@torch.no_grad()
+def advantages(gae: GAE, batch: TensorDictBase) -> TensorDictBase:
+    """GAE over a [..., T] batch: ``advantage`` and ``value_target``. Termination does not
+    bootstrap; truncation (done, not terminated) bootstraps V(next) and cuts the trace."""
+    return gae(batch)
+
+
+def trainable(batch: TensorDictBase) -> TensorDictBase:
+    """The batch [..., T] flattened, without the transitions whose env blew up numerically
+    (``next.unstable``; the paper drops such trajectories). Call after ``advantages``."""
+    flat = batch.reshape(-1)
+    if ("next", "unstable") in flat.keys(include_nested=True):
+        flat = flat[~flat["next", "unstable"].reshape(-1)]
+    return flat
+
+
+def update(loss_module: ClipPPOLoss, optimizer, data: TensorDictBase, cfg: PPOConfig,
+           generator: torch.Generator | None = None) -> dict[str, float]:
+    """``minibatches_per_iteration`` gradient steps on minibatches of ``data`` (flat [F]),
+    drawn without replacement and reshuffled once every sample was seen. Returns the means of
+    the logged losses."""
+    actor_params = list(loss_module.actor_network.parameters())
+    critic_params = list(loss_module.critic_network.parameters())
+    n = data.shape[0]
+    size = min(cfg.minibatch_size, n)
+    perm, cursor = torch.randperm(n, generator=generator), 0
+    logs: dict[str, list[float]] = {}
+    for _ in range(cfg.minibatches_per_iteration):
+        if cursor + size > n:
+            perm, cursor = torch.randperm(n, generator=generator), 0
+        mb = data[perm[cursor:cursor + size]]
+        cursor += size
+        out = loss_module(mb)
+        total = out["loss_objective"] + out["loss_critic"]
+        if "loss_entropy" in out.keys():
+            total = total + out["loss_entropy"]
+        optimizer.zero_grad()
+        total.backward()
+        torch.nn.utils.clip_grad_norm_(actor_params, cfg.max_grad_norm)
+        torch.nn.utils.clip_grad_norm_(critic_params, cfg.max_grad_norm)
+        optimizer.step()
+        for key in ("loss_objective", "loss_critic", "kl_approx", "clip_fraction", "entropy"):
+            if key in out.keys():
+                logs.setdefault(key, []).append(float(out[key].detach().mean()))
+    return {k: sum(v) / len(v) for k, v in logs.items()}

@@ -1,0 +1,183 @@
+"""The residual layer of Fig. 4: the core controller plus a policy's bounded residual.
+
+    residual = bounds * clamp(a, -1, 1)          a: the policy's action (B, 6)
+    action, state, raw = layer.act(obs, state, a)
+
+The layer owns the ``CoreController`` and its state, the global policy's 5-frame history
+(Sec. 5.2) and the core's raw outputs of the last tick. The residual enters the core's own
+quantities (``core.Residual``): a swing-foot placement residual added to Eq. 17's target,
+and a stance-leg joint-velocity residual (hip-y, hip-x, knee) acting through the joints'
+damping. A zero residual gives the core's actions bitwise.
+
+The global policy's input (``policy_input``), all float32, heading frame = the torso's yaw::
+
+    history   (B, 5 * 42)  the last 5 frames (0.1 s at 50 Hz), oldest first, each:
+        torso height (1) m; gravity direction in the torso frame (3); torso linear velocity
+        (3) m/s, heading frame; torso angular velocity (3) rad/s, torso frame; COM minus torso
+        centre (3) m and its velocity (3) m/s, heading frame; joint angles (12) rad and
+        velocities (12) rad/s; contacts (2)
+    core_raw  (B, 8)   the core's outputs of the last tick: stance hip torques (3) N m / 100,
+                       swing-foot target minus COM (3) m, heading frame; phase (1); stance leg (1)
+    target    (B, 2)   target coordinate minus torso position (m), heading frame
+    speed     (B, 1)   target speed (m/s)
+
+The raw outputs are those of the tick that produced the last action (20 ms old): the
+residual enters the core's tick, so this tick's outputs exist only after the policy has
+acted. A fresh env sees zeros there and its first frame repeated in the history.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+
+import torch
+from tensordict import TensorDict
+
+from research.control import gait
+from research.control.core import ControllerState, CoreController, Residual, load_params, quat_to_mat
+
+HISTORY_FRAMES = 5
+"""0.1 s of motion in a 50 Hz loop (Sec. 5.2)."""
+FRAME_SIZE = 42
+RAW_SIZE = 8
+POLICY_INPUT_SIZE = HISTORY_FRAMES * FRAME_SIZE + RAW_SIZE + 3
+ACTION_SIZE = 6
+"""Foot placement (x, y, z) and stance joint velocities (hip-y, hip-x, knee)."""
+HIP_TORQUE_SCALE_NM = 100.0
+
+
+@dataclass(frozen=True)
+class ResidualBounds:
+    """Largest residual per component; the policy's action in [-1, 1] scales to these."""
+
+    foot_m: tuple[float, float, float] = (0.15, 0.10, 0.05)
+    """Swing-foot target residual, forward / left / up (m). The core's own forward target sits
+    at the COM; 0.15 m lets a policy place the foot as far ahead as a 300 N push needs
+    (0.32-0.36 m from Eq. 17 at full leg reach, see paper_figures/results.md)."""
+    stance_qd_rad_s: tuple[float, float, float] = (1.0, 1.0, 0.5)
+    """Stance hip-y, hip-x and knee velocity targets (rad/s): with the committed damping
+    (hip 43 N m s/rad, knee 75) at most about 43 N m at the hips and 38 N m at the knee."""
+
+    def scale(self) -> torch.Tensor:
+        return torch.tensor([*self.foot_m, *self.stance_qd_rad_s], dtype=torch.float32)
+
+
+def to_residual(action: torch.Tensor, bounds: ResidualBounds) -> Residual:
+    """The core's residual from the policy's action (B, 6), clamped to [-1, 1] and scaled."""
+    r = action.clamp(-1.0, 1.0) * bounds.scale().to(action.device)
+    return Residual(foot=r[:, :3], stance_qd=r[:, 3:])
+
+
+@dataclass(frozen=True)
+class LayerState:
+    """Per-env memory of the residual layer (batch B)."""
+
+    core: ControllerState
+    history: torch.Tensor
+    """(B, 5, 42) the last frames, oldest first."""
+    core_raw: torch.Tensor
+    """(B, 8) the core's raw outputs of the last tick (``policy_input``)."""
+
+    @property
+    def gait(self) -> gait.GaitState:
+        return self.core.gait
+
+    @property
+    def heading(self) -> torch.Tensor:
+        return self.core.heading
+
+
+def _yaw_rotation(quat: torch.Tensor):
+    """cos and sin (B,) of the torso's yaw, and the (B, 3, 3) torso rotation (world <- torso)."""
+    R = quat_to_mat(quat)
+    yaw = torch.atan2(R[:, 1, 0], R[:, 0, 0])
+    return torch.cos(yaw), torch.sin(yaw), R
+
+
+def _to_heading(v: torch.Tensor, c: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
+    """World vectors (B, 3) or (B, 2) rotated into the heading frame (by minus the yaw)."""
+    x, y = c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]
+    return torch.stack([x, y, *v[:, 2:].unbind(-1)], -1)
+
+
+def frame(obs: TensorDict) -> torch.Tensor:
+    """(B, 42) one history frame from the env's observations (see the module docstring)."""
+    c, s, R = _yaw_rotation(obs["torso_quat"])
+    gravity = -R[:, 2, :]  # world -z in the torso frame: the third row of R
+    return torch.cat([
+        obs["torso_pos"][:, 2:], gravity, _to_heading(obs["torso_linvel"], c, s), obs["torso_angvel"],
+        _to_heading(obs["com_pos"], c, s), _to_heading(obs["com_vel"], c, s),
+        obs["joint_pos"], obs["joint_vel"], obs["contact"],
+    ], -1)
+
+
+def _core_raw(raw: dict, obs: TensorDict) -> torch.Tensor:
+    c, s, _ = _yaw_rotation(obs["torso_quat"])
+    return torch.cat([
+        raw["stance_hip_torque"].float() / HIP_TORQUE_SCALE_NM, _to_heading(raw["foot_target"].float(), c, s),
+        raw["phase"].float()[:, None], raw["stance"].float()[:, None],
+    ], -1)
+
+
+class ResidualLayer:
+    """Core controller + residual + the policy's input, for B envs.
+
+    Args:
+        heights_m: (B,) statures.
+        controller: ``core-clipped`` or ``raw-core`` (the core under the residual).
+        bounds: ResidualBounds.
+        compile: compile the core's tick (``CoreController(compile=True)``).
+    """
+
+    def __init__(self, heights_m, controller: str = "core-clipped", bounds: ResidualBounds = ResidualBounds(),
+                 compile: bool = False):
+        self.core = CoreController(heights_m, load_params(controller), compile=compile)
+        self.batch, self.bounds = self.core.batch, bounds
+
+    def initial_state(self, obs: TensorDict) -> LayerState:
+        first = frame(obs)
+        return LayerState(core=self.core.initial_state(obs),
+                          history=first[:, None].expand(-1, HISTORY_FRAMES, -1).clone(),
+                          core_raw=torch.zeros(self.batch, RAW_SIZE))
+
+    def reset_where(self, state: LayerState, mask: torch.Tensor, obs: TensorDict) -> LayerState:
+        """Fresh state for the envs in ``mask`` (B,) bool (the env reset them)."""
+        m = mask.reshape(-1)
+        fresh = self.initial_state(obs)
+        return LayerState(core=self.core.reset_where(state.core, m, obs),
+                          history=torch.where(m[:, None, None], fresh.history, state.history),
+                          core_raw=torch.where(m[:, None], fresh.core_raw, state.core_raw))
+
+    def observe(self, obs: TensorDict, state: LayerState) -> tuple[torch.Tensor, LayerState]:
+        """The policy's input (B, POLICY_INPUT_SIZE) at ``obs``, and the state with ``obs`` in
+        its history. Call once per tick, before ``act``."""
+        history = torch.cat([state.history[:, 1:], frame(obs)[:, None]], 1)
+        c, s, _ = _yaw_rotation(obs["torso_quat"])
+        target = _to_heading(obs["target_xy"] - obs["torso_pos"][:, :2], c, s)
+        x = torch.cat([history.reshape(self.batch, -1), state.core_raw, target, obs["target_speed"]], -1)
+        return x, replace(state, history=history)
+
+    def act(self, obs: TensorDict, state: LayerState, action: torch.Tensor | None):
+        """The env's joint command with the residual of ``action`` (B, 6) in [-1, 1] (None: the
+        core alone): ``(command, state, raw)``."""
+        residual = None if action is None else to_residual(action, self.bounds)
+        command, core_state, raw = self.core(obs, state.core, residual)
+        return command, LayerState(core=core_state, history=state.history, core_raw=_core_raw(raw, obs)), raw
+
+
+def state_fields(state: LayerState) -> dict:
+    """The layer state as a flat dict of tensors (for checkpoints)."""
+    out = {"history": state.history, "core_raw": state.core_raw}
+    for f in fields(ControllerState):
+        value = getattr(state.core, f.name)
+        if f.name == "gait":
+            out.update({f"gait.{g.name}": getattr(value, g.name) for g in fields(gait.GaitState)})
+        else:
+            out[f.name] = value
+    return out
+
+
+def state_from_fields(d: dict) -> LayerState:
+    g = gait.GaitState(**{k.split(".", 1)[1]: v for k, v in d.items() if k.startswith("gait.")})
+    core = ControllerState(gait=g, **{f.name: d[f.name] for f in fields(ControllerState) if f.name != "gait"})
+    return LayerState(core=core, history=d["history"], core_raw=d["core_raw"])

@@ -1,0 +1,119 @@
+"""The residual env for training (Fig. 4): ``ExoBipedEnv`` driven by the core plus a policy's residual.
+
+A TorchRL ``EnvBase`` with ``batch_size=[N]``. The action is the residual layer's
+``action`` (N, 6) in [-1, 1] (clamped there); the observation ``observation`` is the global
+policy's input (``residual.policy_input``, unnormalised). The reward, ``done``,
+``terminated``, ``truncated`` and ``unstable`` flags and the reward terms are the inner
+env's. The layer's state (core controller, history) is reset with the env's ``_reset``
+mask, and where the inner env reset an env itself after a numerical blow-up (``unstable``).
+
+``snapshot()`` / ``restore()`` carry the whole mutable state (physics, commands, random
+generator, controller, history) so that a resumed training run continues the same episodes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from research.algos.residual import (ACTION_SIZE, POLICY_INPUT_SIZE, ResidualBounds, ResidualLayer,
+                                     state_fields, state_from_fields)
+from research.envs.exo_env import EnvConfig, ExoBipedEnv
+
+PASSED_KEYS = ("reward", "done", "terminated", "truncated", "unstable")
+TRACKED_KEYS = ("torso_pos", "torso_linvel", "target_speed", "target_xy")
+"""Inner observations passed through for the training metrics (speed and target errors)."""
+
+
+class ResidualEnv(EnvBase):
+    """N exo-bipeds, each driven by the core controller plus the action's residual.
+
+    Args:
+        config: the inner env's EnvConfig.
+        seed: the inner env's seed.
+        controller: the core under the residual (``core-clipped`` or ``raw-core``).
+        bounds: ResidualBounds.
+        compile: compile the core's tick.
+    """
+
+    def __init__(self, config: EnvConfig, seed: int = 0, controller: str = "core-clipped",
+                 bounds: ResidualBounds = ResidualBounds(), compile: bool = False):
+        inner = ExoBipedEnv(config, seed=seed)
+        super().__init__(device="cpu", batch_size=inner.batch_size)
+        self.inner = inner
+        self.layer = ResidualLayer(self.inner.heights, controller, bounds, compile=compile)
+        n = self.batch_size
+        obs = {"observation": Unbounded(shape=(*n, POLICY_INPUT_SIZE), dtype=torch.float32),
+               "unstable": self.inner.observation_spec["unstable"].clone(),
+               "reward_terms": self.inner.observation_spec["reward_terms"].clone()}
+        obs.update({k: self.inner.observation_spec[k].clone() for k in TRACKED_KEYS})
+        self.observation_spec = Composite(obs, shape=n)
+        self.action_spec = Bounded(low=-1.0, high=1.0, shape=(*n, ACTION_SIZE), dtype=torch.float32)
+        self.reward_spec = self.inner.reward_spec.clone()
+        self.done_spec = self.inner.done_spec.clone()
+        self._obs = None
+        self._state = None
+
+    def _set_seed(self, seed: int | None) -> None:
+        self.inner._set_seed(seed)
+
+    def _out(self, inner_td: TensorDictBase, x: torch.Tensor, keys=()) -> TensorDict:
+        out = {"observation": x, "reward_terms": inner_td["reward_terms"]}
+        out.update({k: inner_td[k] for k in (*TRACKED_KEYS, *keys, "unstable")})
+        return TensorDict(out, batch_size=self.batch_size)
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        mask = None if tensordict is None else tensordict.get("_reset", None)
+        inner_in = None if mask is None else TensorDict({"_reset": mask}, batch_size=self.batch_size)
+        obs = self.inner._reset(inner_in)
+        if self._state is None or mask is None:
+            self._state = self.layer.initial_state(obs)
+        else:
+            self._state = self.layer.reset_where(self._state, mask.reshape(-1), obs)
+        self._obs = obs
+        x, self._state = self.layer.observe(obs, self._state)
+        return self._out(obs, x, ("done", "terminated", "truncated"))
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        command, self._state, _ = self.layer.act(self._obs, self._state, tensordict["action"].detach())
+        nxt = self.inner._step(command)
+        unstable = nxt["unstable"].reshape(-1)
+        if unstable.any():  # the inner env already restarted these envs
+            self._state = self.layer.reset_where(self._state, unstable, nxt)
+        self._obs = nxt
+        x, self._state = self.layer.observe(nxt, self._state)
+        return self._out(nxt, x, PASSED_KEYS)
+
+    # ---- checkpoints --------------------------------------------------------------------------
+    def snapshot(self) -> dict:
+        """Everything that a resumed run needs to continue these episodes exactly."""
+        inner, ph = self.inner, self.inner.physics
+        pert = inner.perturbations
+        return {
+            "physics_state": ph.state.copy(), "sensordata": ph.sensordata.copy(),
+            "target_xy": inner.target_xy.copy(), "target_speed": inner.target_speed.copy(),
+            "waypoint_index": inner.waypoint_index.copy(), "step_count": inner.step_count.copy(),
+            "unstable_count": inner.unstable_count, "rng": inner.rng.bit_generator.state,
+            "perturbations": {k: getattr(pert, k).copy() for k in ("start", "duration", "magnitude", "direction")},
+            "obs": self._obs.clone(), "layer": {k: v.clone() for k, v in state_fields(self._state).items()},
+        }
+
+    def restore(self, snap: dict) -> None:
+        inner, ph = self.inner, self.inner.physics
+        ph.state[:] = snap["physics_state"]
+        ph.sensordata[:] = snap["sensordata"]
+        for k in ("target_xy", "target_speed", "waypoint_index", "step_count"):
+            getattr(inner, k)[:] = snap[k]
+        inner.unstable_count = snap["unstable_count"]
+        inner.rng.bit_generator.state = snap["rng"]
+        for k, v in snap["perturbations"].items():
+            setattr(inner.perturbations, k, v.copy())
+        self._obs = snap["obs"].clone()
+        self._state = state_from_fields(snap["layer"])
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        self.inner.close()
+        super().close(raise_if_closed=raise_if_closed)

@@ -1,0 +1,101 @@
+"""PPO pieces: GAE against a hand computation, the two learning rates, unstable transitions masked out."""
+
+import pytest
+import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule
+from torch import nn
+
+from research.algos import ppo
+from research.algos.networks import ObsNorm, make_actor, make_critic
+
+GAMMA, LMBDA = 0.9, 0.8
+
+
+def _batch(values, next_values, rewards, terminated, truncated):
+    f = lambda v: torch.tensor(v, dtype=torch.float32).reshape(1, -1, 1)  # noqa: E731
+    b = lambda v: torch.tensor(v, dtype=torch.bool).reshape(1, -1, 1)  # noqa: E731
+    done = [a or c for a, c in zip(terminated, truncated)]
+    return TensorDict({
+        "obs_norm": f(values),
+        "next": {"obs_norm": f(next_values), "reward": f(rewards), "terminated": b(terminated),
+                 "truncated": b(truncated), "done": b(done)},
+    }, batch_size=[1, len(values)])
+
+
+def test_gae_matches_a_hand_computation_with_truncation_and_termination():
+    # The critic reads V(s) off the observation, so every value is known by hand.
+    critic = TensorDictModule(nn.Identity(), in_keys=["obs_norm"], out_keys=["state_value"])
+    _, gae = ppo.make_loss(make_actor(1, 1, (4,)), critic, ppo.preset("paper", gamma=GAMMA, lmbda=LMBDA))
+    v = [1.0, 2.0, 3.0, 4.0, 5.0]
+    v_next = [2.0, 7.0, 4.0, 5.0, 9.0]  # after step 1 the env was truncated: its true next state is 7.0
+    r = [0.5, 1.0, -1.0, 2.0, 0.3]
+    terminated = [False, False, False, True, False]
+    truncated = [False, True, False, False, False]
+    out = gae(_batch(v, v_next, r, terminated, truncated))
+    # Hand: delta_t = r_t + g V(next_t) (1 - term_t) - V_t; A_t = delta_t + g l (1 - done_t) A_{t+1}
+    delta = [r[t] + GAMMA * v_next[t] * (not terminated[t]) - v[t] for t in range(5)]
+    adv = [0.0] * 5
+    running = 0.0
+    for t in reversed(range(5)):
+        done = terminated[t] or truncated[t]
+        running = delta[t] + GAMMA * LMBDA * (0.0 if done else running)
+        adv[t] = running
+    assert out["advantage"].reshape(-1).tolist() == pytest.approx(adv, abs=1e-5)
+    assert out["value_target"].reshape(-1).tolist() == pytest.approx([a + b for a, b in zip(adv, v)], abs=1e-5)
+    # the truncation bootstraps (V(next) = 7 enters), the termination does not (V(next) = 5 does not)
+    assert delta[1] == pytest.approx(1.0 + GAMMA * 7.0 - 2.0) and delta[3] == pytest.approx(2.0 - 4.0)
+
+
+def test_two_learning_rates_land_on_their_networks():
+    cfg = ppo.preset("paper")
+    actor, critic = make_actor(8, 2, (16,)), make_critic(8, (16,))
+    opt = ppo.make_optimizer(actor, critic, cfg)
+    rates = {id(p): g["lr"] for g in opt.param_groups for p in g["params"]}
+    assert {rates[id(p)] for p in actor.parameters()} == {1e-5}
+    assert {rates[id(p)] for p in critic.parameters()} == {1e-4}
+    assert len(rates) == len(list(actor.parameters())) + len(list(critic.parameters()))
+
+
+def test_the_policy_loss_moves_only_the_actor_and_the_value_loss_only_the_critic():
+    cfg = ppo.preset("paper", minibatch_size=16, minibatches_per_iteration=1)
+    actor, critic = make_actor(8, 2, (16,)), make_critic(8, (16,))
+    loss, _ = ppo.make_loss(actor, critic, cfg)
+    td = TensorDict({"obs_norm": torch.randn(16, 8)}, [16])
+    with torch.no_grad():
+        actor(td)
+    td["advantage"], td["value_target"] = torch.randn(16, 1), torch.randn(16, 1)
+    out = loss(td)
+    grads = lambda m, l: [torch.autograd.grad(l, p, retain_graph=True, allow_unused=True)[0]  # noqa: E731
+                          for p in m.parameters()]
+    assert all(g is None or g.abs().sum() == 0 for g in grads(critic, out["loss_objective"]))
+    assert any(g is not None and g.abs().sum() > 0 for g in grads(actor, out["loss_objective"]))
+    assert all(g is None or g.abs().sum() == 0 for g in grads(actor, out["loss_critic"]))
+
+
+def test_unstable_transitions_are_left_out():
+    batch = TensorDict({"x": torch.arange(6.0).reshape(2, 3),
+                        "next": {"unstable": torch.tensor([[False, True, False], [False, False, True]])[..., None]}},
+                       batch_size=[2, 3])
+    assert ppo.trainable(batch)["x"].tolist() == [0.0, 2.0, 3.0, 4.0]
+
+
+def test_actor_starts_at_a_zero_mean_with_the_stated_std():
+    actor = make_actor(8, 3, init_std=0.1)
+    td = actor(TensorDict({"obs_norm": torch.randn(5, 8) * 10}, [5]))
+    assert torch.equal(td["loc"], torch.zeros(5, 3))
+    assert torch.allclose(td["scale"], torch.full((5, 3), 0.1))
+    # collection explores: actions are samples around the mean, not the mean
+    samples = actor(TensorDict({"obs_norm": torch.zeros(4000, 8)}, [4000]))["action"]
+    assert samples.std(0).tolist() == pytest.approx([0.1] * 3, rel=0.1)
+
+
+def test_obs_norm_matches_batch_statistics():
+    norm = ObsNorm(3)
+    x = torch.randn(1000, 3) * torch.tensor([1.0, 5.0, 0.1]) + torch.tensor([2.0, -1.0, 0.0])
+    for chunk in x.split(137):
+        norm.update(chunk)
+    assert torch.allclose(norm.mean.float(), x.mean(0), atol=1e-5)
+    assert torch.allclose(norm.var.float(), x.var(0, unbiased=False), rtol=1e-4)
+    z = norm(x)
+    assert torch.allclose(z.mean(0), torch.zeros(3), atol=1e-4)

@@ -1,0 +1,82 @@
+"""The residual layer: a zero residual is the core bitwise; residuals are bounded; the policy's input."""
+
+import pytest
+import torch
+
+from research.algos.residual import (FRAME_SIZE, HISTORY_FRAMES, POLICY_INPUT_SIZE, ResidualBounds, ResidualLayer,
+                                     to_residual)
+from research.algos.residual_env import ResidualEnv
+from research.control.core import CoreController, load_params
+from research.envs.exo_env import EnvConfig, ExoBipedEnv
+
+CFG = EnvConfig(num_envs=4, init_forward_speed_mps=(0.2, 0.2))
+
+
+def test_zero_residual_gives_the_core_actions_bitwise():
+    env_a, env_b = ExoBipedEnv(CFG, seed=5), ExoBipedEnv(CFG, seed=5)
+    core = CoreController(env_a.heights, load_params())
+    layer = ResidualLayer(env_b.heights)
+    obs_a, obs_b = env_a.reset(), env_b.reset()
+    st_a, st_b = core.initial_state(obs_a), layer.initial_state(obs_b)
+    for _ in range(60):  # through the launch, liftoffs and touchdowns
+        act_a, st_a, _ = core(obs_a, st_a)
+        _, st_b = layer.observe(obs_b, st_b)
+        act_b, st_b, _ = layer.act(obs_b, st_b, torch.zeros(4, 6))
+        for k in act_a.keys():
+            assert torch.equal(act_a[k], act_b[k]), k
+        obs_a = env_a.step(obs_a.update(act_a))["next"]
+        obs_b = env_b.step(obs_b.update(act_b))["next"]
+    assert int(st_a.gait.steps.sum()) > 0
+
+
+def test_a_residual_changes_the_core_where_it_enters():
+    env = ExoBipedEnv(CFG, seed=1)
+    layer = ResidualLayer(env.heights)
+    obs = env.reset()
+    st = layer.initial_state(obs)
+    base, _, raw0 = layer.act(obs, st, torch.zeros(4, 6))
+    action = torch.zeros(4, 6)
+    action[:, 3:] = 1.0  # stance joint velocities only
+    moved, _, raw1 = layer.act(obs, st, action)
+    bounds = ResidualBounds()
+    assert not torch.equal(moved["qd_target"], base["qd_target"])
+    assert torch.equal(raw0["foot_target"], raw1["foot_target"])
+    changed = (moved["qd_target"] - base["qd_target"]).abs().amax(0)
+    assert changed.max() == pytest.approx(max(bounds.stance_qd_rad_s))
+    assert int((changed > 0).sum()) == 3  # hip-y, hip-x, knee of the stance leg
+    foot = torch.zeros(4, 6)
+    foot[:, 0] = 1.0
+    _, _, raw2 = layer.act(obs, st, foot)
+    heading_x = raw2["foot_target"][:, 0] - raw0["foot_target"][:, 0]  # heading 0: world x
+    assert torch.allclose(heading_x, torch.full((4,), bounds.foot_m[0]), atol=1e-6)
+
+
+def test_residuals_are_clamped_to_their_bounds():
+    bounds = ResidualBounds()
+    r = to_residual(torch.tensor([[5.0, -5.0, 0.5, 3.0, -3.0, 0.0]]), bounds)
+    assert torch.allclose(r.foot, torch.tensor([[0.15, -0.10, 0.025]]))
+    assert torch.allclose(r.stance_qd, torch.tensor([[1.0, -1.0, 0.0]]))
+
+
+def test_policy_input_history_shifts_and_resets():
+    env = ResidualEnv(CFG, seed=2)
+    td = env.reset()
+    x0 = td["observation"]
+    assert x0.shape == (4, POLICY_INPUT_SIZE)
+    frames = x0[:, :HISTORY_FRAMES * FRAME_SIZE].reshape(4, HISTORY_FRAMES, FRAME_SIZE)
+    assert torch.equal(frames[:, 0], frames[:, -1])  # a fresh env repeats its first frame
+    td = env.step(td.update({"action": torch.zeros(4, 6)}))["next"]
+    f1 = td["observation"][:, :HISTORY_FRAMES * FRAME_SIZE].reshape(4, HISTORY_FRAMES, FRAME_SIZE)
+    assert torch.equal(f1[:, -2], frames[:, -1]) and not torch.equal(f1[:, -1], frames[:, -1])
+    td = env.step(td.update({"action": torch.zeros(4, 6)}))["next"]
+    mask = torch.tensor([True, False, False, False])
+    td = env.reset(td.set("_reset", mask[:, None]))
+    f2 = td["observation"][:, :HISTORY_FRAMES * FRAME_SIZE].reshape(4, HISTORY_FRAMES, FRAME_SIZE)
+    assert torch.equal(f2[0, 0], f2[0, -1]) and not torch.equal(f2[1, 0], f2[1, -1])
+    assert float(env._state.core.gait.steps[0]) == 0
+
+
+def test_residual_env_specs():
+    from torchrl.envs.utils import check_env_specs
+
+    check_env_specs(ResidualEnv(EnvConfig(num_envs=2), seed=0))

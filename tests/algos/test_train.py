@@ -1,0 +1,121 @@
+"""Training runs: a tiny end-to-end run, resume equals the uninterrupted run, the checkpoint
+round trip, wandb offline files, and bad inputs."""
+
+import json
+import os
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from research.algos.policy import GlobalPolicy
+from research.algos.train import CSV_COLUMNS, RunError, read_progress, resolve, resume, train
+from research.envs.exo_env import EnvConfig, ExoBipedEnv
+
+ROOT = Path(__file__).resolve().parents[2]
+TINY = dict(num_envs=4, steps_per_env=6, minibatches_per_iteration=3, minibatch_size=8)
+
+
+def run_cli(*args):
+    env = {**os.environ, "WANDB_MODE": "offline"}
+    return subprocess.run([sys.executable, "-m", "research.cli", *args], cwd=ROOT, capture_output=True, text=True,
+                          timeout=300, env=env)
+
+
+def test_tiny_train_end_to_end_through_the_cli(tmp_path):
+    run_dir = tmp_path / "run"
+    r = run_cli("train", "--method", "global", "--height", "1.8", "--num-envs", "4", "--iterations", "2",
+                "--seed", "3", "--run-dir", str(run_dir), "--wandb", "disabled", "--no-progress", "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["iterations"] == 2 and out["env_steps"] == 2 * 4 * 20
+    assert {"wall_s", "final_mean_return", "checkpoint", "run_dir"} <= set(out)
+    rows = read_progress(run_dir / "progress.csv")
+    assert [r["iteration"] for r in rows] == [1, 2]
+    assert list(rows[0]) == list(CSV_COLUMNS)
+    for name in ("config.json", "git.txt", "checkpoint.pt", "policy.pt"):
+        assert (run_dir / name).is_file(), name
+    assert json.loads((run_dir / "config.json").read_text())["seed"] == 3
+    assert (run_dir / "git.txt").read_text().startswith("sha ")
+
+
+def test_resumed_run_equals_the_uninterrupted_one(tmp_path):
+    train(resolve("global", iterations=3, **TINY), tmp_path / "a", progress=False)
+    train(resolve("global", iterations=2, **TINY), tmp_path / "b", progress=False)
+    resume(tmp_path / "b", 3, progress=False)
+    a = torch.load(tmp_path / "a" / "checkpoint.pt", weights_only=False)
+    b = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)
+    # Stated tolerance: bitwise on this machine; 1e-6 allows another BLAS's summation order.
+    for part in ("actor", "critic", "norm"):
+        for k in a[part]:
+            assert torch.allclose(a[part][k].double(), b[part][k].double(), atol=1e-6), (part, k)
+    assert torch.allclose(a["td"]["observation"], b["td"]["observation"], atol=1e-6)
+    ra, rb = read_progress(tmp_path / "a" / "progress.csv"), read_progress(tmp_path / "b" / "progress.csv")
+    assert [r["mean_step_reward"] for r in ra] == pytest.approx([r["mean_step_reward"] for r in rb], abs=1e-6)
+
+
+def test_policy_checkpoint_round_trip_gives_the_same_actions(tmp_path):
+    train(resolve("global", iterations=1, **TINY), tmp_path / "r", progress=False)
+    ckpt = torch.load(tmp_path / "r" / "checkpoint.pt", weights_only=False)
+    # make the mean non-zero so that the comparison means something
+    last = [k for k in ckpt["actor"] if k.endswith("weight")][-1]
+    policy_file = torch.load(tmp_path / "r" / "policy.pt", weights_only=False)
+    policy_file["actor"][last] = torch.randn_like(policy_file["actor"][last]) * 0.01
+    torch.save(policy_file, tmp_path / "p.pt")
+    env = ExoBipedEnv(EnvConfig(num_envs=4), seed=0)
+    obs = env.reset()
+    p1, p2 = GlobalPolicy(env.heights, tmp_path / "p.pt"), GlobalPolicy(env.heights, tmp_path / "p.pt")
+    a1, _, _ = p1(obs, p1.initial_state(obs))
+    a2, _, _ = p2(obs, p2.initial_state(obs))
+    zero = GlobalPolicy(env.heights, tmp_path / "r" / "policy.pt")
+    a0, _, _ = zero(obs, zero.initial_state(obs))
+    assert all(torch.equal(a1[k], a2[k]) for k in a1.keys())
+    assert not all(torch.equal(a1[k], a0[k]) for k in a1.keys())
+
+
+def test_wandb_offline_writes_its_files_without_the_network(tmp_path, monkeypatch):
+    def no_network(*args, **kwargs):
+        raise OSError("network disabled in this test")
+
+    monkeypatch.setattr(socket, "create_connection", no_network)
+    monkeypatch.setenv("WANDB_DIR", str(tmp_path))
+    train(resolve("global", iterations=1, **TINY), tmp_path / "w", wandb_mode="offline", progress=False)
+    runs = list((tmp_path / "w" / "wandb").glob("offline-run-*"))
+    assert len(runs) == 1 and list(runs[0].glob("*.wandb"))
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--method", "local"], "invalid choice: 'local'"),
+    (["--env", "Hopper-v5"], "expected gym:NAME"),
+    (["--method", "global", "--preset", "fast"], "unknown PPO preset 'fast'"),
+    (["--method", "global"], "give --iterations K or --steps S"),
+])
+def test_bad_train_requests_exit_2_and_write_nothing(tmp_path, args, message):
+    run_dir = tmp_path / "run"
+    r = run_cli("train", *args, "--run-dir", str(run_dir), *([] if "--iterations" in args or message.startswith(
+        "give") else ["--iterations", "1"]))
+    assert r.returncode == 2, r.stderr
+    assert message in r.stderr and "Traceback" not in r.stderr
+    assert not run_dir.exists()
+
+
+def test_a_missing_run_or_an_occupied_run_dir_exits_2(tmp_path):
+    r = run_cli("train", "--resume", str(tmp_path / "nothing"), "--iterations", "2")
+    assert r.returncode == 2 and "no run to resume" in r.stderr and "Traceback" not in r.stderr
+    (tmp_path / "busy").mkdir()
+    (tmp_path / "busy" / "config.json").write_text("{}")
+    r = run_cli("train", "--method", "global", "--iterations", "1", "--run-dir", str(tmp_path / "busy"))
+    assert r.returncode == 2 and "already holds a run" in r.stderr
+    assert sorted(p.name for p in (tmp_path / "busy").iterdir()) == ["config.json"]
+    with pytest.raises(RunError):
+        resolve("walk")
+
+
+def test_walk_with_a_missing_checkpoint_exits_2(tmp_path):
+    r = run_cli("walk", "--controller", "global", "--checkpoint", str(tmp_path / "none.pt"), "--seconds", "1")
+    assert r.returncode == 2 and "no policy checkpoint" in r.stderr and "Traceback" not in r.stderr
+    r = run_cli("push", "--controller", "raw-core", "--checkpoint", str(tmp_path / "none.pt"), "--force", "1")
+    assert r.returncode == 2 and "--checkpoint is for a learned controller" in r.stderr
