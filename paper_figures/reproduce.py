@@ -3,8 +3,9 @@
     .venv/bin/python paper_figures/reproduce.py [--out paper_figures/figures] [--quick]
 
 Today this builds the nominal 1.8 m model, prints its summary, writes its MJCF, draws
-Figure 1 (the model at 1.4, 1.8 and 2.2 m) and Fig. 2 (torso angle in single support, from
-the committed walking log). Each data figure joins here as it lands.
+Figure 1 (the model at 1.4, 1.8 and 2.2 m), Fig. 2 (torso angle in single support, from
+the committed walking log) and Fig. 6 (the global policy's training reward, from the
+committed training CSV). Each data figure joins here as it lands.
 """
 
 from __future__ import annotations
@@ -38,8 +39,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"wrote {args.out / 'exo_biped_1.8m.xml'} and {fig}")
 
     import fig_2
+    import fig_6
 
     print(f"wrote {fig_2.draw(args.out / 'fig_2.png')}")
+    print(f"wrote {fig_6.draw(args.out / 'fig_6.png')}")
     return 0
 
 

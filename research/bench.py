@@ -133,3 +133,70 @@ def _bench_controller(env, td, seconds: float, compile: bool = False) -> dict:
         _, state, _ = ctrl(obs, state)
         ticks += 1
     return {"ms_per_step": round(1e3 * (time.perf_counter() - t0) / ticks, 3)}
+
+
+def bench_train(num_envs: int = 256, iterations: int = 4, compile_controller: bool = False,
+                collector: bool = True) -> dict:
+    """Training throughput (collect + learn, the ``paper`` preset) against env + core stepping
+    alone, in the same process, on the same batch, measured back to back.
+
+    train_steps_per_s: env steps per second of whole PPO iterations (collection with the
+        policy, GAE, 100 minibatch updates), after one warm-up iteration.
+    env_core_steps_per_s: the residual env stepped with zero residuals, no policy, no learning.
+    train_vs_env: their ratio (the goal: >= 0.7).
+    loop_collect_steps_per_s / collector_collect_steps_per_s: collection alone, by the
+        trainer's plain batched loop and by TorchRL's ``Collector`` (``collector=True``).
+    """
+    import tempfile
+
+    from research.algos.train import Trainer, resolve
+
+    cfg = resolve("global", num_envs=num_envs, iterations=iterations + 1, compile=compile_controller)
+    with tempfile.TemporaryDirectory() as tmp:
+        trainer = Trainer(cfg, tmp, progress=False)
+        trainer.iterate()  # warm-up (and compilation)
+        rows = [trainer.iterate() for _ in range(iterations)]
+        env, td = trainer.env, trainer.td
+        zero = torch.zeros(num_envs, 6)
+        steps, t0 = 0, time.perf_counter()
+        while steps < iterations * cfg.ppo.frames_per_iteration:
+            _, td = env.step_and_maybe_reset(td.set("action", zero))
+            steps += num_envs
+        env_s = time.perf_counter() - t0
+        collector_rate = _bench_collector(trainer, iterations) if collector else None
+        trainer.close()
+    train_s = sum(r["collect_s"] + r["update_s"] for r in rows)
+    train_rate = iterations * cfg.ppo.frames_per_iteration / train_s
+    env_rate = steps / env_s
+    return {
+        "num_envs": num_envs, "preset": cfg.preset, "frames_per_iteration": cfg.ppo.frames_per_iteration,
+        "iterations_timed": iterations, "controller_compiled": compile_controller,
+        "collect_s_per_iteration": round(sum(r["collect_s"] for r in rows) / iterations, 3),
+        "update_s_per_iteration": round(sum(r["update_s"] for r in rows) / iterations, 3),
+        "train_steps_per_s": round(train_rate, 1), "env_core_steps_per_s": round(env_rate, 1),
+        "train_vs_env": round(train_rate / env_rate, 4), "peak_rss_mb": round(_peak_rss_mb(), 1),
+        "loop_collect_steps_per_s": round(cfg.ppo.frames_per_iteration * iterations
+                                          / sum(r["collect_s"] for r in rows), 1),
+        "collector_collect_steps_per_s": collector_rate,
+    }
+
+
+def _bench_collector(trainer, batches: int) -> float:
+    """Env steps per second of TorchRL's ``Collector`` on the same env and policy (normaliser
+    and actor as one module), for comparison with the trainer's plain batched loop."""
+    from tensordict.nn import TensorDictModule, TensorDictSequential
+    from torchrl.collectors import Collector
+
+    policy = TensorDictSequential(TensorDictModule(trainer.norm, in_keys=["observation"], out_keys=["obs_norm"]),
+                                  trainer.actor)
+    frames = trainer.cfg.ppo.frames_per_iteration
+    collector = Collector(trainer.env, policy, frames_per_batch=frames, total_frames=frames * (batches + 1),
+                          auto_register_policy_transforms=False)
+    it = iter(collector)
+    next(it)  # warm-up
+    t0 = time.perf_counter()
+    for _ in range(batches):
+        next(it)
+    rate = frames * batches / (time.perf_counter() - t0)
+    collector.shutdown()
+    return round(rate, 1)

@@ -92,6 +92,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     from research.bench import bench_env, bench_kinematics
 
+    if args.train:
+        from research.bench import bench_train
+
+        result = bench_train(args.num_envs, args.iterations, compile_controller=args.compile_controller)
+        print(json.dumps(result, indent=2) if args.json else result)
+        return 0
     result = {} if args.kinematics_only else bench_env(args.num_envs, args.seconds, threads=args.threads,
                                                        compile_controller=args.compile_controller)
     kin = bench_kinematics(args.num_envs, min(args.seconds, 2.0), dtype=getattr(torch, args.dtype))
@@ -183,9 +189,16 @@ def _check_checkpoint(args: argparse.Namespace) -> None:
         args.parser.error(str(e))
 
 
+def _check_groups(args: argparse.Namespace) -> None:
+    lengths = {len(v) for v in (args.height, args.speed) if isinstance(v, list)}
+    if len(lengths) > 1:
+        args.parser.error("--height and --speed lists must have the same length")
+
+
 def cmd_walk(args: argparse.Namespace) -> int:
     from research.analysis.walking import run_walk
 
+    _check_groups(args)
     _check_checkpoint(args)
     _check_output(args.parser, args.log)
     _check_output(args.parser, args.video)
@@ -198,13 +211,14 @@ def cmd_walk(args: argparse.Namespace) -> int:
 def cmd_push(args: argparse.Namespace) -> int:
     from research.analysis.walking import Push, run_walk
 
+    _check_groups(args)
     _check_checkpoint(args)
     push = Push(force_n=args.force, direction_rad=args.direction, duration_s=args.duration)
     result = run_walk(args.controller, args.height, args.speed, push.start_s + 0.07 * args.seeds + args.after,
                       args.seeds, push=push, seed0=args.seed, checkpoint=args.checkpoint)
     keys = ("controller", "height_m", "speed_cmd_mps", "force_n", "direction_rad", "duration_s", "seeds",
             "survived", "falls", "fell_at_s")
-    out = {k: result[k] for k in keys}
+    out = [{k: r[k] for k in keys} for r in result] if isinstance(result, list) else {k: result[k] for k in keys}
     print(json.dumps(out, indent=2) if args.json else out)
     return 0
 
@@ -263,6 +277,16 @@ def _iterations_for(args, run_dir: Path) -> int | None:
         return None  # resume() reports the missing run
     p = json.loads(conf.read_text())["ppo"]
     return -(-args.steps // (p["num_envs"] * p["steps_per_env"]))
+
+
+def _one_or_list(parse):
+    """A value, or a comma-separated list of them (then a list)."""
+
+    def parse_text(text: str):
+        values = [parse(v) for v in text.split(",")]
+        return values if len(values) > 1 else values[0]
+
+    return parse_text
 
 
 def _height_list(text: str) -> tuple[float, ...]:
@@ -326,14 +350,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--compile-controller", action="store_true",
                    help="time the core controller with torch.compile (compiles first, about a minute)")
     p.add_argument("--dtype", choices=("float32", "float64"), default="float32")
+    p.add_argument("--train", action="store_true",
+                   help="time PPO training (collect + learn, paper preset) against env + core stepping alone")
+    p.add_argument("--iterations", type=_positive_int, default=4, help="timed training iterations (--train)")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_bench)
 
     def walking_args(p):
         p.add_argument("--controller", type=_controller, default="core-clipped",
                        help="core-clipped, raw-core or global (the learned residual policy)")
-        p.add_argument("--height", type=_height, default=1.8, help="stature in m (default 1.8)")
-        p.add_argument("--speed", type=_positive_float, default=1.0, help="commanded speed, m/s (default 1.0)")
+        p.add_argument("--height", type=_one_or_list(_height), default=1.8,
+                       help="stature in m (default 1.8); comma-separated: one group of seeds each, one batch")
+        p.add_argument("--speed", type=_one_or_list(_positive_float), default=1.0,
+                       help="commanded speed, m/s (default 1.0); comma-separated as --height")
         p.add_argument("--seeds", type=_positive_int, default=10, help="envs, one seed each (default 10)")
         p.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
         p.add_argument("--checkpoint", help="policy file of a learned controller (default: the committed one)")

@@ -125,14 +125,14 @@ def resolve(method: str | None = "global", env: str | None = None, preset: str |
 def make_env(cfg: TrainConfig, seed: int):
     """The training env: the residual env (batch [N]) or a gymnasium task (batch [])."""
     if cfg.env:
-        from torchrl.envs import GymEnv
+        from torchrl.envs import DoubleToFloat, GymEnv, TransformedEnv
 
         try:
             env = GymEnv(cfg.env[4:])
         except Exception as e:  # gymnasium raises several types for unknown or broken ids
             raise RunError(f"cannot make {cfg.env}: {e}") from None
         env.set_seed(seed)
-        return env
+        return TransformedEnv(env, DoubleToFloat())  # MuJoCo tasks observe float64
     from research.algos.residual_env import ResidualEnv
     from research.envs.exo_env import EnvConfig
 

@@ -39,6 +39,7 @@ from tqdm import tqdm
 from research.control.core import CONTROLLERS as CORE_CONTROLLERS
 from research.control.core import CoreController, load_params
 from research.control.gait import SINGLE
+from research.envs.body import NOMINAL_HEIGHT_M
 from research.envs.exo_env import FALL_HEIGHT_M, EnvConfig, ExoBipedEnv, yaw
 
 CONTROL_DT = 0.02
@@ -103,10 +104,10 @@ def trial_loop(env, controller, obs, steps: int, on_step, desc: str = "trial", p
 class GaitRecorder:
     """Accumulates the gait metrics of the module docstring from a trial's steps (n envs)."""
 
-    def __init__(self, n: int, height_m: float, settle_s: float, start_xy: np.ndarray, seed0: int = 0,
+    def __init__(self, n: int, heights_m, settle_s: float, start_xy: np.ndarray, seed0: int = 0,
                  log: bool = False):
         self.n, self.settle_s, self.seed0 = n, settle_s, seed0
-        self.fall_h = FALL_HEIGHT_M * height_m / 1.8
+        self.fall_h = FALL_HEIGHT_M * np.broadcast_to(np.asarray(heights_m, dtype=float), (n,)) / NOMINAL_HEIGHT_M
         self.start_xy = start_xy
         self.fell_at = np.full(n, np.nan)
         self.com_x, self.torso_y, self.times = [], [], []
@@ -180,17 +181,26 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
              checkpoint=None):
     """Walk ``seeds`` envs for ``seconds`` and return the metrics (see module docstring).
 
-    ``params`` may be a list of K CoreParams (e.g. CMA-ES candidates): the K groups of
-    ``seeds`` envs then walk in one batch, and the result is a list of K metric dicts.
+    Groups of ``seeds`` envs walk in one batch, and the result is then a list of one metric
+    dict per group: ``params`` a list of K CoreParams (e.g. CMA-ES candidates), or
+    ``height_m`` and / or ``speed_mps`` lists of K statures and speeds (one broadcasts).
     ``checkpoint``: the policy file of a learned controller (default: the committed one).
     """
-    groups = len(params) if isinstance(params, (list, tuple)) else None
-    n = seeds * (groups or 1)
-    if groups:
+    lists = [len(v) for v in (params, height_m, speed_mps) if isinstance(v, (list, tuple))]
+    if len(set(lists)) > 1:
+        raise ValueError(f"params, height_m and speed_mps lists must have one length, got {lists}")
+    groups = lists[0] if lists else None
+    k = groups or 1
+    per_group = lambda v: list(v) if isinstance(v, (list, tuple)) else [v] * k  # noqa: E731
+    group_heights, group_speeds = per_group(height_m), per_group(speed_mps)
+    n = seeds * k
+    if isinstance(params, (list, tuple)):
         params = [p for p in params for _ in range(seeds)]
-    ctrl = make_controller(controller, [height_m] * n, params_path, params, checkpoint)
-    launch = speed_mps if launch_speed_mps is None else min(speed_mps, launch_speed_mps)
-    cfg = EnvConfig(num_envs=n, heights_m=(height_m,), target_speed_range_mps=(speed_mps, speed_mps),
+    heights = [h for h in group_heights for _ in range(seeds)]
+    speeds = [v for v in group_speeds for _ in range(seeds)]
+    ctrl = make_controller(controller, heights, params_path, params, checkpoint)
+    launch = min(group_speeds) if launch_speed_mps is None else min(min(group_speeds), launch_speed_mps)
+    cfg = EnvConfig(num_envs=n, heights_m=tuple(heights), target_speeds_mps=tuple(speeds),
                     init_forward_speed_mps=(launch, launch), max_forward_m=1e6, max_episode_steps=10**9)
     env = ExoBipedEnv(cfg, seed=seed0)
     obs = env.reset()
@@ -198,7 +208,7 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
         env.perturbations.add(np.arange(n), push.force_n, push.direction_rad,
                               push.start_s + push.phase_step_s * (np.arange(n) % seeds), push.duration_s)
     start_xy = obs["torso_pos"][:, :2].numpy().copy()
-    rec = GaitRecorder(n, height_m, settle_s, start_xy, seed0, log=log_path is not None)
+    rec = GaitRecorder(n, heights, settle_s, start_xy, seed0, log=log_path is not None)
     frames, renderer = ([], _Renderer(env)) if video_path else (None, None)
 
     def on_step(k, obs, state, raw):
@@ -206,18 +216,20 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
         if frames is not None and k % 2 == 0:
             frames.append(renderer.frame(0))
 
-    trial_loop(env, ctrl, obs, int(round(seconds / CONTROL_DT)), on_step, f"walk {controller} {height_m} m {speed_mps} m/s",
+    desc = f"walk {controller} {height_m} m {speed_mps} m/s" if not groups else f"walk {controller} x{groups} groups"
+    trial_loop(env, ctrl, obs, int(round(seconds / CONTROL_DT)), on_step, desc,
                progress, stop=(lambda: not rec.alive().any()) if stop_when_all_fell else None)
     env.close()
     if rec.rows is not None:
         _write_csv(log_path, rec.rows)
     if frames is not None:
         _write_video(video_path, frames)
-    info = dict(controller=controller, height_m=height_m, speed_cmd_mps=speed_mps, seconds=seconds, seeds=seeds,
-                seed0=seed0, push=push)
+    info = dict(controller=controller, seconds=seconds, seeds=seeds, seed0=seed0, push=push)
     if not groups:
-        return {**rec.summary(slice(None), **info), "launch_speed_mps": launch}
-    return [rec.summary(slice(k * seeds, (k + 1) * seeds), **info) for k in range(groups)]
+        return {**rec.summary(slice(None), height_m=height_m, speed_cmd_mps=speed_mps, **info),
+                "launch_speed_mps": launch}
+    return [rec.summary(slice(g * seeds, (g + 1) * seeds), height_m=group_heights[g], speed_cmd_mps=group_speeds[g],
+                        **info) for g in range(groups)]
 
 
 def _summary(info, settle_s, fell_at, times, com_x, torso_y, start_xy, max_angle, touch_x, clearances, placements,

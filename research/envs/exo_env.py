@@ -83,6 +83,9 @@ class EnvConfig:
     """None: random targets (training); else a Fig. 10 path preset of commands.PATHS."""
     target_speed_range_mps: tuple[float, float] = commands.TARGET_SPEED_RANGE_MPS
     """Target speeds are drawn uniformly from this range at reset (m/s)."""
+    target_speeds_mps: tuple[float, ...] | None = None
+    """One fixed target speed per env (length N), in place of the range (m/s): a batch of
+    trials at several speeds."""
     resample_speed_with_target: bool = False
     """Draw a new target speed with every new random target as well (training: speed changes
     every few metres, not once per episode)."""
@@ -120,6 +123,8 @@ def _validate(config: EnvConfig) -> np.ndarray:
         raise ValueError(f"unknown reward preset {config.reward!r}; choose one of {', '.join(rewards.REWARD_PRESETS)}")
     if config.path is not None:
         commands.waypoint_path(config.path)  # raises on an unknown preset
+    if config.target_speeds_mps is not None and len(config.target_speeds_mps) != config.num_envs:
+        raise ValueError(f"target_speeds_mps has {len(config.target_speeds_mps)} entries; give num_envs={config.num_envs}")
     if config.max_episode_steps < 1:
         raise ValueError(f"max_episode_steps must be >= 1, got {config.max_episode_steps}")
     return heights
@@ -197,6 +202,8 @@ class ExoBipedEnv(EnvBase):
         qpos[:, 2] -= soles.min(axis=0) - 0.001
         self.physics.set_state(ids, qpos, self.physics.feet_at_rest(ids, qpos, qvel))
         self.target_speed[ids] = commands.sample_target_speed(self.rng, k, cfg.target_speed_range_mps)
+        if cfg.target_speeds_mps is not None:
+            self.target_speed[ids] = np.asarray(cfg.target_speeds_mps, dtype=np.float64)[ids]
         self.waypoint_index[ids] = 0
         self.target_xy[ids] = self._new_targets(ids)
         self.step_count[ids] = 0

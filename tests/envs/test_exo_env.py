@@ -7,7 +7,6 @@ from torchrl.envs.utils import check_env_specs
 
 from research.envs import rewards
 from research.envs.exo_env import FALL_HEIGHT_M, EnvConfig, ExoBipedEnv
-from research.envs.history import with_history
 
 
 def _random_actions(env, steps, seed=0):
@@ -33,7 +32,6 @@ def _run(env, actions):
 def test_specs_hold():
     env = ExoBipedEnv(EnvConfig(num_envs=3, heights_m=(1.4, 1.8, 2.2)))
     check_env_specs(env)
-    check_env_specs(with_history(ExoBipedEnv(EnvConfig(num_envs=2))))
 
 
 def test_same_seed_same_trajectory_and_initial_states_are_randomized():

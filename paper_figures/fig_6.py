@@ -1,0 +1,105 @@
+"""Fig. 6 of the paper: the average reward per training iteration (global method).
+
+Reads ``paper_figures/data/fig_6_training.csv`` (one row per method, seed and iteration:
+``method,seed,iteration,env_steps,mean_step_reward,mean_speed_error_mps,falls``), written from
+training runs' ``progress.csv`` by ``paper_figures/fig_6.py --collect RUN_DIR[,RUN_DIR...]``.
+
+The reward is the mean per-step reward of each iteration's collected batch (Eq. 28 with the
+speed term of the ``eq28_tracking`` preset): with 32,000-step episodes an iteration of 20 steps
+per env rarely ends one, so a per-episode average would be an average over falls. Lines are
+the mean over training seeds, shaded between the lowest and highest seed, as in the paper;
+a second panel gives the mean speed error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+DATA = Path(__file__).resolve().parent / "data" / "fig_6_training.csv"
+COLUMNS = ("method", "seed", "iteration", "env_steps", "mean_step_reward", "mean_speed_error_mps", "falls")
+
+
+def collect(run_dirs: list[Path], out: Path = DATA) -> Path:
+    """Write the tidy CSV from training runs (their config.json and progress.csv)."""
+    rows = []
+    for d in run_dirs:
+        cfg = json.loads((d / "config.json").read_text())
+        method = cfg["method"] or cfg["env"]
+        if len(cfg["heights_m"]) > 1:
+            method = f"{method}_mixed_statures"
+        with (d / "progress.csv").open() as f:
+            for r in csv.DictReader(f):
+                rows.append([method, cfg["seed"], *(r[c] for c in COLUMNS[2:])])
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with out.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(COLUMNS)
+        w.writerows(rows)
+    return out
+
+
+def load(path: Path = DATA) -> dict[str, dict[str, np.ndarray]]:
+    """Per method: iteration (K,), and (seeds, K) arrays of the reward and speed error."""
+    if not path.exists():
+        raise FileNotFoundError(f"{path} is missing; write it with `fig_6.py --collect RUN_DIR`")
+    with path.open() as f:
+        rows = list(csv.DictReader(f))
+    out = {}
+    for method in sorted({r["method"] for r in rows}):
+        mine = [r for r in rows if r["method"] == method]
+        seeds = sorted({int(r["seed"]) for r in mine})
+        k = min(sum(1 for r in mine if int(r["seed"]) == s) for s in seeds)  # common length
+        grab = lambda col: np.array([[float(r[col]) for r in mine if int(r["seed"]) == s][:k] for s in seeds])  # noqa: E731
+        out[method] = {"iteration": grab("iteration")[0], "env_steps": grab("env_steps")[0],
+                       "reward": grab("mean_step_reward"), "speed_error": grab("mean_speed_error_mps"),
+                       "seeds": np.array(seeds)}
+    return out
+
+
+def draw(out: Path, path: Path = DATA) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    data = load(path)
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 3.6))
+    for method, d in data.items():
+        it = d["iteration"]
+        for ax, key in ((ax1, "reward"), (ax2, "speed_error")):
+            v = d[key]
+            line, = ax.plot(it, v.mean(0), label=f"{method} ({len(d['seeds'])} seed{'s' * (len(d['seeds']) > 1)})")
+            ax.fill_between(it, v.min(0), v.max(0), color=line.get_color(), alpha=0.25, lw=0)
+    ax1.set(xlabel="iteration", ylabel="average reward per step", title="Training reward (Fig. 6)")
+    ax2.set(xlabel="iteration", ylabel="|speed - target| (m/s)", title="Speed error during training")
+    ax1.legend(loc="lower right", fontsize=8)
+    for ax in (ax1, ax2):
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=130)
+    fig.savefig(out.with_suffix(".pdf"))
+    plt.close(fig)
+    return out
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--collect", help="comma-separated training run dirs to write the CSV from")
+    parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "figures" / "fig_6.png")
+    args = parser.parse_args(argv)
+    if args.collect:
+        print(f"wrote {collect([Path(p) for p in args.collect.split(',')])}")
+    print(f"wrote {draw(args.out)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
