@@ -31,6 +31,8 @@ def collect(run_dirs: list[Path], out: Path = DATA) -> Path:
     for d in run_dirs:
         cfg = json.loads((d / "config.json").read_text())
         method = cfg["method"] or cfg["env"]
+        if cfg["preset"] != "paper":
+            method = f"{method}_{cfg['preset']}"
         if len(cfg["heights_m"]) > 1:
             method = f"{method}_mixed_statures"
         with (d / "progress.csv").open() as f:

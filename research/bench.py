@@ -7,6 +7,8 @@ import time
 import numpy as np
 import torch
 
+from research.algos.train import peak_rss_mb
+
 
 def bench_kinematics(num_envs: int = 64, seconds: float = 2.0, dtype=torch.float32) -> dict:
     """Time one batched kinematics call (both feet's positions and Jacobians, COM and its Jacobian).
@@ -32,12 +34,6 @@ def bench_kinematics(num_envs: int = 64, seconds: float = 2.0, dtype=torch.float
         "calls": len(times),
         "torch_threads": torch.get_num_threads(),
     }
-
-
-def _peak_rss_mb() -> float:
-    import resource
-
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def bench_env(num_envs: int = 64, seconds: float = 20.0, threads: int = 2, heights_m=(1.8,),
@@ -116,7 +112,7 @@ def bench_env(num_envs: int = 64, seconds: float = 20.0, threads: int = 2, heigh
         "env_plus_controller_vs_physics": round(
             num_envs * ph.substeps / physics_steps_per_s * 1e3
             / (1e3 * num_envs / env_steps_per_s + controller["ms_per_step"]), 4),
-        "peak_rss_mb": round(_peak_rss_mb(), 1),
+        "peak_rss_mb": round(peak_rss_mb(), 1),
     }
 
 
@@ -174,7 +170,7 @@ def bench_train(num_envs: int = 256, iterations: int = 4, compile_controller: bo
         "collect_s_per_iteration": round(sum(r["collect_s"] for r in rows) / iterations, 3),
         "update_s_per_iteration": round(sum(r["update_s"] for r in rows) / iterations, 3),
         "train_steps_per_s": round(train_rate, 1), "env_core_steps_per_s": round(env_rate, 1),
-        "train_vs_env": round(train_rate / env_rate, 4), "peak_rss_mb": round(_peak_rss_mb(), 1),
+        "train_vs_env": round(train_rate / env_rate, 4), "peak_rss_mb": round(peak_rss_mb(), 1),
         "loop_collect_steps_per_s": round(cfg.ppo.frames_per_iteration * iterations
                                           / sum(r["collect_s"] for r in rows), 1),
         "collector_collect_steps_per_s": collector_rate,

@@ -256,7 +256,8 @@ def cmd_train(args: argparse.Namespace) -> int:
             if args.iterations is None and args.steps is None:
                 parser.error("give --iterations K or --steps S")
             cfg = resolve(args.method, args.env, args.preset, num_envs=args.num_envs, seed=args.seed,
-                          heights_m=args.height, reward=args.reward, compile=args.compile or None, iterations=1)
+                          heights_m=args.height, reward=args.reward, compile=args.compile or None, threads=args.threads,
+                          iterations=1)
             iterations = args.iterations or -(-args.steps // cfg.ppo.frames_per_iteration)
             from dataclasses import replace
 
@@ -397,6 +398,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=None, help="training seed (default 0)")
     p.add_argument("--reward", type=_reward, default=None, help="exo env reward preset (default eq28_tracking)")
     p.add_argument("--compile", action="store_true", help="compile the core controller's tick (about a minute)")
+    p.add_argument("--threads", type=_positive_int, default=None, help="CPU threads of physics and torch (default 2)")
     p.add_argument("--run-dir", help="new run directory (must not hold a run)")
     p.add_argument("--resume", metavar="DIR", help="continue the run in DIR to --iterations / --steps")
     p.add_argument("--wandb", choices=("offline", "disabled"), default="offline",

@@ -27,6 +27,10 @@ max episode 32,000     EnvConfig 32,000        truncation, bootstrapped
 (initial std)          0.1 (action units)      small, so iteration 0 walks as the core does
 =====================  ======================  =============================================
 
+Preset ``paper_fast_actor``: ``paper`` with the actor's learning rate raised to the critic's,
+1e-4 (an ablation of Table 2's one setting that most limits how far a policy moves in a
+few million steps).
+
 Preset ``gym_mujoco``: the standard PPO settings for gymnasium MuJoCo tasks (Schulman et al.
 2017; CleanRL's ``ppo_continuous_action``): 1 env x 2048 steps, 10 epochs of 32 minibatches
 of 64, Adam 3e-4 for both networks, gamma 0.99, lambda 0.95, clip 0.2, 2 x 64 tanh, MSE value
@@ -79,6 +83,7 @@ class PPOConfig:
 
 PRESETS = {
     "paper": PPOConfig(),
+    "paper_fast_actor": PPOConfig(actor_lr=1e-4),
     "gym_mujoco": PPOConfig(num_envs=1, steps_per_env=2048, minibatch_size=64, minibatches_per_iteration=320,
                             actor_lr=3e-4, critic_lr=3e-4, gamma=0.99, critic_loss="l2", critic_coeff=0.5,
                             max_grad_norm=0.5, hidden=(64, 64), activation="tanh", init_std=1.0),

@@ -84,6 +84,9 @@ class TrainConfig:
     """Keep a copy of the policy every this many iterations (policies/iter_K.pt)."""
     compile: bool = False
     """Compile the core controller's tick (about a minute first; faster after)."""
+    threads: int = 2
+    """CPU threads of the physics and of torch (1 lets two runs share a 2-core machine
+    without their thread pools contending)."""
 
     @property
     def task(self) -> str:
@@ -140,7 +143,7 @@ def make_env(cfg: TrainConfig, seed: int):
     heights = tuple(cfg.heights_m[i % len(cfg.heights_m)] for i in range(n))
     env_cfg = EnvConfig(num_envs=n, heights_m=heights, reward=cfg.reward, target_speed_range_mps=cfg.speed_range_mps,
                         resample_speed_with_target=True, init_forward_speed_mps=(LAUNCH_SPEED_MPS,) * 2,
-                        max_forward_m=1e9, max_episode_steps=cfg.max_episode_steps)
+                        max_forward_m=1e9, max_episode_steps=cfg.max_episode_steps, threads=cfg.threads)
     return ResidualEnv(env_cfg, seed=seed, controller=cfg.controller, bounds=cfg.bounds, compile=cfg.compile)
 
 
@@ -158,6 +161,7 @@ class Trainer:
         self.cfg, self.run_dir, self.progress = cfg, Path(run_dir), progress
         torch.manual_seed(cfg.seed)
         np.random.seed(cfg.seed)
+        torch.set_num_threads(cfg.threads)
         self.env = make_env(cfg, cfg.seed)
         obs_size, act_size = _sizes(cfg, self.env)
         p = cfg.ppo
@@ -197,7 +201,10 @@ class Trainer:
         self.episodes = deque(st["episodes"], maxlen=EPISODE_WINDOW)
         if st["env"] is not None:
             self.env.restore(st["env"])
-        self.td = st["td"]
+            self.td = st["td"]
+        else:  # a gymnasium task's state is not saved: its episodes restart
+            self.td = self.env.reset()
+            self.ep_return, self.ep_length = torch.zeros_like(self.ep_return), torch.zeros_like(self.ep_length)
 
     def save(self) -> None:
         _atomic_save(self.state(), self.run_dir / "checkpoint.pt")
@@ -294,7 +301,7 @@ class Trainer:
                 "final_mean_step_reward": round(float(np.mean([r["mean_step_reward"] for r in tail])), 5)
                 if tail else None,
                 "checkpoint": str(self.run_dir / "checkpoint.pt"), "policy": str(self.run_dir / "policy.pt"),
-                "run_dir": str(self.run_dir)}
+                "run_dir": str(self.run_dir), "peak_rss_mb": round(peak_rss_mb(), 1)}
 
     def close(self) -> None:
         if self.wandb is not None:
@@ -351,6 +358,12 @@ def read_progress(path: str | Path) -> list[dict]:
     with path.open() as f:
         return [{k: float(v) if k not in ("iteration", "env_steps", "episodes", "falls", "unstable") else int(v)
                  for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def peak_rss_mb() -> float:
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 # ---- files --------------------------------------------------------------------------------------

@@ -9,6 +9,9 @@ the command. Metrics, all measured from the simulation:
 * ``mean_speed_mps``: forward COM travel over the measured window divided by its duration,
   averaged over seeds that did not fall (window: after ``settle_s``);
 * ``speed_std_mps``: standard deviation of the 1 s forward COM speeds in the window;
+* ``path_speed_mps``: mean horizontal COM speed along the walked path (1 s displacements):
+  the speed of a controller that turns towards its targets, where ``mean_speed_mps`` counts
+  forward travel only;
 * ``step_length_m``: mean forward distance between consecutive touchdown positions of
   opposite feet; ``cadence_steps_per_min``: touchdowns per minute (both over the measured
   window, as the speed: the launch's short first steps are not steady walking);
@@ -110,7 +113,7 @@ class GaitRecorder:
         self.fall_h = FALL_HEIGHT_M * np.broadcast_to(np.asarray(heights_m, dtype=float), (n,)) / NOMINAL_HEIGHT_M
         self.start_xy = start_xy
         self.fell_at = np.full(n, np.nan)
-        self.com_x, self.torso_y, self.times = [], [], []
+        self.com_xy, self.torso_y, self.times = [], [], []
         self.max_angle = np.zeros(n)
         self.max_yaw, self.yaw_sq, self.yaw_count = np.zeros(n), np.zeros(n), np.zeros(n)
         self.touch_x = [[] for _ in range(n)]
@@ -156,7 +159,7 @@ class GaitRecorder:
         heading = state.heading.numpy()
         target = raw["foot_target"].numpy()
         self.prev_place = np.cos(heading) * target[:, 0] + np.sin(heading) * target[:, 1]
-        self.com_x.append(com[:, 0].copy())
+        self.com_xy.append(com[:, :2].copy())
         self.torso_y.append(pos[:, 1].copy())
         self.times.append(t)
         if self.rows is not None:
@@ -167,9 +170,9 @@ class GaitRecorder:
 
     def summary(self, envs: slice, **info) -> dict:
         """The metrics of the envs ``envs`` (a slice: one group of seeds)."""
-        times, com_x, torso_y = np.array(self.times), np.array(self.com_x), np.array(self.torso_y)
+        times, com_xy, torso_y = np.array(self.times), np.array(self.com_xy), np.array(self.torso_y)
         g = envs
-        return _summary(info, self.settle_s, self.fell_at[g], times, com_x[:, g], torso_y[:, g], self.start_xy[g],
+        return _summary(info, self.settle_s, self.fell_at[g], times, com_xy[:, g], torso_y[:, g], self.start_xy[g],
                         self.max_angle[g], self.touch_x[g], self.clearances[g], self.placements[g],
                         (self.max_yaw[g], self.yaw_sq[g], self.yaw_count[g]))
 
@@ -232,7 +235,7 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
                         **info) for g in range(groups)]
 
 
-def _summary(info, settle_s, fell_at, times, com_x, torso_y, start_xy, max_angle, touch_x, clearances, placements,
+def _summary(info, settle_s, fell_at, times, com_xy, torso_y, start_xy, max_angle, touch_x, clearances, placements,
              yaw_stats):
     controller, height_m, speed_mps, seconds = info["controller"], info["height_m"], info["speed_cmd_mps"], info["seconds"]
     seeds, seed0, push = info["seeds"], info["seed0"], info["push"]
@@ -247,12 +250,15 @@ def _summary(info, settle_s, fell_at, times, com_x, torso_y, start_xy, max_angle
         res.update(force_n=push.force_n, direction_rad=push.direction_rad, duration_s=push.duration_s,
                    survived=int(alive.sum()))
     if alive.any() and window.sum() > 50:
-        x = com_x[window][:, alive]
+        xy = com_xy[window][:, alive]
+        x = xy[..., 0]
         tw = times[window]
         res["mean_speed_mps"] = round(float(((x[-1] - x[0]) / (tw[-1] - tw[0])).mean()), 4)
         per_s = int(round(1.0 / CONTROL_DT))
         v1 = (x[per_s::per_s] - x[:-per_s:per_s][: len(x[per_s::per_s])]) / 1.0
         res["speed_std_mps"] = round(float(v1.std()), 4) if v1.size else None
+        d1 = np.linalg.norm(xy[per_s::per_s] - xy[:-per_s:per_s][: len(xy[per_s::per_s])], axis=-1)
+        res["path_speed_mps"] = round(float(d1.mean()), 4) if d1.size else None
         lengths, cadence = [], []
         for i in np.nonzero(alive)[0]:
             tx = np.array(touch_x[i])

@@ -30,3 +30,21 @@ def test_placement_saturation_is_measured_at_touchdown():
     assert res_high["placement_forward_m"] == 0.0
     assert res_low["placement_saturated_fraction"] < 1.0
     assert res_low["placement_forward_m"] > 0.0
+
+
+def test_groups_of_statures_and_speeds_walk_in_one_batch():
+    res = run_walk("core-clipped", [1.7, 1.9], [0.7, 1.0], seconds=3.0, seeds=2, settle_s=1.0, progress=False)
+    assert [(r["height_m"], r["speed_cmd_mps"], r["seeds"]) for r in res] == [(1.7, 0.7, 2), (1.9, 1.0, 2)]
+    assert all(r["falls"] == 0 for r in res)
+
+
+def test_per_env_target_speeds_and_their_length_check():
+    import numpy as np
+    import pytest
+
+    from research.envs.exo_env import EnvConfig, ExoBipedEnv
+
+    env = ExoBipedEnv(EnvConfig(num_envs=3, target_speeds_mps=(0.7, 1.0, 1.3)))
+    assert np.allclose(env.reset()["target_speed"][:, 0].numpy(), [0.7, 1.0, 1.3])
+    with pytest.raises(ValueError, match="target_speeds_mps has 2 entries"):
+        ExoBipedEnv(EnvConfig(num_envs=3, target_speeds_mps=(0.7, 1.0)))
