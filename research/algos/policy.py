@@ -17,7 +17,7 @@ from research.algos.networks import ObsNorm, make_actor
 from research.algos.residual import ACTION_SIZE, POLICY_INPUT_SIZE, LayerState, ResidualLayer
 
 CHECKPOINT_DIR = Path(__file__).with_name("checkpoints")
-DEFAULT_CHECKPOINTS = {"global": CHECKPOINT_DIR / "global_1.8m.pt"}
+DEFAULT_CHECKPOINTS = {"global": CHECKPOINT_DIR / "global_mixed_statures.pt"}
 """The committed policy of each learned controller."""
 
 

@@ -119,3 +119,15 @@ def test_walk_with_a_missing_checkpoint_exits_2(tmp_path):
     assert r.returncode == 2 and "no policy checkpoint" in r.stderr and "Traceback" not in r.stderr
     r = run_cli("push", "--controller", "raw-core", "--checkpoint", str(tmp_path / "none.pt"), "--force", "1")
     assert r.returncode == 2 and "--checkpoint is for a learned controller" in r.stderr
+
+
+def test_the_committed_policies_load_and_name_their_training():
+    from research.algos.policy import CHECKPOINT_DIR, DEFAULT_CHECKPOINTS, load_policy_file
+
+    assert DEFAULT_CHECKPOINTS["global"].is_file()
+    for path in CHECKPOINT_DIR.glob("*.pt"):
+        data = load_policy_file(path)
+        assert data["config"]["method"] == "global" and data["config"]["heights_m"], path
+        assert data["iteration"] > 0 and path.stat().st_size < 5e6
+    policy = GlobalPolicy([1.8, 1.8])
+    assert len(policy.config.heights_m) == 9  # the committed default trained on 1.4-2.2 m
