@@ -7,6 +7,7 @@ and a one-line message (argparse's convention), writing nothing.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -226,8 +227,6 @@ def cmd_push(args: argparse.Namespace) -> int:
 def cmd_tune_core(args: argparse.Namespace) -> int:
     from research.control.tune import tune
 
-    from pathlib import Path
-
     out_dir = Path(args.out_dir) if args.out_dir else None
     kwargs = {"out_dir": out_dir} if out_dir else {}
     result = tune(args.generations, args.popsize, args.seconds, args.seeds, budget_s=args.budget_s,
@@ -259,9 +258,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                           heights_m=args.height, reward=args.reward, compile=args.compile or None, threads=args.threads,
                           iterations=1)
             iterations = args.iterations or -(-args.steps // cfg.ppo.frames_per_iteration)
-            from dataclasses import replace
-
-            result = train(replace(cfg, iterations=iterations), args.run_dir, wandb_mode=args.wandb,
+            result = train(dataclasses.replace(cfg, iterations=iterations), args.run_dir, wandb_mode=args.wandb,
                            progress=not args.no_progress)
     except RunError as e:
         parser.error(str(e))
