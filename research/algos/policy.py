@@ -15,6 +15,7 @@ from tensordict import TensorDict
 
 from research.algos.networks import ObsNorm, make_actor
 from research.algos.residual import ACTION_SIZE, POLICY_INPUT_SIZE, LayerState, ResidualLayer
+from research.algos.train import TrainConfig
 
 CHECKPOINT_DIR = Path(__file__).with_name("checkpoints")
 DEFAULT_CHECKPOINTS = {"global": CHECKPOINT_DIR / "global_mixed_statures.pt"}
@@ -47,8 +48,6 @@ class GlobalPolicy:
     """
 
     def __init__(self, heights_m, checkpoint: str | Path | None = None):
-        from research.algos.train import TrainConfig
-
         self.checkpoint = Path(checkpoint) if checkpoint else DEFAULT_CHECKPOINTS["global"]
         data = load_policy_file(self.checkpoint)
         cfg = TrainConfig.from_dict(data["config"])

@@ -100,9 +100,10 @@ def _to_heading(v: torch.Tensor, c: torch.Tensor, s: torch.Tensor) -> torch.Tens
     return torch.stack([x, y, *v[:, 2:].unbind(-1)], -1)
 
 
-def frame(obs: TensorDict) -> torch.Tensor:
-    """(B, 42) one history frame from the env's observations (see the module docstring)."""
-    c, s, R = _yaw_rotation(obs["torso_quat"])
+def frame(obs: TensorDict, rotation=None) -> torch.Tensor:
+    """(B, 42) one history frame from the env's observations (see the module docstring);
+    ``rotation``: ``_yaw_rotation`` of the torso, if already at hand."""
+    c, s, R = rotation if rotation is not None else _yaw_rotation(obs["torso_quat"])
     gravity = -R[:, 2, :]  # world -z in the torso frame: the third row of R
     return torch.cat([
         obs["torso_pos"][:, 2:], gravity, _to_heading(obs["torso_linvel"], c, s), obs["torso_angvel"],
@@ -151,8 +152,9 @@ class ResidualLayer:
     def observe(self, obs: TensorDict, state: LayerState) -> tuple[torch.Tensor, LayerState]:
         """The policy's input (B, POLICY_INPUT_SIZE) at ``obs``, and the state with ``obs`` in
         its history. Call once per tick, before ``act``."""
-        history = torch.cat([state.history[:, 1:], frame(obs)[:, None]], 1)
-        c, s, _ = _yaw_rotation(obs["torso_quat"])
+        rotation = _yaw_rotation(obs["torso_quat"])
+        history = torch.cat([state.history[:, 1:], frame(obs, rotation)[:, None]], 1)
+        c, s, _ = rotation
         target = _to_heading(obs["target_xy"] - obs["torso_pos"][:, :2], c, s)
         x = torch.cat([history.reshape(self.batch, -1), state.core_raw, target, obs["target_speed"]], -1)
         return x, replace(state, history=history)

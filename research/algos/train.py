@@ -39,11 +39,10 @@ from tqdm import tqdm
 from research.algos import ppo
 from research.algos.networks import ObsNorm, make_actor, make_critic
 from research.algos.residual import ACTION_SIZE, POLICY_INPUT_SIZE, ResidualBounds
+from research.analysis.walking import LAUNCH_SPEED_MPS  # training episodes launch as the trials do
 from research.envs.body import NOMINAL_HEIGHT_M
 
 METHODS = ("global",)
-LAUNCH_SPEED_MPS = 0.2
-"""Initial forward speed of every training episode (as the walking trials; m/s)."""
 CSV_COLUMNS = ("iteration", "env_steps", "wall_s", "mean_step_reward", "mean_episode_reward", "mean_episode_length",
                "episodes", "falls", "unstable", "mean_speed_error_mps", "mean_target_error_m", "policy_loss",
                "value_loss", "approx_kl", "clip_fraction", "entropy", "collect_s", "update_s")
