@@ -224,6 +224,117 @@ def cmd_push(args: argparse.Namespace) -> int:
     return 0
 
 
+def _protocol_start(args: argparse.Namespace) -> None:
+    _check_checkpoint(args)
+    _check_output(args.parser, args.out)
+
+
+def _print(args, result) -> int:
+    print(json.dumps(result, indent=2) if args.json else result)
+    return 0
+
+
+def _escalation(args: argparse.Namespace):
+    from research.analysis.impact import Escalation
+
+    try:
+        return Escalation(first_n=args.first, step_n=args.step, max_n=args.max_force)
+    except ValueError as e:
+        args.parser.error(str(e))
+
+
+def cmd_impact_scan(args: argparse.Namespace) -> int:
+    from research.analysis.impact import impact_scan
+
+    esc = _escalation(args)
+    _protocol_start(args)
+    return _print(args, impact_scan(args.controller, args.height, args.directions, args.repeats, esc, args.speed,
+                                    args.seed, args.checkpoint, args.out, not args.no_progress))
+
+
+def cmd_stature_scan(args: argparse.Namespace) -> int:
+    from research.analysis.impact import stature_scan
+
+    esc = _escalation(args)
+    _protocol_start(args)
+    return _print(args, stature_scan(args.controller, args.height, args.repeats, esc, args.speed, args.seed,
+                                     args.checkpoint, args.out, not args.no_progress))
+
+
+def cmd_persistent_force(args: argparse.Namespace) -> int:
+    from research.analysis.persistent import persistent_force
+
+    _protocol_start(args)
+    return _print(args, persistent_force(args.controller, args.forces, args.directions, args.repeats, args.height,
+                                         speed_mps=args.speed, seed0=args.seed, checkpoint=args.checkpoint,
+                                         out=args.out, progress=not args.no_progress))
+
+
+def cmd_waypoints(args: argparse.Namespace) -> int:
+    from research.analysis.waypoints import waypoints
+
+    _protocol_start(args)
+    return _print(args, waypoints(args.controller, args.path, args.seeds, args.height, args.speed, args.lookahead,
+                                  seed0=args.seed, checkpoint=args.checkpoint, out=args.out,
+                                  progress=not args.no_progress))
+
+
+def cmd_speed_range(args: argparse.Namespace) -> int:
+    from research.analysis.speed_range import speed_range
+
+    _protocol_start(args)
+    return _print(args, speed_range(args.controller, args.speeds, args.seeds, args.seconds, height_m=args.height,
+                                    seed0=args.seed, checkpoint=args.checkpoint, out=args.out,
+                                    progress=not args.no_progress))
+
+
+def _direction_range(text: str):
+    from research.analysis.impact import direction_range
+
+    try:
+        start, stop, step = (float(v) for v in text.split(":"))
+        return direction_range(start, stop, step)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"expected START:STOP:STEP in rad with a non-empty range, got {text!r}"
+                                         f" ({e})") from None
+
+
+def _choice_list(choices):
+    def parse(text: str) -> list[str]:
+        names = [v for v in text.split(",") if v]
+        unknown = [v for v in names if v not in choices]
+        if unknown or not names:
+            raise argparse.ArgumentTypeError(f"unknown {unknown or text!r}; choose from {', '.join(choices)}")
+        return names
+
+    return parse
+
+
+def _force_list(text: str) -> list[float]:
+    forces = [_nonnegative_float(v) for v in text.split(",")]
+    if not forces:
+        raise argparse.ArgumentTypeError("give at least one force")
+    return forces
+
+
+def _speed_range_arg(text: str):
+    import numpy as np
+
+    try:
+        if ":" in text:
+            start, stop, step = (float(v) for v in text.split(":"))
+            if not step > 0:
+                raise ValueError
+            speeds = np.round(np.arange(start, stop + 1e-9, step), 4)
+        else:
+            speeds = np.array(_speed_list(text))
+    except (ValueError, argparse.ArgumentTypeError):
+        raise argparse.ArgumentTypeError(f"expected START:STOP:STEP or a comma list of speeds, m/s, got {text!r}") from None
+    if speeds.size == 0 or not ((speeds > 0) & (speeds < 3)).all():
+        raise argparse.ArgumentTypeError(f"speeds must be in (0, 3) m/s and the range non-empty, got {text!r}")
+    return speeds
+
+
 def cmd_tune_core(args: argparse.Namespace) -> int:
     from research.control.tune import tune
 
@@ -256,7 +367,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                 parser.error("give --iterations K or --steps S")
             cfg = resolve(args.method, args.env, args.preset, num_envs=args.num_envs, seed=args.seed,
                           heights_m=args.height, reward=args.reward, compile=args.compile or None, threads=args.threads,
-                          iterations=1)
+                          init_from=args.init_from, iterations=1)
             iterations = args.iterations or -(-args.steps // cfg.ppo.frames_per_iteration)
             result = train(dataclasses.replace(cfg, iterations=iterations), args.run_dir, wandb_mode=args.wandb,
                            progress=not args.no_progress)
@@ -383,6 +494,65 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--after", type=_positive_float, default=5.0, help="walking time after the last push, s")
     p.set_defaults(func=cmd_push)
 
+    def protocol_args(p, height=True):
+        p.add_argument("--controller", type=_controller, default="core-clipped",
+                       help="core-clipped, raw-core or global (the learned residual policy)")
+        if height:
+            p.add_argument("--height", type=_height, default=1.8, help="stature in m (default 1.8)")
+        p.add_argument("--speed", type=_positive_float, default=1.0, help="commanded speed, m/s (default 1.0)")
+        p.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+        p.add_argument("--checkpoint", help="policy file of a learned controller (default: the committed one)")
+        p.add_argument("--out", help="write the tidy CSV here")
+        p.add_argument("--no-progress", action="store_true", help="no progress bar")
+        p.add_argument("--json", action="store_true", help="print the summary as JSON")
+        p.set_defaults(parser=p)
+
+    def escalation_args(p):
+        p.add_argument("--repeats", type=_positive_int, default=6, help="trials per direction (default 6)")
+        p.add_argument("--first", type=_positive_float, default=50.0, help="first impact, N (default 50)")
+        p.add_argument("--step", type=_positive_float, default=25.0, help="impact increment, N (default 25)")
+        p.add_argument("--max-force", type=_positive_float, default=2000.0, help="last impact, N (default 2000)")
+
+    p = sub.add_parser("impact-scan", help="Fig. 7: escalate 0.1 s impacts in every direction until the biped falls")
+    protocol_args(p)
+    escalation_args(p)
+    p.add_argument("--directions", type=_direction_range, default=None,
+                   help="START:STOP:STEP in rad (default -1.5708:1.5708:0.1, 32 directions)")
+    p.set_defaults(func=cmd_impact_scan)
+
+    p = sub.add_parser("stature-scan", help="Fig. 8: forward, rearward and lateral impact scans at every stature")
+    protocol_args(p, height=False)
+    escalation_args(p)
+    p.add_argument("--height", type=_height_list, default=None, help="statures, comma-separated (default 1.4-2.2 by 0.1)")
+    p.set_defaults(func=cmd_stature_scan)
+
+    p = sub.add_parser("persistent-force", help="Fig. 9: a constant force for 20 s; survival, speed change, recovery")
+    protocol_args(p)
+    p.add_argument("--forces", type=_force_list, default=[20.0, 40.0, 60.0], help="N, comma-separated (default 20,40,60)")
+    p.add_argument("--directions", type=_choice_list(("forward", "rearward", "lateral")), default=None,
+                   help="comma-separated from forward, rearward, lateral (default all)")
+    p.add_argument("--repeats", type=_positive_int, default=3, help="trials per direction and force (default 3)")
+    p.set_defaults(func=cmd_persistent_force)
+
+    from research.envs.commands import PATHS
+
+    p = sub.add_parser("waypoints", help="Fig. 10: follow a waypoint path; static error, mean error and lag")
+    protocol_args(p)
+    p.set_defaults(controller="global")
+    p.add_argument("--path", type=_choice_list(PATHS), default=list(PATHS),
+                   help=f"comma-separated from {', '.join(PATHS)} (default all)")
+    p.add_argument("--seeds", type=_positive_int, default=3, help="trials per path (default 3)")
+    p.add_argument("--lookahead", type=_nonnegative_float, default=3.0,
+                   help="target: the first waypoint this far ahead, m (default 3; 0: the next one)")
+    p.set_defaults(func=cmd_waypoints)
+
+    p = sub.add_parser("speed-range", help="commanded vs walked speed, 0.7-1.3 m/s")
+    protocol_args(p)
+    p.add_argument("--speeds", type=_speed_range_arg, default=None, help="START:STOP:STEP or a list (default 0.7:1.3:0.1)")
+    p.add_argument("--seeds", type=_positive_int, default=6, help="trials per speed (default 6)")
+    p.add_argument("--seconds", type=_positive_float, default=30.0, help="trial length, s (default 30)")
+    p.set_defaults(func=cmd_speed_range)
+
     p = sub.add_parser("train", help="train a residual PPO policy (or PPO on a gymnasium task)")
     p.add_argument("--method", choices=("global",), help="residual method on the core controller")
     p.add_argument("--env", help="gym:NAME, e.g. gym:Hopper-v5 (PPO alone, no residual layer)")
@@ -396,6 +566,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reward", type=_reward, default=None, help="exo env reward preset (default eq28_tracking)")
     p.add_argument("--compile", action="store_true", help="compile the core controller's tick (about a minute)")
     p.add_argument("--threads", type=_positive_int, default=None, help="CPU threads of physics and torch (default 2)")
+    p.add_argument("--init-from", metavar="CHECKPOINT",
+                   help="start from these networks (a run's checkpoint.pt or policy.pt): fine-tuning")
     p.add_argument("--run-dir", help="new run directory (must not hold a run)")
     p.add_argument("--resume", metavar="DIR", help="continue the run in DIR to --iterations / --steps")
     p.add_argument("--wandb", choices=("offline", "disabled"), default="offline",

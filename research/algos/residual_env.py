@@ -94,7 +94,8 @@ class ResidualEnv(EnvBase):
         pert = inner.perturbations
         return {
             "physics_state": ph.state.copy(), "sensordata": ph.sensordata.copy(),
-            "target_xy": inner.target_xy.copy(), "target_speed": inner.target_speed.copy(),
+            "target_xy": inner.target_xy.copy(), "target_origin": inner.target_origin.copy(),
+            "target_speed": inner.target_speed.copy(),
             "waypoint_index": inner.waypoint_index.copy(), "step_count": inner.step_count.copy(),
             "unstable_count": inner.unstable_count, "rng": inner.rng.bit_generator.state,
             "perturbations": {k: getattr(pert, k).copy() for k in ("start", "duration", "magnitude", "direction")},
@@ -107,6 +108,7 @@ class ResidualEnv(EnvBase):
         ph.sensordata[:] = snap["sensordata"]
         for k in ("target_xy", "target_speed", "waypoint_index", "step_count"):
             getattr(inner, k)[:] = snap[k]
+        inner.target_origin[:] = snap.get("target_origin", inner.target_origin)
         inner.unstable_count = snap["unstable_count"]
         inner.rng.bit_generator.state = snap["rng"]
         for k, v in snap["perturbations"].items():

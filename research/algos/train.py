@@ -86,6 +86,10 @@ class TrainConfig:
     threads: int = 2
     """CPU threads of the physics and of torch (1 lets two runs share a 2-core machine
     without their thread pools contending)."""
+    init_from: str | None = None
+    """Start from another run's networks: a ``checkpoint.pt`` (actor, critic, normaliser) or a
+    ``policy.pt`` (actor and normaliser; the critic starts fresh). The optimiser, iteration
+    count and env start fresh: a fine-tuning run (e.g. on another reward)."""
 
     @property
     def task(self) -> str:
@@ -156,7 +160,8 @@ def _sizes(cfg: TrainConfig, env) -> tuple[int, int]:
 class Trainer:
     """Everything a run holds; ``run(until)`` trains to ``until`` iterations."""
 
-    def __init__(self, cfg: TrainConfig, run_dir: Path, wandb_mode: str = "disabled", progress: bool = True):
+    def __init__(self, cfg: TrainConfig, run_dir: Path, wandb_mode: str = "disabled", progress: bool = True,
+                 fresh: bool = True):
         self.cfg, self.run_dir, self.progress = cfg, Path(run_dir), progress
         torch.manual_seed(cfg.seed)
         np.random.seed(cfg.seed)
@@ -168,6 +173,8 @@ class Trainer:
         self.actor = make_actor(obs_size, act_size, p.hidden, p.activation, p.init_std)
         self.critic = make_critic(obs_size, p.hidden, p.activation)
         self.loss, self.gae = ppo.make_loss(self.actor, self.critic, p)
+        if cfg.init_from and fresh:  # a resumed run loads its own checkpoint instead
+            self._init_from(cfg.init_from)
         self.optimizer = ppo.make_optimizer(self.actor, self.critic, p)
         self.sampler = torch.Generator().manual_seed(cfg.seed + 1)
         self.iteration, self.env_steps, self.wall_s = 0, 0, 0.0
@@ -176,6 +183,19 @@ class Trainer:
         self.ep_return, self.ep_length = torch.zeros(shape), torch.zeros(shape, dtype=torch.long)
         self.episodes: deque = deque(maxlen=EPISODE_WINDOW)
         self.wandb = _wandb_run(cfg, self.run_dir, wandb_mode)
+
+    def _init_from(self, path: str) -> None:
+        path = Path(path)
+        if not path.is_file():
+            raise RunError(f"--init-from: no checkpoint at {path}")
+        try:
+            data = torch.load(path, weights_only=False, map_location="cpu")
+            self.actor.load_state_dict(data["actor"])
+            self.norm.load_state_dict(data["norm"])
+            if "critic" in data:
+                self.critic.load_state_dict(data["critic"])
+        except Exception as e:  # a foreign file, or networks of another shape
+            raise RunError(f"--init-from: cannot load {path}: {e}") from None
 
     # ---- checkpoints ----------------------------------------------------------------------------
     def state(self) -> dict:
@@ -342,7 +362,7 @@ def resume(run_dir: str | Path, iterations: int | None = None, wandb_mode: str =
         raise RunError(f"no run to resume in {run_dir} (config.json and checkpoint.pt are needed)")
     cfg = TrainConfig.from_dict(json.loads(conf.read_text()))
     until = iterations or cfg.iterations
-    trainer = Trainer(replace(cfg, iterations=until), run_dir, wandb_mode=wandb_mode, progress=progress)
+    trainer = Trainer(replace(cfg, iterations=until), run_dir, wandb_mode=wandb_mode, progress=progress, fresh=False)
     trainer.load(torch.load(ckpt, weights_only=False))
     try:
         return trainer.run(until)

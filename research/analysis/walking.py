@@ -90,6 +90,25 @@ def make_controller(name: str, heights, params_path=None, params=None, checkpoin
     return CoreController(heights, load_params(name, params_path))
 
 
+def start_trials(controller: str, heights, speeds, seed0: int = 0, checkpoint=None, params_path=None, params=None,
+                 launch_speed_mps: float | None = LAUNCH_SPEED_MPS, path: str | None = None,
+                 lookahead_m: float = 0.0):
+    """One batched env with an env per trial (``heights`` and ``speeds``: one stature and target
+    speed per env), the controller for it and the reset observations: ``env, ctrl, obs``.
+    Launch as the module docstring says; ``path``: None for random targets (as in training),
+    or a waypoint path of ``commands.ALL_PATHS`` with its target ``lookahead_m`` ahead."""
+    heights, speeds = list(heights), list(speeds)
+    if len(heights) != len(speeds):
+        raise ValueError(f"one stature and one speed per trial: got {len(heights)} and {len(speeds)}")
+    ctrl = make_controller(controller, heights, params_path, params, checkpoint)
+    launch = min(speeds) if launch_speed_mps is None else min(min(speeds), launch_speed_mps)
+    cfg = EnvConfig(num_envs=len(heights), heights_m=tuple(heights), target_speeds_mps=tuple(speeds),
+                    init_forward_speed_mps=(launch, launch), max_forward_m=1e6, max_episode_steps=10**9,
+                    path=path, path_lookahead_m=lookahead_m)
+    env = ExoBipedEnv(cfg, seed=seed0)
+    return env, ctrl, env.reset()
+
+
 def trial_loop(env, controller, obs, steps: int, on_step, desc: str = "trial", progress: bool = True, stop=None):
     """The one trial loop for any controller ``(obs, state) -> (action, state, raw)``: ``steps``
     control steps of the batched ``env`` from its reset observations ``obs``;
@@ -201,12 +220,9 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
         params = [p for p in params for _ in range(seeds)]
     heights = [h for h in group_heights for _ in range(seeds)]
     speeds = [v for v in group_speeds for _ in range(seeds)]
-    ctrl = make_controller(controller, heights, params_path, params, checkpoint)
-    launch = min(group_speeds) if launch_speed_mps is None else min(min(group_speeds), launch_speed_mps)
-    cfg = EnvConfig(num_envs=n, heights_m=tuple(heights), target_speeds_mps=tuple(speeds),
-                    init_forward_speed_mps=(launch, launch), max_forward_m=1e6, max_episode_steps=10**9)
-    env = ExoBipedEnv(cfg, seed=seed0)
-    obs = env.reset()
+    env, ctrl, obs = start_trials(controller, heights, speeds, seed0, checkpoint, params_path, params,
+                                  launch_speed_mps)
+    launch = env.config.init_forward_speed_mps[0]
     if push is not None:
         env.perturbations.add(np.arange(n), push.force_n, push.direction_rad,
                               push.start_s + push.phase_step_s * (np.arange(n) % seeds), push.duration_s)
@@ -281,16 +297,25 @@ def _summary(info, settle_s, fell_at, times, com_xy, torso_y, start_xy, max_angl
     return res
 
 
+LOG_COLUMNS = ("seed", "t", "torso_x", "torso_y", "torso_z", "com_x", "com_y", "com_z", "left_contact",
+               "right_contact", "torso_angle", "single_support", "stance")
+
+
 def _write_csv(path, rows):
+    write_csv(path, LOG_COLUMNS, rows)
+
+
+def write_csv(path, header, rows) -> Path:
+    """Write a CSV atomically (a temporary file renamed into place): never a half-written file."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
     with tmp.open("w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["seed", "t", "torso_x", "torso_y", "torso_z", "com_x", "com_y", "com_z", "left_contact",
-                    "right_contact", "torso_angle", "single_support", "stance"])
+        w.writerow(header)
         w.writerows(rows)
     tmp.replace(path)
+    return path
 
 
 class _Renderer:

@@ -24,6 +24,11 @@ PATH_WAVELENGTHS_M = {"low_frequency": 20.0, "medium_frequency": 10.0, "high_fre
 STEP_AT_M = 5.0
 """Where the step path of Fig. 10 A steps sideways (m)."""
 PATHS = ("step", *PATH_WAVELENGTHS_M)
+"""The four test paths of Fig. 10."""
+STRAIGHT_LENGTH_M = 1000.0
+"""Forward extent of the 'straight' path (m): the protocols' walking line along +x, long
+enough that no trial reaches its end."""
+ALL_PATHS = ("straight", *PATHS)
 
 
 def sample_target_speed(rng: np.random.Generator, n: int, speed_range=TARGET_SPEED_RANGE_MPS) -> np.ndarray:
@@ -43,13 +48,17 @@ def sample_targets(rng: np.random.Generator, torso_xy: np.ndarray) -> np.ndarray
 
 
 def waypoint_path(name: str) -> np.ndarray:
-    """(K, 2) waypoints (m, world) of a Fig. 10 test path: 'step', 'low_frequency',
-    'medium_frequency' or 'high_frequency'."""
-    x = np.arange(WAYPOINT_SPACING_M, PATH_LENGTH_M + 1e-9, WAYPOINT_SPACING_M)
-    if name == "step":
+    """(K, 2) waypoints (m, world) of a Fig. 10 test path ('step', 'low_frequency',
+    'medium_frequency' or 'high_frequency') or of 'straight', the line y = 0 that the
+    protocols walk along."""
+    length = STRAIGHT_LENGTH_M if name == "straight" else PATH_LENGTH_M
+    x = np.arange(WAYPOINT_SPACING_M, length + 1e-9, WAYPOINT_SPACING_M)
+    if name == "straight":
+        y = np.zeros_like(x)
+    elif name == "step":
         y = np.where(x >= STEP_AT_M, PATH_AMPLITUDE_M, 0.0)
     elif name in PATH_WAVELENGTHS_M:
         y = PATH_AMPLITUDE_M * np.sin(2 * np.pi * x / PATH_WAVELENGTHS_M[name])
     else:
-        raise ValueError(f"unknown path preset {name!r}; choose one of {', '.join(PATHS)}")
+        raise ValueError(f"unknown path preset {name!r}; choose one of {', '.join(ALL_PATHS)}")
     return np.stack([x, y], axis=-1)

@@ -31,7 +31,8 @@ Observations (all float32, world frame unless noted; +x forward, +y left, +z up)
 Episodes end (``terminated``) when the torso centre drops below 0.6 m x (h / 1.8) or passes
 ``max_forward_m``; they are ``truncated`` at ``max_episode_steps`` (Table 2: 32,000) and when
 the env blew up numerically. A new random target is drawn whenever the torso passes the
-current target's forward coordinate (Sec. 6); on a waypoint path, the next waypoint.
+current target's forward coordinate (Sec. 6); on a waypoint path, the next waypoint ahead
+(the first more than ``path_lookahead_m`` ahead of the torso).
 """
 
 from __future__ import annotations
@@ -60,7 +61,7 @@ OBS_SIZES = {
     "com_pos": 3, "com_vel": 3, "joint_pos": 12, "joint_vel": 12, "contact": 2,
     "contact_force": 2, "sole_pos": 6, "target_xy": 2, "target_speed": 1, "time": 1,
 }
-REWARD_TERMS = ("height", "target", "speed", "speed_abs", "speed_tracking", "forward_travel", "torso_stability")
+REWARD_TERMS = ("height", "target", "target_leg", "speed", "speed_abs", "speed_tracking", "forward_travel", "torso_stability")
 
 
 @dataclass(frozen=True)
@@ -80,7 +81,11 @@ class EnvConfig:
     reward: str = "eq28"
     """Reward preset: one of rewards.REWARD_PRESETS."""
     path: str | None = None
-    """None: random targets (training); else a Fig. 10 path preset of commands.PATHS."""
+    """None: random targets (training); else a path preset of commands.ALL_PATHS (the Fig. 10
+    paths, or 'straight')."""
+    path_lookahead_m: float = 0.0
+    """On a path, the target is the first waypoint more than this far ahead of the torso (m,
+    forward coordinate); 0: the next waypoint. Training drew targets 3-6 m ahead."""
     target_speed_range_mps: tuple[float, float] = commands.TARGET_SPEED_RANGE_MPS
     """Target speeds are drawn uniformly from this range at reset (m/s)."""
     target_speeds_mps: tuple[float, ...] | None = None
@@ -123,6 +128,8 @@ def _validate(config: EnvConfig) -> np.ndarray:
         raise ValueError(f"unknown reward preset {config.reward!r}; choose one of {', '.join(rewards.REWARD_PRESETS)}")
     if config.path is not None:
         commands.waypoint_path(config.path)  # raises on an unknown preset
+    if not config.path_lookahead_m >= 0:
+        raise ValueError(f"path_lookahead_m must be >= 0, got {config.path_lookahead_m}")
     if config.target_speeds_mps is not None and len(config.target_speeds_mps) != config.num_envs:
         raise ValueError(f"target_speeds_mps has {len(config.target_speeds_mps)} entries; give num_envs={config.num_envs}")
     if config.max_episode_steps < 1:
@@ -152,6 +159,8 @@ class ExoBipedEnv(EnvBase):
         self.path = None if config.path is None else commands.waypoint_path(config.path)
         n = config.num_envs
         self.target_xy = np.zeros((n, 2))
+        self.target_origin = np.zeros((n, 2))
+        """Torso position when each env's current target was set (m, world)."""
         self.target_speed = np.zeros(n)
         self.waypoint_index = np.zeros(n, dtype=np.int64)
         self.step_count = np.zeros(n, dtype=np.int64)
@@ -204,14 +213,16 @@ class ExoBipedEnv(EnvBase):
         self.target_speed[ids] = commands.sample_target_speed(self.rng, k, cfg.target_speed_range_mps)
         if cfg.target_speeds_mps is not None:
             self.target_speed[ids] = np.asarray(cfg.target_speeds_mps, dtype=np.float64)[ids]
-        self.waypoint_index[ids] = 0
         self.target_xy[ids] = self._new_targets(ids)
         self.step_count[ids] = 0
         self.perturbations.clear(ids)
 
     def _new_targets(self, ids: np.ndarray) -> np.ndarray:
+        self.target_origin[ids] = self.physics.qpos[ids, :2]
         if self.path is None:
             return commands.sample_targets(self.rng, self.physics.qpos[ids, :2])
+        ahead = self.physics.qpos[ids, 0] + self.config.path_lookahead_m
+        self.waypoint_index[ids] = np.searchsorted(self.path[:, 0], ahead, side="right")
         return self.path[np.minimum(self.waypoint_index[ids], len(self.path) - 1)]
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
@@ -250,10 +261,10 @@ class ExoBipedEnv(EnvBase):
         reward = rewards.total(terms, self.config.reward)
 
         torso = ph.qpos[:, :3]
-        passed = torso[:, 0] > self.target_xy[:, 0]
+        lookahead = self.config.path_lookahead_m if self.path is not None else 0.0
+        passed = torso[:, 0] + lookahead > self.target_xy[:, 0]
         if passed.any():
             ids = np.nonzero(passed)[0]
-            self.waypoint_index[ids] += 1
             self.target_xy[ids] = self._new_targets(ids)
             if self.config.resample_speed_with_target and self.path is None:
                 self.target_speed[ids] = commands.sample_target_speed(self.rng, len(ids),
@@ -269,6 +280,7 @@ class ExoBipedEnv(EnvBase):
         return {
             "height": rewards.height(ph.qpos[:, 2], self.scale),
             "target": rewards.target_error(torso_xy, self.target_xy),
+            "target_leg": rewards.target_error(torso_xy - self.target_origin, self.target_xy - self.target_origin),
             "speed": rewards.speed(vel_xy, self.target_speed),
             "speed_abs": rewards.speed(vel_xy, self.target_speed, absolute=True),
             "speed_tracking": rewards.speed(vel_xy, self.target_speed, absolute=True,

@@ -12,7 +12,12 @@ The printed speed term is signed: it rewards walking *slower* than the target. T
 at the commanded speed, which the paper reports its global policy doing.
 The height cap 1.2 m belongs to the 1.8 m model; it scales with stature (1.2 h / 1.8), so at
 1.8 m the term is exactly as printed. Target coordinates are in the world frame whose origin
-is the episode's start.
+is the episode's start. Read so, the target term fades as the biped walks away from the
+start (at 50 m from it a 1.5 m miss costs 0.001): the committed ``eq28_tracking`` policies
+learned to ignore their targets (they drift 0.12 m sideways per metre walked whatever the
+target, measured on Fig. 10's paths). ``eq28_waypoints`` reads the coordinates as relative
+to where the torso was when the target was set (``target_leg``): then the term is -1 at
+every new target and a miss costs the same wherever it happens.
 
 Local method (Sec. 5.1): the foot-placement network is rewarded by forward travel (summed
 over a footstep, per control step here), the stance network by the norm of the torso angle
@@ -63,6 +68,7 @@ REWARD_PRESETS = {
     "eq28": ("height", "target", "speed"),
     "eq28_abs_speed": ("height", "target", "speed_abs"),
     "eq28_tracking": ("height", "target", "speed_tracking"),
+    "eq28_waypoints": ("height", "target_leg", "speed_tracking"),
     "local_swing": ("forward_travel",),
     "local_stance": ("torso_stability",),
 }

@@ -1,0 +1,260 @@
+"""Impact scans (Figs. 7 and 8): 0.1 s pushes at the torso centre, escalated until the biped falls.
+
+Every trial is one env of one batched env: a stature, a push direction (Fig. 7's angle in
+the torso's heading frame, ``perturbations.push_direction``) and a repeat index. A trial
+walks ``settle_s`` unpushed, then takes impacts of ``first_n``, ``first_n + step_n``, ...
+The first impact of repeat k comes at ``settle_s + k * phase_step_s``, so that the repeats
+hit different gait phases; every later one a random 0-``jitter_s`` s after the biped has
+recovered (so that recovery, which tends to complete at one gait phase, does not fix the
+phase of the next impact).
+
+**Recovery** from an impact, judged from the simulation: at least ``min_gap_s`` after the
+impact ended, the biped has walked normally for ``hold_s`` without a break, where normal is
+a torso angle P below ``max_angle_rad`` and a 1 s COM path speed within ``speed_band_mps``
+of the trial's own unpushed speed (its 1 s path speed averaged over the 2 s before the
+first impact). A trial ends at the first impact it does not recover from: a fall (torso
+centre below the env's fall height), or no recovery within ``timeout_s`` after the impact.
+Its score, ``max_force_survived_n``, is the largest impact it recovered from (0 if none);
+a trial that falls before its first impact scores 0 with ``walked_unpushed`` false. A trial
+that recovers from ``max_n`` ends there (outcome ``cap``).
+
+The protocols walk along the straight path y = 0 (``commands.ALL_PATHS``), the learned
+policies' target ``lookahead_m`` ahead, so that forward and lateral mean the same for every
+controller; the core controllers ignore targets.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from research.analysis.walking import CONTROL_DT, start_trials, trial_loop, write_csv
+from research.envs.body import NOMINAL_HEIGHT_M
+from research.envs.exo_env import FALL_HEIGHT_M
+
+STATURE_DIRECTIONS = {"forward": math.pi / 2, "rearward": -math.pi / 2, "lateral": 0.0}
+"""Fig. 8's three directions (rad, Fig. 7 convention; lateral: towards the left)."""
+PATH_LOOKAHEAD_M = 3.0
+"""The learned policies' target on the straight path: this far ahead (training drew 3-6 m)."""
+OUTCOMES = ("fell", "not_recovered", "cap", "fell_unpushed", "unstable")
+IMPACT_COLUMNS = ("controller", "height_m", "direction_rad", "direction", "repeat", "max_force_survived_n",
+                  "ended_at_force_n", "outcome", "walked_unpushed", "impacts_survived", "end_s")
+
+
+@dataclass(frozen=True)
+class Escalation:
+    """The escalation protocol of the module docstring (N, s, rad, m/s)."""
+
+    first_n: float = 50.0
+    step_n: float = 25.0
+    max_n: float = 2000.0
+    duration_s: float = 0.1
+    settle_s: float = 5.0
+    phase_step_s: float = 0.15
+    jitter_s: float = 0.9
+    min_gap_s: float = 2.0
+    hold_s: float = 1.0
+    timeout_s: float = 10.0
+    max_angle_rad: float = 0.2
+    speed_band_mps: float = 0.25
+
+    def __post_init__(self):
+        for name in ("first_n", "step_n", "duration_s", "hold_s", "timeout_s", "max_angle_rad", "speed_band_mps"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        for name in ("settle_s", "phase_step_s", "jitter_s", "min_gap_s"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.settle_s < 2.0:
+            raise ValueError(f"settle_s must be >= 2 s (the unpushed speed is its last 2 s), got {self.settle_s}")
+        if self.max_n < self.first_n:
+            raise ValueError(f"max_n ({self.max_n}) must be >= first_n ({self.first_n})")
+
+    def max_seconds(self, repeats: int) -> float:
+        """An upper bound on a trial's length (s)."""
+        impacts = 1 + int((self.max_n - self.first_n) // self.step_n)
+        return self.settle_s + repeats * self.phase_step_s + impacts * (self.timeout_s + self.jitter_s + 0.1)
+
+
+def direction_range(start: float, stop: float, step: float) -> np.ndarray:
+    """Directions from ``start`` to ``stop`` inclusive (within 1e-9) every ``step`` rad; Fig. 7:
+    -pi/2 to pi/2 every 0.1 (32 directions)."""
+    if not (math.isfinite(start) and math.isfinite(stop) and math.isfinite(step)) or step <= 0:
+        raise ValueError(f"directions need finite START:STOP:STEP with STEP > 0, got {start}:{stop}:{step}")
+    values = np.arange(start, stop + 1e-9, step)
+    if values.size == 0:
+        raise ValueError(f"empty direction range {start}:{stop}:{step}")
+    return values
+
+
+class _Escalator:
+    """Per-trial escalation state, advanced once per control step (all arrays (N,))."""
+
+    def __init__(self, env, heights, directions, repeats_idx, esc: Escalation, seed: int):
+        n = len(heights)
+        self.env, self.esc, self.n = env, esc, n
+        self.directions = np.asarray(directions, float)
+        self.rng = np.random.default_rng(seed + 7919)
+        self.fall_h = FALL_HEIGHT_M * np.asarray(heights, float) / NOMINAL_HEIGHT_M
+        self.window = int(round(1.0 / CONTROL_DT))
+        self.xy = np.zeros((self.window + 1, n, 2))  # ring buffer of COM xy, 1 s
+        self.ref_sum, self.ref_count = np.zeros(n), 0
+        self.force = np.full(n, esc.first_n)  # the impact scheduled or last applied
+        self.impact_start = esc.settle_s + esc.phase_step_s * np.asarray(repeats_idx, float)
+        self.survived = np.zeros(n)
+        self.impacts = np.zeros(n, dtype=np.int64)
+        self.normal_since = np.full(n, np.nan)
+        self.done = np.zeros(n, dtype=bool)
+        self.outcome = np.array([""] * n, dtype=object)
+        self.end_s = np.full(n, np.nan)
+        self.walked_unpushed = np.ones(n, dtype=bool)
+        env.perturbations.add(np.arange(n), self.force, self.directions, self.impact_start, esc.duration_s)
+
+    def _end(self, ids, outcome, t):
+        self.done[ids] = True
+        self.outcome[ids] = outcome
+        self.end_s[ids] = t
+
+    def __call__(self, k, obs, state, raw) -> None:
+        esc, t = self.esc, (k + 1) * CONTROL_DT
+        pos = obs["torso_pos"].numpy()
+        com_xy = pos[:, :2] + obs["com_pos"].numpy()[:, :2]
+        self.xy[k % (self.window + 1)] = com_xy
+        if k < self.window:
+            return
+        speed = np.linalg.norm(com_xy - self.xy[(k + 1) % (self.window + 1)], axis=-1) / (self.window * CONTROL_DT)
+        if esc.settle_s - 2.0 < t <= esc.settle_s:
+            self.ref_sum += speed
+            self.ref_count += 1
+        live = ~self.done
+        unstable = obs["unstable"].numpy().reshape(-1) & live
+        self._end(np.nonzero(unstable)[0], "unstable", t)
+        fell = live & ~unstable & (pos[:, 2] < self.fall_h)
+        unpushed = fell & (self.impacts == 0) & (t < self.impact_start)
+        self.walked_unpushed[unpushed] = False
+        self._end(np.nonzero(unpushed)[0], "fell_unpushed", t)
+        self._end(np.nonzero(fell & ~unpushed)[0], "fell", t)
+        live = ~self.done
+        if self.ref_count == 0:
+            return
+        ref = self.ref_sum / self.ref_count
+        angle = obs["torso_angle"][:, 0].numpy()
+        normal = (angle < esc.max_angle_rad) & (np.abs(speed - ref) < esc.speed_band_mps)
+        self.normal_since = np.where(normal, np.where(np.isnan(self.normal_since), t, self.normal_since), np.nan)
+        impact_end = self.impact_start + esc.duration_s
+        waiting = live & (t >= impact_end)
+        recovered = waiting & (t >= impact_end + esc.min_gap_s) & (self.normal_since <= t - esc.hold_s + 1e-9)
+        timed_out = waiting & ~recovered & (t > impact_end + esc.timeout_s)
+        self._end(np.nonzero(timed_out)[0], "not_recovered", t)
+        if recovered.any():
+            ids = np.nonzero(recovered)[0]
+            self.survived[ids] = self.force[ids]
+            self.impacts[ids] += 1
+            capped = ids[self.force[ids] + esc.step_n > esc.max_n + 1e-9]
+            self._end(capped, "cap", t)
+            ids = ids[self.force[ids] + esc.step_n <= esc.max_n + 1e-9]
+            if ids.size:
+                self.force[ids] += esc.step_n
+                self.impact_start[ids] = t + CONTROL_DT + self.rng.uniform(0.0, esc.jitter_s, ids.size)
+                self.env.perturbations.clear(ids)  # their last impact is over
+                self.env.perturbations.add(ids, self.force[ids], self.directions[ids], self.impact_start[ids],
+                                           esc.duration_s)
+
+
+def run_escalation(controller: str, heights, directions, repeats_idx, esc: Escalation = Escalation(),
+                   speed_mps: float = 1.0, seed0: int = 0, checkpoint=None, progress: bool = True,
+                   desc: str = "impact scan") -> dict[str, np.ndarray]:
+    """Escalate every trial (one env each: ``heights``, ``directions``, ``repeats_idx`` per trial)
+    until its end; returns per-trial arrays (the module docstring's quantities)."""
+    n = len(heights)
+    if not (len(directions) == len(repeats_idx) == n) or n == 0:
+        raise ValueError("give one stature, direction and repeat index per trial (at least one trial)")
+    env, ctrl, obs = start_trials(controller, heights, [speed_mps] * n, seed0, checkpoint, path="straight",
+                                  lookahead_m=PATH_LOOKAHEAD_M)
+    esc_state = _Escalator(env, heights, directions, repeats_idx, esc, seed0)
+    steps = int(math.ceil(esc.max_seconds(int(np.max(repeats_idx)) + 1) / CONTROL_DT))
+    trial_loop(env, ctrl, obs, steps, esc_state, desc, progress, stop=lambda: bool(esc_state.done.all()))
+    env.close()
+    s = esc_state
+    return {"max_force_survived_n": s.survived, "ended_at_force_n": np.where(s.walked_unpushed, s.force, 0.0),
+            "outcome": s.outcome, "walked_unpushed": s.walked_unpushed, "impacts_survived": s.impacts,
+            "end_s": s.end_s}
+
+
+def _rows(controller, heights, directions, names, repeats_idx, res) -> list[dict]:
+    return [{"controller": controller, "height_m": round(float(heights[i]), 4),
+             "direction_rad": round(float(directions[i]), 6), "direction": names[i], "repeat": int(repeats_idx[i]),
+             "max_force_survived_n": float(res["max_force_survived_n"][i]),
+             "ended_at_force_n": float(res["ended_at_force_n"][i]), "outcome": res["outcome"][i],
+             "walked_unpushed": bool(res["walked_unpushed"][i]), "impacts_survived": int(res["impacts_survived"][i]),
+             "end_s": round(float(res["end_s"][i]), 2)} for i in range(len(heights))]
+
+
+def _stats(values) -> dict:
+    v = np.asarray(values, float)
+    return {"mean_n": round(float(v.mean()), 1), "min_n": float(v.min()), "max_n": float(v.max())}
+
+
+def impact_scan(controller: str = "core-clipped", height_m: float = 1.8, directions=None, repeats: int = 6,
+                esc: Escalation = Escalation(), speed_mps: float = 1.0, seed0: int = 0, checkpoint=None,
+                out=None, progress: bool = True) -> dict:
+    """Fig. 7: every direction ``repeats`` times at one stature; rows to ``out`` (CSV) and the
+    per-direction mean, min and max of the largest force survived."""
+    directions = direction_range(-math.pi / 2, math.pi / 2, 0.1) if directions is None else np.asarray(directions)
+    if repeats < 1:
+        raise ValueError(f"repeats must be >= 1, got {repeats}")
+    dirs = np.repeat(directions, repeats)
+    reps = np.tile(np.arange(repeats), len(directions))
+    heights = np.full(dirs.size, height_m)
+    res = run_escalation(controller, heights, dirs, reps, esc, speed_mps, seed0, checkpoint, progress,
+                         f"impact scan {controller} {height_m} m")
+    rows = _rows(controller, heights, dirs, [""] * dirs.size, reps, res)
+    if out is not None:
+        write_csv(out, IMPACT_COLUMNS, [[r[c] for c in IMPACT_COLUMNS] for r in rows])
+    per_dir = []
+    for j, d in enumerate(directions):
+        sel = res["max_force_survived_n"][j * repeats:(j + 1) * repeats]
+        per_dir.append({"direction_rad": round(float(d), 4), **_stats(sel)})
+    means = [p["mean_n"] for p in per_dir]
+    return {"controller": controller, "height_m": height_m, "speed_cmd_mps": speed_mps, "repeats": repeats,
+            "seed0": seed0, "escalation": asdict(esc), "directions": per_dir,
+            "weakest_direction_rad": per_dir[int(np.argmin(means))]["direction_rad"],
+            "min_mean_n": float(min(means)), "outcomes": _count(res["outcome"]), "out": None if out is None else str(out)}
+
+
+def stature_scan(controller: str = "core-clipped", heights_m=None, repeats: int = 6, esc: Escalation = Escalation(),
+                 speed_mps: float = 1.0, seed0: int = 0, checkpoint=None, out=None, progress: bool = True) -> dict:
+    """Fig. 8: forward, rearward and lateral escalations at every stature, in one batch."""
+    heights_m = np.round(np.arange(1.4, 2.2 + 1e-9, 0.1), 2) if heights_m is None else np.asarray(heights_m)
+    if repeats < 1:
+        raise ValueError(f"repeats must be >= 1, got {repeats}")
+    names = list(STATURE_DIRECTIONS)
+    combos = [(h, name, r) for h in heights_m for name in names for r in range(repeats)]
+    heights = np.array([c[0] for c in combos], float)
+    dnames = [c[1] for c in combos]
+    dirs = np.array([STATURE_DIRECTIONS[c] for c in dnames])
+    reps = np.array([c[2] for c in combos])
+    res = run_escalation(controller, heights, dirs, reps, esc, speed_mps, seed0, checkpoint, progress,
+                         f"stature scan {controller}")
+    rows = _rows(controller, heights, dirs, dnames, reps, res)
+    if out is not None:
+        write_csv(out, IMPACT_COLUMNS, [[r[c] for c in IMPACT_COLUMNS] for r in rows])
+    per = []
+    for h in heights_m:
+        entry = {"height_m": round(float(h), 2)}
+        for name in names:
+            sel = [i for i, c in enumerate(combos) if c[0] == h and c[1] == name]
+            entry[name] = _stats(res["max_force_survived_n"][sel])
+        sel = [i for i, c in enumerate(combos) if c[0] == h]
+        entry["walked_unpushed"] = int(res["walked_unpushed"][sel].sum())
+        entry["trials"] = len(sel)
+        per.append(entry)
+    return {"controller": controller, "speed_cmd_mps": speed_mps, "repeats": repeats, "seed0": seed0,
+            "escalation": asdict(esc), "statures": per, "outcomes": _count(res["outcome"]),
+            "out": None if out is None else str(out)}
+
+
+def _count(outcomes) -> dict:
+    return {o: int((np.asarray(outcomes) == o).sum()) for o in OUTCOMES if (np.asarray(outcomes) == o).any()}

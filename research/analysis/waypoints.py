@@ -1,0 +1,120 @@
+"""Waypoint following (Fig. 10): walk a path of waypoints and measure how closely the torso follows.
+
+Each trial walks one of the four paths of ``commands.PATHS`` (waypoints 1 m apart over
+30 m) until the torso passes the last waypoint (or ``max_seconds``). The target is the
+first waypoint more than ``lookahead_m`` ahead of the torso (training drew targets 3-6 m
+ahead; 0 gives the next waypoint). The path's lateral coordinate as a function of the
+forward one, ``y_path(x)``, is the waypoints' polyline from the start (0, 0). With the
+torso at ``(x(t), y(t))`` and the reference ``r(t) = y_path(x(t))`` (where the path is as
+the torso passes it):
+
+* ``mean_error_m``: mean |y(t) - r(t)|;
+* ``lag_s``: the delay tau in [0, 5] s minimising the standard deviation of y(t) - r(t - tau)
+  (r before the trial's start: its first value): how late the torso follows the path's
+  turns, whatever its constant offset;
+* ``static_error_m``: mean |y(t) - r(t - lag)|: the error that remains once the lag is
+  taken out (for the step path, the steady offset after the step and the overshoot);
+* ``final_error_m``: |y - y_path| at the end of the path.
+
+All measured over the samples with 1 m <= x <= the last waypoint.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from research.analysis.walking import CONTROL_DT, start_trials, trial_loop, write_csv
+from research.envs import commands
+from research.envs.body import NOMINAL_HEIGHT_M
+from research.envs.exo_env import FALL_HEIGHT_M
+
+COLUMNS = ("controller", "path", "kind", "seed", "t", "torso_x", "torso_y", "waypoint_x", "waypoint_y")
+"""Rows of kind ``torso`` (10 Hz samples: the torso and its current target waypoint) and of
+kind ``waypoint`` (the path's waypoints, once per path: no seed, time or torso)."""
+MAX_LAG_S = 5.0
+LOOKAHEAD_M = 3.0
+"""Default target lookahead of the protocol (m): training's nearest target distance."""
+
+
+def path_reference(path_name: str):
+    """``y_path(x)`` of a path: its waypoints' polyline from (0, 0), constant beyond the ends."""
+    wp = np.vstack([[0.0, 0.0], commands.waypoint_path(path_name)])
+    return lambda x: np.interp(x, wp[:, 0], wp[:, 1])
+
+
+def tracking_errors(t, x, y, reference, x_end: float, max_lag_s: float = MAX_LAG_S) -> dict:
+    """The module docstring's errors of one torso trace ``(t, x, y)`` against ``reference``."""
+    t, x, y = (np.asarray(a, float) for a in (t, x, y))
+    sel = (x >= commands.WAYPOINT_SPACING_M) & (x <= x_end)
+    if sel.sum() < 10:
+        return {"mean_error_m": None, "static_error_m": None, "lag_s": None, "final_error_m": None}
+    r = reference(x)
+    dt = t[1] - t[0]
+    idx = np.nonzero(sel)[0]
+    best = (math.inf, 0)
+    for shift in range(int(round(max_lag_s / dt)) + 1):
+        rms = float(np.std(y[idx] - r[np.maximum(idx - shift, 0)]))  # r before t0: r(t0)
+        if rms < best[0] - 1e-12:
+            best = (rms, shift)
+    shift = best[1]
+    late = r[np.maximum(idx - shift, 0)]
+    last = idx[-1]
+    return {"mean_error_m": round(float(np.abs(y[sel] - r[sel]).mean()), 4),
+            "static_error_m": round(float(np.abs(y[idx] - late).mean()), 4),
+            "lag_s": round(shift * dt, 3), "final_error_m": round(float(abs(y[last] - r[last])), 4)}
+
+
+def waypoints(controller: str = "global", paths=commands.PATHS, seeds: int = 3, height_m: float = 1.8,
+              speed_mps: float = 1.0, lookahead_m: float = LOOKAHEAD_M, max_seconds: float = 60.0,
+              seed0: int = 0, checkpoint=None, out=None, progress: bool = True) -> dict:
+    """Walk every path with ``seeds`` seeds. All paths in one batch needs one path per env, so
+    each path is its own batch of ``seeds`` envs; rows at 10 Hz to ``out``."""
+    paths = list(paths)
+    unknown = [p for p in paths if p not in commands.PATHS]
+    if unknown or not paths:
+        raise ValueError(f"unknown paths {unknown}; choose from {', '.join(commands.PATHS)}")
+    if seeds < 1:
+        raise ValueError(f"seeds must be >= 1, got {seeds}")
+    rows, results = [], []
+    fall_h = FALL_HEIGHT_M * height_m / NOMINAL_HEIGHT_M
+    for name in paths:
+        env, ctrl, obs = start_trials(controller, [height_m] * seeds, [speed_mps] * seeds, seed0, checkpoint,
+                                      path=name, lookahead_m=lookahead_m)
+        x_end = float(env.path[-1, 0])
+        trace, targets = [], []
+        alive = np.ones(seeds, dtype=bool)
+
+        def on_step(k, obs, state, raw):
+            pos = obs["torso_pos"].numpy()
+            alive[:] &= pos[:, 2] >= fall_h
+            trace.append(pos[:, :2].copy())
+            targets.append(obs["target_xy"].numpy().copy())
+
+        trial_loop(env, ctrl, obs, int(round(max_seconds / CONTROL_DT)), on_step, f"waypoints {controller} {name}",
+                   progress, stop=lambda: bool(trace) and bool((trace[-1][:, 0] > x_end).all()))
+        env.close()
+        trace, targets = np.array(trace), np.array(targets)
+        t = (np.arange(len(trace)) + 1) * CONTROL_DT
+        ref = path_reference(name)
+        per_seed = []
+        for s in range(seeds):
+            e = tracking_errors(t, trace[:, s, 0], trace[:, s, 1], ref, x_end)
+            per_seed.append({"seed": seed0 + s, "fell": bool(not alive[s]),
+                             "reached_end": bool(trace[:, s, 0].max() > x_end), **e})
+            for k in range(0, len(t), 5):
+                rows.append([controller, name, "torso", seed0 + s, round(float(t[k]), 2), round(float(trace[k, s, 0]), 4),
+                             round(float(trace[k, s, 1]), 4), round(float(targets[k, s, 0]), 4),
+                             round(float(targets[k, s, 1]), 4)])
+        rows += [[controller, name, "waypoint", "", "", "", "", float(wx), float(wy)] for wx, wy in env.path]
+        good = [p for p in per_seed if not p["fell"] and p["mean_error_m"] is not None]
+        agg = {k: (round(float(np.mean([p[k] for p in good])), 4) if good else None)
+               for k in ("mean_error_m", "static_error_m", "lag_s", "final_error_m")}
+        agg_max = {f"{k}_max": (round(float(np.max([p[k] for p in good])), 4) if good else None)
+                   for k in ("static_error_m", "lag_s")}
+        results.append({"path": name, "falls": int((~alive).sum()), **agg, **agg_max, "seeds": per_seed})
+    if out is not None:
+        write_csv(out, COLUMNS, rows)
+    return {"controller": controller, "height_m": height_m, "speed_cmd_mps": speed_mps, "lookahead_m": lookahead_m,
+            "seeds": seeds, "seed0": seed0, "paths": results, "out": None if out is None else str(out)}
