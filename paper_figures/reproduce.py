@@ -1,48 +1,193 @@
 """Reproduce the paper's figures from committed data and checkpoints.
 
     .venv/bin/python paper_figures/reproduce.py [--out paper_figures/figures] [--quick]
+    .venv/bin/python paper_figures/reproduce.py --recompute [--only PROTOCOL,...] [--controllers C,...]
+    .venv/bin/python paper_figures/reproduce.py --retrain --recompute
 
-Today this builds the nominal 1.8 m model, prints its summary, writes its MJCF, draws
-Figure 1 (the model at 1.4, 1.8 and 2.2 m), Fig. 2 (torso angle in single support, from
-the committed walking log) and Fig. 6 (the global policy's training reward, from the
-committed training CSV). Each data figure joins here as it lands.
+By default this builds the nominal 1.8 m model, prints its summary, writes its MJCF, and
+draws every figure from the CSVs committed in ``paper_figures/data/``: Fig. 1 (the model
+at 1.4, 1.8 and 2.2 m), Fig. 2 (torso angle in single support), Fig. 6 (training reward),
+Fig. 7 (impact scan), Fig. 8 (stature scan), Fig. 9 (persistent force), Fig. 10 (waypoints)
+and the speed-range figure.
+
+``--recompute`` first reruns every protocol of ``PROTOCOLS`` from the committed checkpoints
+and rewrites its CSV (and its summary JSON in ``data/summaries/``); ``--only`` and
+``--controllers`` pick a subset, whose rows replace those of the same controllers in the
+CSV. ``--retrain`` first retrains the committed policies with the recipes of ``RETRAIN``
+(hours on a 2-core CPU) into ``--runs`` and copies them over the committed checkpoints.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import json
+import shutil
 import sys
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent
+DATA = ROOT / "data"
 sys.path.insert(0, str(ROOT))  # the fig_<n>.py scripts beside this one
+
+STATURES = (1.4, 1.5, 1.6, 1.7, 1.8, 1.9, 2.0, 2.1, 2.2)
+PROTOCOLS = {
+    # name: (CSV, controllers, what the protocol runs)
+    "impact": ("fig_7_impact_scan.csv", ("core-clipped", "raw-core", "global"), "32 directions x 6 repeats, 1.8 m"),
+    "stature": ("fig_8_stature_scan.csv", ("core-clipped", "global"), "9 statures x 3 directions x 6 repeats"),
+    "persistent": ("fig_9_persistent_force.csv", ("core-clipped", "global"), "3 directions x 3 forces x 3 repeats"),
+    "waypoints": ("fig_10_waypoints.csv", ("global",), "4 paths x 3 seeds"),
+    "speed": ("speed_range.csv", ("core-clipped", "raw-core", "global"), "7 speeds x 6 seeds x 30 s"),
+}
+"""Every protocol that ``--recompute`` reruns, with its CSV and its controllers."""
+RETRAIN = {
+    "global_mixed_statures.pt": dict(method="global", preset="paper", heights_m=STATURES, reward="eq28_tracking",
+                                     seed=0, iterations=350),
+}
+"""The committed policies and how each was trained (``research train`` settings)."""
+
+
+def run_protocol(name: str, controller: str, out: Path) -> dict:
+    """One protocol for one controller with its committed settings; rows to ``out``."""
+    from research.analysis import impact, persistent, speed_range, waypoints
+
+    if name == "impact":
+        return impact.impact_scan(controller, 1.8, out=out)
+    if name == "stature":
+        return impact.stature_scan(controller, STATURES, out=out)
+    if name == "persistent":
+        return persistent.persistent_force(controller, out=out)
+    if name == "waypoints":
+        return waypoints.waypoints(controller, out=out)
+    if name == "speed":
+        return speed_range.speed_range(controller, out=out)
+    raise ValueError(f"unknown protocol {name!r}; choose from {', '.join(PROTOCOLS)}")
+
+
+def _merge(csv_path: Path, parts: list[Path], controllers: set[str]) -> None:
+    """Rows of ``parts`` replace the rows of their controllers in ``csv_path`` (atomically)."""
+    from research.analysis.walking import write_csv
+
+    header, rows = None, []
+    if csv_path.exists():
+        with csv_path.open() as f:
+            reader = csv.reader(f)
+            header = next(reader)
+            rows = [r for r in reader if r[header.index("controller")] not in controllers]
+    for part in parts:
+        with part.open() as f:
+            reader = csv.reader(f)
+            part_header = next(reader)
+            if header is not None and part_header != header:
+                rows = []  # the columns changed: the old rows cannot be kept
+            header = part_header
+            rows += list(reader)
+    write_csv(csv_path, header, rows)
+
+
+def recompute(only: list[str], controllers: list[str] | None) -> dict:
+    """Rerun the protocols; returns the wall-clock per job and in all (s)."""
+    scratch = DATA / ".recompute"
+    scratch.mkdir(parents=True, exist_ok=True)
+    (DATA / "summaries").mkdir(exist_ok=True)
+    timings, t_all = {}, time.perf_counter()
+    for name in only:
+        csv_name, ctrls, what = PROTOCOLS[name]
+        chosen = [c for c in ctrls if controllers is None or c in controllers]
+        parts = []
+        for c in chosen:
+            print(f"[recompute] {name} ({what}) with {c}", flush=True)
+            t0 = time.perf_counter()
+            part = scratch / f"{name}_{c}.csv"
+            summary = run_protocol(name, c, part)
+            summary["out"] = f"paper_figures/data/{csv_name}"
+            (DATA / "summaries" / f"{name}_{c}.json").write_text(json.dumps(summary, indent=2) + "\n")
+            timings[f"{name}/{c}"] = round(time.perf_counter() - t0, 1)
+            parts.append(part)
+        if parts:
+            _merge(DATA / csv_name, parts, set(chosen))
+    shutil.rmtree(scratch, ignore_errors=True)
+    timings["this_run"] = round(time.perf_counter() - t_all, 1)
+    # Jobs rerun in parts keep their own timings; "total" is the sum over every job.
+    clock = DATA / "summaries" / "recompute_wall_clock.json"
+    jobs = json.loads(clock.read_text())["jobs_s"] if clock.exists() else {}
+    jobs.update({k: v for k, v in timings.items() if k != "this_run"})
+    clock.write_text(json.dumps({"jobs_s": jobs, "total_s": round(sum(jobs.values()), 1),
+                                 "machine": "2-core CPU, single thread of torch"}, indent=2) + "\n")
+    return timings
+
+
+def retrain(runs: Path) -> None:
+    from research.algos.policy import CHECKPOINT_DIR
+    from research.algos.train import resolve, train
+
+    for name, recipe in RETRAIN.items():
+        recipe = dict(recipe)
+        method, preset = recipe.pop("method"), recipe.pop("preset")
+        run_dir = runs / Path(name).stem
+        print(f"[retrain] {name} into {run_dir}", flush=True)
+        train(resolve(method, None, preset, **recipe), run_dir, wandb_mode="offline")
+        shutil.copy(run_dir / "policy.pt", CHECKPOINT_DIR / name)
+
+
+def draw_all(out: Path, quick: bool) -> None:
+    from research.cli import model_summary
+    from research.envs.mjcf import build_mjcf
+    from research.envs.render import save_statures_figure
+
+    out.mkdir(parents=True, exist_ok=True)
+    summary = model_summary(1.8)
+    print(json.dumps({k: summary[k] for k in ("height_m", "total_mass_kg", "human_mass_kg", "device_mass_kg",
+                                              "leg_length_m", "timestep_s", "segments")}, indent=2))
+    (out / "exo_biped_1.8m.xml").write_text(build_mjcf(1.8))
+    heights = (1.8,) if quick else (1.4, 1.8, 2.2)
+    fig = save_statures_figure(out / "fig_1_statures.png", heights_m=heights)
+    print(f"wrote {out / 'exo_biped_1.8m.xml'} and {fig}")
+
+    import fig_2
+    import fig_6
+    import fig_7
+    import fig_8
+    import fig_9
+    import fig_10
+    import fig_speed_range
+
+    for name, module in (("fig_2", fig_2), ("fig_6", fig_6), ("fig_7", fig_7), ("fig_8", fig_8), ("fig_9", fig_9),
+                         ("fig_10", fig_10), ("fig_speed_range", fig_speed_range)):
+        print(f"wrote {module.draw(out / f'{name}.png')}")
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "figures", help="output folder")
     parser.add_argument("--quick", action="store_true", help="smallest settings (smoke test)")
+    parser.add_argument("--recompute", action="store_true", help="rerun the protocols first (about an hour)")
+    parser.add_argument("--only", default=",".join(PROTOCOLS), help=f"protocols to rerun, from {', '.join(PROTOCOLS)}")
+    parser.add_argument("--controllers", default=None, help="controllers to rerun (default: each protocol's own)")
+    parser.add_argument("--retrain", action="store_true", help="retrain the committed policies first (hours)")
+    parser.add_argument("--runs", type=Path, default=Path("runs"), help="run dirs of --retrain (default runs/)")
     args = parser.parse_args(argv)
+    only = [p for p in args.only.split(",") if p]
+    unknown = [p for p in only if p not in PROTOCOLS]
+    if unknown or not only:
+        parser.error(f"unknown protocols {unknown}; choose from {', '.join(PROTOCOLS)}")
+    controllers = None if args.controllers is None else [c for c in args.controllers.split(",") if c]
+    if controllers is not None:
+        from research.analysis.walking import CONTROLLERS
 
-    from research.cli import model_summary
-    from research.envs.mjcf import build_mjcf
-    from research.envs.render import save_statures_figure
-
-    args.out.mkdir(parents=True, exist_ok=True)
-    summary = model_summary(1.8)
-    print(json.dumps({k: summary[k] for k in ("height_m", "total_mass_kg", "human_mass_kg", "device_mass_kg",
-                                              "leg_length_m", "timestep_s", "segments")}, indent=2))
-    (args.out / "exo_biped_1.8m.xml").write_text(build_mjcf(1.8))
-    heights = (1.8,) if args.quick else (1.4, 1.8, 2.2)
-    fig = save_statures_figure(args.out / "fig_1_statures.png", heights_m=heights)
-    print(f"wrote {args.out / 'exo_biped_1.8m.xml'} and {fig}")
-
-    import fig_2
-    import fig_6
-
-    print(f"wrote {fig_2.draw(args.out / 'fig_2.png')}")
-    print(f"wrote {fig_6.draw(args.out / 'fig_6.png')}")
+        bad = [c for c in controllers if c not in CONTROLLERS]
+        if bad or not controllers:
+            parser.error(f"unknown controllers {bad}; choose from {', '.join(CONTROLLERS)}")
+    try:
+        if args.retrain:
+            retrain(args.runs)
+        if args.recompute:
+            print(json.dumps(recompute(only, controllers), indent=2))
+        draw_all(args.out, args.quick)
+    except FileNotFoundError as e:
+        print(f"reproduce.py: {e}", file=sys.stderr)
+        return 2
     return 0
 
 

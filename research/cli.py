@@ -214,9 +214,10 @@ def cmd_push(args: argparse.Namespace) -> int:
 
     _check_groups(args)
     _check_checkpoint(args)
+    _check_output(args.parser, args.video)
     push = Push(force_n=args.force, direction_rad=args.direction, duration_s=args.duration)
     result = run_walk(args.controller, args.height, args.speed, push.start_s + 0.07 * args.seeds + args.after,
-                      args.seeds, push=push, seed0=args.seed, checkpoint=args.checkpoint)
+                      args.seeds, push=push, seed0=args.seed, checkpoint=args.checkpoint, video_path=args.video)
     keys = ("controller", "height_m", "speed_cmd_mps", "force_n", "direction_rad", "duration_s", "seeds",
             "survived", "falls", "fell_at_s")
     out = [{k: r[k] for k in keys} for r in result] if isinstance(result, list) else {k: result[k] for k in keys}
@@ -274,9 +275,10 @@ def cmd_waypoints(args: argparse.Namespace) -> int:
     from research.analysis.waypoints import waypoints
 
     _protocol_start(args)
+    _check_output(args.parser, args.video)
     return _print(args, waypoints(args.controller, args.path, args.seeds, args.height, args.speed, args.lookahead,
                                   seed0=args.seed, checkpoint=args.checkpoint, out=args.out,
-                                  progress=not args.no_progress))
+                                  progress=not args.no_progress, video_path=args.video))
 
 
 def cmd_speed_range(args: argparse.Namespace) -> int:
@@ -492,6 +494,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="rad: -pi/2 rearward, 0 lateral (to the left), +pi/2 forward (Fig. 7)")
     p.add_argument("--duration", type=_positive_float, default=0.1, help="push duration, s (default 0.1)")
     p.add_argument("--after", type=_positive_float, default=5.0, help="walking time after the last push, s")
+    p.add_argument("--video", help="MP4 of seed 0")
     p.set_defaults(func=cmd_push)
 
     def protocol_args(p, height=True):
@@ -544,6 +547,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=_positive_int, default=3, help="trials per path (default 3)")
     p.add_argument("--lookahead", type=_nonnegative_float, default=3.0,
                    help="target: the first waypoint this far ahead, m (default 3; 0: the next one)")
+    p.add_argument("--video", help="MP4 of seed 0 on the first path")
     p.set_defaults(func=cmd_waypoints)
 
     p = sub.add_parser("speed-range", help="commanded vs walked speed, 0.7-1.3 m/s")

@@ -228,7 +228,7 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
                               push.start_s + push.phase_step_s * (np.arange(n) % seeds), push.duration_s)
     start_xy = obs["torso_pos"][:, :2].numpy().copy()
     rec = GaitRecorder(n, heights, settle_s, start_xy, seed0, log=log_path is not None)
-    frames, renderer = ([], _Renderer(env)) if video_path else (None, None)
+    frames, renderer = ([], Renderer(env)) if video_path else (None, None)
 
     def on_step(k, obs, state, raw):
         rec(k, obs, state, raw)
@@ -242,7 +242,7 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
     if rec.rows is not None:
         _write_csv(log_path, rec.rows)
     if frames is not None:
-        _write_video(video_path, frames)
+        write_video(video_path, frames)
     info = dict(controller=controller, seconds=seconds, seeds=seeds, seed0=seed0, push=push)
     if not groups:
         return {**rec.summary(slice(None), height_m=height_m, speed_cmd_mps=speed_mps, **info),
@@ -318,7 +318,7 @@ def write_csv(path, header, rows) -> Path:
     return path
 
 
-class _Renderer:
+class Renderer:
     """Offscreen frames of env 0, the camera tracking the torso."""
 
     def __init__(self, env, width=640, height=400):
@@ -341,7 +341,7 @@ class _Renderer:
         return self.renderer.render().copy()
 
 
-def _write_video(path, frames, fps=25):
+def write_video(path, frames, fps=25):
     import imageio.v2 as imageio
 
     path = Path(path)

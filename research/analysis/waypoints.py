@@ -9,9 +9,10 @@ torso at ``(x(t), y(t))`` and the reference ``r(t) = y_path(x(t))`` (where the p
 the torso passes it):
 
 * ``mean_error_m``: mean |y(t) - r(t)|;
-* ``lag_s``: the delay tau in [0, 5] s minimising the standard deviation of y(t) - r(t - tau)
-  (r before the trial's start: its first value): how late the torso follows the path's
-  turns, whatever its constant offset;
+* ``lag_s``: the delay tau in [-5, 5] s minimising the standard deviation of y(t) - r(t - tau)
+  (r beyond the trace: its first or last value): how late the torso follows the path's
+  turns, whatever its constant offset; negative: it turns early, cutting towards a target
+  that lies ``lookahead_m`` ahead;
 * ``static_error_m``: mean |y(t) - r(t - lag)|: the error that remains once the lag is
   taken out (for the step path, the steady offset after the step and the overshoot);
 * ``final_error_m``: |y - y_path| at the end of the path.
@@ -25,7 +26,7 @@ import math
 
 import numpy as np
 
-from research.analysis.walking import CONTROL_DT, start_trials, trial_loop, write_csv
+from research.analysis.walking import CONTROL_DT, Renderer, start_trials, trial_loop, write_csv, write_video
 from research.envs import commands
 from research.envs.body import NOMINAL_HEIGHT_M
 from research.envs.exo_env import FALL_HEIGHT_M
@@ -34,6 +35,7 @@ COLUMNS = ("controller", "path", "kind", "seed", "t", "torso_x", "torso_y", "way
 """Rows of kind ``torso`` (10 Hz samples: the torso and its current target waypoint) and of
 kind ``waypoint`` (the path's waypoints, once per path: no seed, time or torso)."""
 MAX_LAG_S = 5.0
+"""Lags are searched within +-this (s)."""
 LOOKAHEAD_M = 3.0
 """Default target lookahead of the protocol (m): training's nearest target distance."""
 
@@ -54,12 +56,13 @@ def tracking_errors(t, x, y, reference, x_end: float, max_lag_s: float = MAX_LAG
     dt = t[1] - t[0]
     idx = np.nonzero(sel)[0]
     best = (math.inf, 0)
-    for shift in range(int(round(max_lag_s / dt)) + 1):
-        rms = float(np.std(y[idx] - r[np.maximum(idx - shift, 0)]))  # r before t0: r(t0)
+    m = int(round(max_lag_s / dt))
+    for shift in sorted(range(-m, m + 1), key=abs):  # ties go to the smaller |lag|
+        rms = float(np.std(y[idx] - r[np.clip(idx - shift, 0, len(r) - 1)]))  # r beyond the trace: its end values
         if rms < best[0] - 1e-12:
             best = (rms, shift)
     shift = best[1]
-    late = r[np.maximum(idx - shift, 0)]
+    late = r[np.clip(idx - shift, 0, len(r) - 1)]
     last = idx[-1]
     return {"mean_error_m": round(float(np.abs(y[sel] - r[sel]).mean()), 4),
             "static_error_m": round(float(np.abs(y[idx] - late).mean()), 4),
@@ -68,9 +71,10 @@ def tracking_errors(t, x, y, reference, x_end: float, max_lag_s: float = MAX_LAG
 
 def waypoints(controller: str = "global", paths=commands.PATHS, seeds: int = 3, height_m: float = 1.8,
               speed_mps: float = 1.0, lookahead_m: float = LOOKAHEAD_M, max_seconds: float = 60.0,
-              seed0: int = 0, checkpoint=None, out=None, progress: bool = True) -> dict:
+              seed0: int = 0, checkpoint=None, out=None, progress: bool = True, video_path=None) -> dict:
     """Walk every path with ``seeds`` seeds. All paths in one batch needs one path per env, so
-    each path is its own batch of ``seeds`` envs; rows at 10 Hz to ``out``."""
+    each path is its own batch of ``seeds`` envs; rows at 10 Hz to ``out``; ``video_path``:
+    an MP4 of the first path's first seed."""
     paths = list(paths)
     unknown = [p for p in paths if p not in commands.PATHS]
     if unknown or not paths:
@@ -85,16 +89,21 @@ def waypoints(controller: str = "global", paths=commands.PATHS, seeds: int = 3, 
         x_end = float(env.path[-1, 0])
         trace, targets = [], []
         alive = np.ones(seeds, dtype=bool)
+        frames, renderer = ([], Renderer(env)) if video_path and name == paths[0] else (None, None)
 
         def on_step(k, obs, state, raw):
             pos = obs["torso_pos"].numpy()
             alive[:] &= pos[:, 2] >= fall_h
             trace.append(pos[:, :2].copy())
             targets.append(obs["target_xy"].numpy().copy())
+            if frames is not None and k % 2 == 0:
+                frames.append(renderer.frame(0))
 
         trial_loop(env, ctrl, obs, int(round(max_seconds / CONTROL_DT)), on_step, f"waypoints {controller} {name}",
                    progress, stop=lambda: bool(trace) and bool((trace[-1][:, 0] > x_end).all()))
         env.close()
+        if frames is not None:
+            write_video(video_path, frames)
         trace, targets = np.array(trace), np.array(targets)
         t = (np.arange(len(trace)) + 1) * CONTROL_DT
         ref = path_reference(name)
