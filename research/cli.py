@@ -278,7 +278,7 @@ def cmd_waypoints(args: argparse.Namespace) -> int:
     _check_output(args.parser, args.video)
     return _print(args, waypoints(args.controller, args.path, args.seeds, args.height, args.speed, args.lookahead,
                                   seed0=args.seed, checkpoint=args.checkpoint, out=args.out,
-                                  progress=not args.no_progress, video_path=args.video))
+                                  progress=not args.no_progress, video_path=args.video, steer=args.steer))
 
 
 def cmd_speed_range(args: argparse.Namespace) -> int:
@@ -369,7 +369,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                 parser.error("give --iterations K or --steps S")
             cfg = resolve(args.method, args.env, args.preset, num_envs=args.num_envs, seed=args.seed,
                           heights_m=args.height, reward=args.reward, compile=args.compile or None, threads=args.threads,
-                          init_from=args.init_from, iterations=1)
+                          init_from=args.init_from, steer=args.steer or None, iterations=1)
             iterations = args.iterations or -(-args.steps // cfg.ppo.frames_per_iteration)
             result = train(dataclasses.replace(cfg, iterations=iterations), args.run_dir, wandb_mode=args.wandb,
                            progress=not args.no_progress)
@@ -548,6 +548,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lookahead", type=_nonnegative_float, default=3.0,
                    help="target: the first waypoint this far ahead, m (default 3; 0: the next one)")
     p.add_argument("--video", help="MP4 of seed 0 on the first path")
+    p.add_argument("--steer", action="store_true",
+                   help="turn the core's walking heading towards the target (control.steering)")
     p.set_defaults(func=cmd_waypoints)
 
     p = sub.add_parser("speed-range", help="commanded vs walked speed, 0.7-1.3 m/s")
@@ -570,6 +572,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reward", type=_reward, default=None, help="exo env reward preset (default eq28_tracking)")
     p.add_argument("--compile", action="store_true", help="compile the core controller's tick (about a minute)")
     p.add_argument("--threads", type=_positive_int, default=None, help="CPU threads of physics and torch (default 2)")
+    p.add_argument("--steer", action="store_true",
+                   help="turn the core's walking heading towards the target (control.steering)")
     p.add_argument("--init-from", metavar="CHECKPOINT",
                    help="start from these networks (a run's checkpoint.pt or policy.pt): fine-tuning")
     p.add_argument("--run-dir", help="new run directory (must not hold a run)")

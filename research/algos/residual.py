@@ -35,6 +35,7 @@ from tensordict import TensorDict
 
 from research.control import gait
 from research.control.core import ControllerState, CoreController, Residual, load_params, quat_to_mat
+from research.control.steering import steer_heading, with_heading
 
 HISTORY_FRAMES = 5
 """0.1 s of motion in a 50 Hz loop (Sec. 5.2)."""
@@ -128,12 +129,15 @@ class ResidualLayer:
         controller: ``core-clipped`` or ``raw-core`` (the core under the residual).
         bounds: ResidualBounds.
         compile: compile the core's tick (``CoreController(compile=True)``).
+        steer: turn the core's walking heading towards the target every tick
+            (``control.steering``); False keeps it at world +x, where the core's heading hold
+            resists every turn.
     """
 
     def __init__(self, heights_m, controller: str = "core-clipped", bounds: ResidualBounds = ResidualBounds(),
-                 compile: bool = False):
+                 compile: bool = False, steer: bool = False):
         self.core = CoreController(heights_m, load_params(controller), compile=compile)
-        self.batch, self.bounds = self.core.batch, bounds
+        self.batch, self.bounds, self.steer = self.core.batch, bounds, steer
 
     def initial_state(self, obs: TensorDict) -> LayerState:
         first = frame(obs)
@@ -163,7 +167,10 @@ class ResidualLayer:
         """The env's joint command with the residual of ``action`` (B, 6) in [-1, 1] (None: the
         core alone): ``(command, state, raw)``."""
         residual = None if action is None else to_residual(action, self.bounds)
-        command, core_state, raw = self.core(obs, state.core, residual)
+        core_state = state.core
+        if self.steer:
+            core_state = with_heading(core_state, steer_heading(obs, core_state.heading))
+        command, core_state, raw = self.core(obs, core_state, residual)
         return command, LayerState(core=core_state, history=state.history, core_raw=_core_raw(raw, obs)), raw
 
 

@@ -40,11 +40,11 @@ class ResidualEnv(EnvBase):
     """
 
     def __init__(self, config: EnvConfig, seed: int = 0, controller: str = "core-clipped",
-                 bounds: ResidualBounds = ResidualBounds(), compile: bool = False):
+                 bounds: ResidualBounds = ResidualBounds(), compile: bool = False, steer: bool = False):
         inner = ExoBipedEnv(config, seed=seed)
         super().__init__(device="cpu", batch_size=inner.batch_size)
         self.inner = inner
-        self.layer = ResidualLayer(self.inner.heights, controller, bounds, compile=compile)
+        self.layer = ResidualLayer(self.inner.heights, controller, bounds, compile=compile, steer=steer)
         n = self.batch_size
         obs = {"observation": Unbounded(shape=(*n, POLICY_INPUT_SIZE), dtype=torch.float32),
                "unstable": self.inner.observation_spec["unstable"].clone(),

@@ -86,6 +86,9 @@ class TrainConfig:
     threads: int = 2
     """CPU threads of the physics and of torch (1 lets two runs share a 2-core machine
     without their thread pools contending)."""
+    steer: bool = False
+    """Turn the core's walking heading towards the target (``control.steering``), in training
+    and in every evaluation of the policy."""
     init_from: str | None = None
     """Start from another run's networks: a ``checkpoint.pt`` (actor, critic, normaliser) or a
     ``policy.pt`` (actor and normaliser; the critic starts fresh). The optimiser, iteration
@@ -147,7 +150,8 @@ def make_env(cfg: TrainConfig, seed: int):
     env_cfg = EnvConfig(num_envs=n, heights_m=heights, reward=cfg.reward, target_speed_range_mps=cfg.speed_range_mps,
                         resample_speed_with_target=True, init_forward_speed_mps=(LAUNCH_SPEED_MPS,) * 2,
                         max_forward_m=1e9, max_episode_steps=cfg.max_episode_steps, threads=cfg.threads)
-    return ResidualEnv(env_cfg, seed=seed, controller=cfg.controller, bounds=cfg.bounds, compile=cfg.compile)
+    return ResidualEnv(env_cfg, seed=seed, controller=cfg.controller, bounds=cfg.bounds, compile=cfg.compile,
+                       steer=cfg.steer)
 
 
 def _sizes(cfg: TrainConfig, env) -> tuple[int, int]:

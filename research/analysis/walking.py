@@ -92,15 +92,21 @@ def make_controller(name: str, heights, params_path=None, params=None, checkpoin
 
 def start_trials(controller: str, heights, speeds, seed0: int = 0, checkpoint=None, params_path=None, params=None,
                  launch_speed_mps: float | None = LAUNCH_SPEED_MPS, path: str | None = None,
-                 lookahead_m: float = 0.0):
+                 lookahead_m: float = 0.0, steer: bool = False):
     """One batched env with an env per trial (``heights`` and ``speeds``: one stature and target
     speed per env), the controller for it and the reset observations: ``env, ctrl, obs``.
     Launch as the module docstring says; ``path``: None for random targets (as in training),
-    or a waypoint path of ``commands.ALL_PATHS`` with its target ``lookahead_m`` ahead."""
+    or a waypoint path of ``commands.ALL_PATHS`` with its target ``lookahead_m`` ahead;
+    ``steer``: the controller's walking heading turned towards the target
+    (``control.steering.SteerToTarget``)."""
     heights, speeds = list(heights), list(speeds)
     if len(heights) != len(speeds):
         raise ValueError(f"one stature and one speed per trial: got {len(heights)} and {len(speeds)}")
     ctrl = make_controller(controller, heights, params_path, params, checkpoint)
+    if steer:
+        from research.control.steering import SteerToTarget
+
+        ctrl = SteerToTarget(ctrl)
     launch = min(speeds) if launch_speed_mps is None else min(min(speeds), launch_speed_mps)
     cfg = EnvConfig(num_envs=len(heights), heights_m=tuple(heights), target_speeds_mps=tuple(speeds),
                     init_forward_speed_mps=(launch, launch), max_forward_m=1e6, max_episode_steps=10**9,

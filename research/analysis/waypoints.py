@@ -71,7 +71,8 @@ def tracking_errors(t, x, y, reference, x_end: float, max_lag_s: float = MAX_LAG
 
 def waypoints(controller: str = "global", paths=commands.PATHS, seeds: int = 3, height_m: float = 1.8,
               speed_mps: float = 1.0, lookahead_m: float = LOOKAHEAD_M, max_seconds: float = 60.0,
-              seed0: int = 0, checkpoint=None, out=None, progress: bool = True, video_path=None) -> dict:
+              seed0: int = 0, checkpoint=None, out=None, progress: bool = True, video_path=None,
+              steer: bool = False) -> dict:
     """Walk every path with ``seeds`` seeds. All paths in one batch needs one path per env, so
     each path is its own batch of ``seeds`` envs; rows at 10 Hz to ``out``; ``video_path``:
     an MP4 of the first path's first seed."""
@@ -85,7 +86,7 @@ def waypoints(controller: str = "global", paths=commands.PATHS, seeds: int = 3, 
     fall_h = FALL_HEIGHT_M * height_m / NOMINAL_HEIGHT_M
     for name in paths:
         env, ctrl, obs = start_trials(controller, [height_m] * seeds, [speed_mps] * seeds, seed0, checkpoint,
-                                      path=name, lookahead_m=lookahead_m)
+                                      path=name, lookahead_m=lookahead_m, steer=steer)
         x_end = float(env.path[-1, 0])
         trace, targets = [], []
         alive = np.ones(seeds, dtype=bool)
@@ -125,5 +126,6 @@ def waypoints(controller: str = "global", paths=commands.PATHS, seeds: int = 3, 
         results.append({"path": name, "falls": int((~alive).sum()), **agg, **agg_max, "seeds": per_seed})
     if out is not None:
         write_csv(out, COLUMNS, rows)
-    return {"controller": controller, "height_m": height_m, "speed_cmd_mps": speed_mps, "lookahead_m": lookahead_m,
+    return {"controller": controller, "steer": steer, "height_m": height_m, "speed_cmd_mps": speed_mps,
+            "lookahead_m": lookahead_m,
             "seeds": seeds, "seed0": seed0, "paths": results, "out": None if out is None else str(out)}
