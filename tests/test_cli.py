@@ -84,3 +84,35 @@ def test_walk_runs_and_reports_the_gait_metrics(tmp_path):
     header = log.read_text().splitlines()[0].split(",")
     assert header[:8] == ["seed", "t", "torso_x", "torso_y", "torso_z", "com_x", "com_y", "com_z"]
     assert len(log.read_text().splitlines()) == 1 + 2 * 20
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["impact-scan", "--controller", "pid"], "unknown controller 'pid'"),
+        (["impact-scan", "--directions", "1:0:0.1"], "non-empty range"),
+        (["impact-scan", "--directions", "0:1:0"], "STEP > 0"),
+        (["impact-scan", "--first", "-25"], "must be > 0"),
+        (["stature-scan", "--height", "1.2"], "supported range"),
+        (["persistent-force", "--forces", "20,-5"], "must be >= 0"),
+        (["persistent-force", "--directions", "up"], "unknown ['up']"),
+        (["waypoints", "--path", "spiral"], "unknown ['spiral']"),
+        (["waypoints", "--checkpoint", "no/such/policy.pt"], "no policy checkpoint"),
+        (["speed-range", "--speeds", "1.3:0.7:0.1"], "non-empty"),
+    ],
+)
+def test_protocols_reject_bad_input_and_write_nothing(tmp_path, args, message):
+    out = tmp_path / "out.csv"
+    r = run("-m", "research.cli", *args, "--out", str(out))
+    assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert not out.exists()
+
+
+def test_reproduce_names_a_missing_csv(tmp_path):
+    sys.path.insert(0, str(ROOT / "paper_figures"))
+    import fig_9
+
+    with pytest.raises(FileNotFoundError, match="research persistent-force"):
+        fig_9.draw(tmp_path / "f.png", tmp_path / "absent.csv")
+    r = run("paper_figures/reproduce.py", "--only", "spiral")
+    assert r.returncode == 2 and "unknown protocols" in r.stderr
