@@ -62,7 +62,7 @@ def draw(out: Path, path: Path = DATA) -> Path:
                 if d == "lateral":
                     ax.plot(v["t"], v["lateral"][ok].mean(0), color=col, ls="--", lw=0.8)
             ax.set(title=f"{c}: {d} force", xlabel="time (s)")
-            ax.legend(loc="lower left")
+            ax.legend(loc="best")
         axes[i, 0].set_ylabel("speed (m/s, 1 s windows)")
     fig.suptitle("Persistent force for 20 s (grey); lateral panels: lateral speed dashed (Fig. 9)", y=1.0)
     return save(fig, out)

@@ -36,8 +36,8 @@ PROTOCOLS = {
     # name: (CSV, controllers, what the protocol runs)
     "impact": ("fig_7_impact_scan.csv", ("core-clipped", "raw-core", "global"), "32 directions x 6 repeats, 1.8 m"),
     "stature": ("fig_8_stature_scan.csv", ("core-clipped", "global"), "9 statures x 3 directions x 6 repeats"),
-    "persistent": ("fig_9_persistent_force.csv", ("core-clipped", "global"), "3 directions x 3 forces x 3 repeats"),
-    "waypoints": ("fig_10_waypoints.csv", ("global",), "4 paths x 3 seeds"),
+    "persistent": ("fig_9_persistent_force.csv", ("core-clipped", "global"), "3 directions x 4 forces x 3 repeats"),
+    "waypoints": ("fig_10_waypoints.csv", ("core-clipped", "global"), "4 paths x 3 seeds, heading steered"),
     "speed": ("speed_range.csv", ("core-clipped", "raw-core", "global"), "7 speeds x 6 seeds x 30 s"),
 }
 """Every protocol that ``--recompute`` reruns, with its CSV and its controllers."""
@@ -59,7 +59,7 @@ def run_protocol(name: str, controller: str, out: Path) -> dict:
     if name == "persistent":
         return persistent.persistent_force(controller, out=out)
     if name == "waypoints":
-        return waypoints.waypoints(controller, out=out)
+        return waypoints.waypoints(controller, out=out, steer=True)
     if name == "speed":
         return speed_range.speed_range(controller, out=out)
     raise ValueError(f"unknown protocol {name!r}; choose from {', '.join(PROTOCOLS)}")
@@ -88,8 +88,9 @@ def _merge(csv_path: Path, parts: list[Path], controllers: set[str]) -> None:
 
 def recompute(only: list[str], controllers: list[str] | None) -> dict:
     """Rerun the protocols; returns the wall-clock per job and in all (s)."""
-    scratch = DATA / ".recompute"
-    scratch.mkdir(parents=True, exist_ok=True)
+    import tempfile
+
+    scratch = Path(tempfile.mkdtemp(prefix="recompute_"))  # parts, until merged into DATA
     (DATA / "summaries").mkdir(exist_ok=True)
     timings, t_all = {}, time.perf_counter()
     for name in only:
@@ -114,7 +115,7 @@ def recompute(only: list[str], controllers: list[str] | None) -> dict:
     jobs = json.loads(clock.read_text())["jobs_s"] if clock.exists() else {}
     jobs.update({k: v for k, v in timings.items() if k != "this_run"})
     clock.write_text(json.dumps({"jobs_s": jobs, "total_s": round(sum(jobs.values()), 1),
-                                 "machine": "2-core CPU, single thread of torch"}, indent=2) + "\n")
+                                 "machine": "2-core CPU; torch on 1 thread (OMP_NUM_THREADS=1), physics on 2"}, indent=2) + "\n")
     return timings
 
 

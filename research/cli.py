@@ -369,7 +369,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                 parser.error("give --iterations K or --steps S")
             cfg = resolve(args.method, args.env, args.preset, num_envs=args.num_envs, seed=args.seed,
                           heights_m=args.height, reward=args.reward, compile=args.compile or None, threads=args.threads,
-                          init_from=args.init_from, steer=args.steer or None, iterations=1)
+                          init_from=args.init_from, steer=args.steer, iterations=1)
             iterations = args.iterations or -(-args.steps // cfg.ppo.frames_per_iteration)
             result = train(dataclasses.replace(cfg, iterations=iterations), args.run_dir, wandb_mode=args.wandb,
                            progress=not args.no_progress)
@@ -531,7 +531,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("persistent-force", help="Fig. 9: a constant force for 20 s; survival, speed change, recovery")
     protocol_args(p)
-    p.add_argument("--forces", type=_force_list, default=[20.0, 40.0, 60.0], help="N, comma-separated (default 20,40,60)")
+    p.add_argument("--forces", type=_force_list, default=[10.0, 20.0, 30.0, 40.0],
+                   help="N, comma-separated (default 10,20,30,40)")
     p.add_argument("--directions", type=_choice_list(("forward", "rearward", "lateral")), default=None,
                    help="comma-separated from forward, rearward, lateral (default all)")
     p.add_argument("--repeats", type=_positive_int, default=3, help="trials per direction and force (default 3)")
@@ -572,8 +573,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reward", type=_reward, default=None, help="exo env reward preset (default eq28_tracking)")
     p.add_argument("--compile", action="store_true", help="compile the core controller's tick (about a minute)")
     p.add_argument("--threads", type=_positive_int, default=None, help="CPU threads of physics and torch (default 2)")
-    p.add_argument("--steer", action="store_true",
-                   help="turn the core's walking heading towards the target (control.steering)")
+    p.add_argument("--steer", type=_positive_float, nargs="?", const=0.5, default=None, metavar="RATE",
+                   help="turn the core's walking heading towards the target, at most RATE rad/s "
+                        "(default 0.5; control.steering)")
     p.add_argument("--init-from", metavar="CHECKPOINT",
                    help="start from these networks (a run's checkpoint.pt or policy.pt): fine-tuning")
     p.add_argument("--run-dir", help="new run directory (must not hold a run)")

@@ -35,7 +35,7 @@ from tensordict import TensorDict
 
 from research.control import gait
 from research.control.core import ControllerState, CoreController, Residual, load_params, quat_to_mat
-from research.control.steering import steer_heading, with_heading
+from research.control.steering import CONTROL_DT, steer_heading, with_heading
 
 HISTORY_FRAMES = 5
 """0.1 s of motion in a 50 Hz loop (Sec. 5.2)."""
@@ -129,15 +129,15 @@ class ResidualLayer:
         controller: ``core-clipped`` or ``raw-core`` (the core under the residual).
         bounds: ResidualBounds.
         compile: compile the core's tick (``CoreController(compile=True)``).
-        steer: turn the core's walking heading towards the target every tick
-            (``control.steering``); False keeps it at world +x, where the core's heading hold
-            resists every turn.
+        steer: > 0: turn the core's walking heading towards the target every tick, at most
+            this fast (rad/s; ``control.steering``); 0 keeps it at world +x, where the core's
+            heading hold resists every turn.
     """
 
     def __init__(self, heights_m, controller: str = "core-clipped", bounds: ResidualBounds = ResidualBounds(),
-                 compile: bool = False, steer: bool = False):
+                 compile: bool = False, steer: float = 0.0):
         self.core = CoreController(heights_m, load_params(controller), compile=compile)
-        self.batch, self.bounds, self.steer = self.core.batch, bounds, steer
+        self.batch, self.bounds, self.steer = self.core.batch, bounds, float(steer)
 
     def initial_state(self, obs: TensorDict) -> LayerState:
         first = frame(obs)
@@ -168,8 +168,8 @@ class ResidualLayer:
         core alone): ``(command, state, raw)``."""
         residual = None if action is None else to_residual(action, self.bounds)
         core_state = state.core
-        if self.steer:
-            core_state = with_heading(core_state, steer_heading(obs, core_state.heading))
+        if self.steer > 0:
+            core_state = with_heading(core_state, steer_heading(obs, core_state.heading, self.steer * CONTROL_DT))
         command, core_state, raw = self.core(obs, core_state, residual)
         return command, LayerState(core=core_state, history=state.history, core_raw=_core_raw(raw, obs)), raw
 

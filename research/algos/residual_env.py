@@ -40,7 +40,7 @@ class ResidualEnv(EnvBase):
     """
 
     def __init__(self, config: EnvConfig, seed: int = 0, controller: str = "core-clipped",
-                 bounds: ResidualBounds = ResidualBounds(), compile: bool = False, steer: bool = False):
+                 bounds: ResidualBounds = ResidualBounds(), compile: bool = False, steer: float = 0.0):
         inner = ExoBipedEnv(config, seed=seed)
         super().__init__(device="cpu", batch_size=inner.batch_size)
         self.inner = inner

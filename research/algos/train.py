@@ -40,6 +40,7 @@ from research.algos import ppo
 from research.algos.networks import ObsNorm, make_actor, make_critic
 from research.algos.residual import ACTION_SIZE, POLICY_INPUT_SIZE, ResidualBounds
 from research.analysis.walking import LAUNCH_SPEED_MPS  # training episodes launch as the trials do
+from research.control.steering import MAX_TURN_RATE_RAD_S
 from research.envs.body import NOMINAL_HEIGHT_M
 
 METHODS = ("global",)
@@ -86,9 +87,9 @@ class TrainConfig:
     threads: int = 2
     """CPU threads of the physics and of torch (1 lets two runs share a 2-core machine
     without their thread pools contending)."""
-    steer: bool = False
-    """Turn the core's walking heading towards the target (``control.steering``), in training
-    and in every evaluation of the policy."""
+    steer: float = 0.0
+    """> 0: turn the core's walking heading towards the target at most this fast (rad/s;
+    ``control.steering``), in training and in every evaluation of the policy; 0: no steering."""
     init_from: str | None = None
     """Start from another run's networks: a ``checkpoint.pt`` (actor, critic, normaliser) or a
     ``policy.pt`` (actor and normaliser; the critic starts fresh). The optimiser, iteration
@@ -108,6 +109,8 @@ class TrainConfig:
         b = d["bounds"]
         d["bounds"] = ResidualBounds(foot_m=tuple(b["foot_m"]), stance_qd_rad_s=tuple(b["stance_qd_rad_s"]))
         d["heights_m"], d["speed_range_mps"] = tuple(d["heights_m"]), tuple(d["speed_range_mps"])
+        if d.get("steer") is True:  # runs of 2026-12-16 stored a flag for the 0.5 rad/s default
+            d["steer"] = MAX_TURN_RATE_RAD_S
         return TrainConfig(**d)
 
 

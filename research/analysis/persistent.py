@@ -53,7 +53,12 @@ class PersistentForce:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
 
 
-def persistent_force(controller: str = "core-clipped", forces_n=(20.0, 40.0, 60.0), directions=None,
+FORCES_N = (10.0, 20.0, 30.0, 40.0)
+"""Default magnitudes (N). The core walks under 20 N rearward and lateral for 20 s but falls
+under 20 N forward and under 40 N in every direction (3 repeats each, measured)."""
+
+
+def persistent_force(controller: str = "core-clipped", forces_n=FORCES_N, directions=None,
                      repeats: int = 3, height_m: float = 1.8, protocol: PersistentForce = PersistentForce(),
                      speed_mps: float = 1.0, seed0: int = 0, checkpoint=None, out=None,
                      progress: bool = True) -> dict:

@@ -31,7 +31,7 @@ from research.envs import commands
 from research.envs.body import NOMINAL_HEIGHT_M
 from research.envs.exo_env import FALL_HEIGHT_M
 
-COLUMNS = ("controller", "path", "kind", "seed", "t", "torso_x", "torso_y", "waypoint_x", "waypoint_y")
+COLUMNS = ("controller", "steer", "path", "kind", "seed", "t", "torso_x", "torso_y", "waypoint_x", "waypoint_y")
 """Rows of kind ``torso`` (10 Hz samples: the torso and its current target waypoint) and of
 kind ``waypoint`` (the path's waypoints, once per path: no seed, time or torso)."""
 MAX_LAG_S = 5.0
@@ -114,10 +114,10 @@ def waypoints(controller: str = "global", paths=commands.PATHS, seeds: int = 3, 
             per_seed.append({"seed": seed0 + s, "fell": bool(not alive[s]),
                              "reached_end": bool(trace[:, s, 0].max() > x_end), **e})
             for k in range(0, len(t), 5):
-                rows.append([controller, name, "torso", seed0 + s, round(float(t[k]), 2), round(float(trace[k, s, 0]), 4),
+                rows.append([controller, int(steer), name, "torso", seed0 + s, round(float(t[k]), 2), round(float(trace[k, s, 0]), 4),
                              round(float(trace[k, s, 1]), 4), round(float(targets[k, s, 0]), 4),
                              round(float(targets[k, s, 1]), 4)])
-        rows += [[controller, name, "waypoint", "", "", "", "", float(wx), float(wy)] for wx, wy in env.path]
+        rows += [[controller, int(steer), name, "waypoint", "", "", "", "", float(wx), float(wy)] for wx, wy in env.path]
         good = [p for p in per_seed if not p["fell"] and p["mean_error_m"] is not None]
         agg = {k: (round(float(np.mean([p[k] for p in good])), 4) if good else None)
                for k in ("mean_error_m", "static_error_m", "lag_s", "final_error_m")}

@@ -112,7 +112,7 @@ def test_waypoints_and_speed_range_run_and_write(tmp_path):
     r = waypoints.waypoints("core-clipped", ["step"], seeds=1, max_seconds=1.0, out=out, progress=False)
     assert r["paths"][0]["path"] == "step"
     text = out.read_text()
-    assert text.splitlines()[0] == "controller,path,kind,seed,t,torso_x,torso_y,waypoint_x,waypoint_y"
+    assert text.splitlines()[0] == "controller,steer,path,kind,seed,t,torso_x,torso_y,waypoint_x,waypoint_y"
     assert text.count(",waypoint,") == 30  # the path's 30 waypoints
     out2 = tmp_path / "speed.csv"
     s = speed_range.speed_range("core-clipped", [0.7, 1.0], seeds=1, seconds=7.0, out=out2, progress=False)

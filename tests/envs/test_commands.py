@@ -26,5 +26,16 @@ def test_paths_of_fig_10():
 
 
 def test_unknown_path_names_the_choices():
-    with pytest.raises(ValueError, match="unknown path preset 'spiral'; choose one of step, low_frequency"):
+    with pytest.raises(ValueError, match="unknown path preset .spiral.; choose one of straight, step, low_frequency"):
         commands.waypoint_path("spiral")
+
+
+def test_straight_path_and_lookahead_targets():
+    from research.envs.exo_env import EnvConfig, ExoBipedEnv
+
+    straight = commands.waypoint_path("straight")
+    assert (straight[:, 1] == 0).all() and straight[-1, 0] == commands.STRAIGHT_LENGTH_M
+    env = ExoBipedEnv(EnvConfig(num_envs=1, path="step", path_lookahead_m=3.0))
+    env.reset()
+    np.testing.assert_allclose(env.target_xy[0], (4.0, 0.0))  # the first waypoint more than 3 m ahead
+    env.close()
