@@ -2,8 +2,8 @@
 
 Reads ``paper_figures/data/fig_10_waypoints.csv`` (``research waypoints --controller C
 --steer --out ...``): rows of kind ``waypoint`` (blue circles) and of kind ``torso`` (10 Hz
-samples of each seed's torso path, one colour per controller: the global policy red, as in
-the paper).
+samples of each seed's torso path until it passed the last waypoint or fell, one colour per
+controller: the global policy red, as in the paper; a cross marks a fall).
 """
 
 from __future__ import annotations
@@ -54,6 +54,8 @@ def draw(out: Path, path: Path = DATA) -> Path:
             for k, xy in enumerate(seeds.values()):
                 ax.plot(xy[:, 0], xy[:, 1], color=col, lw=1.2 if k == 0 else 0.7, alpha=1.0 if k == 0 else 0.6,
                         label=f"{label(c)}{' + steering' if steer else ''} ({len(seeds)} seeds)" if k == 0 else None)
+                if xy[-1, 0] < d["waypoints"][-1, 0] - 0.5:  # the trace ends short of the path: a fall
+                    ax.plot(xy[-1, 0], xy[-1, 1], "x", color=col, ms=8, mew=2)
         ax.set(title=f"({letter}) {p.replace('_', '-')} path", ylabel="y (m)")
         ax.set_aspect("equal", adjustable="datalim")
     axes[0].legend(loc="lower right", ncol=3)

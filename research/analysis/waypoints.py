@@ -1,7 +1,8 @@
 """Waypoint following (Fig. 10): walk a path of waypoints and measure how closely the torso follows.
 
 Each trial walks one of the four paths of ``commands.PATHS`` (waypoints 1 m apart over
-30 m) until the torso passes the last waypoint (or ``max_seconds``). The target is the
+30 m) until the torso passes the last waypoint (or falls, or ``max_seconds`` pass); its
+torso path is recorded until then (NaN after). The target is the
 first waypoint more than ``lookahead_m`` ahead of the torso (training drew targets 3-6 m
 ahead; 0 gives the next waypoint). The path's lateral coordinate as a function of the
 forward one, ``y_path(x)``, is the waypoints' polyline from the start (0, 0). With the
@@ -56,13 +57,14 @@ def tracking_errors(t, x, y, reference, x_end: float, max_lag_s: float = MAX_LAG
     dt = t[1] - t[0]
     idx = np.nonzero(sel)[0]
     best = (math.inf, 0)
+    end = int(np.nonzero(np.isfinite(x))[0].max())  # the trace's last sample (NaN after a fall)
     m = int(round(max_lag_s / dt))
     for shift in sorted(range(-m, m + 1), key=abs):  # ties go to the smaller |lag|
-        rms = float(np.std(y[idx] - r[np.clip(idx - shift, 0, len(r) - 1)]))  # r beyond the trace: its end values
+        rms = float(np.std(y[idx] - r[np.clip(idx - shift, 0, end)]))  # r beyond the trace: its end values
         if rms < best[0] - 1e-12:
             best = (rms, shift)
     shift = best[1]
-    late = r[np.clip(idx - shift, 0, len(r) - 1)]
+    late = r[np.clip(idx - shift, 0, end)]
     last = idx[-1]
     return {"mean_error_m": round(float(np.abs(y[sel] - r[sel]).mean()), 4),
             "static_error_m": round(float(np.abs(y[idx] - late).mean()), 4),
@@ -90,18 +92,20 @@ def waypoints(controller: str = "global", paths=commands.PATHS, seeds: int = 3, 
         x_end = float(env.path[-1, 0])
         trace, targets = [], []
         alive = np.ones(seeds, dtype=bool)
+        active = np.ones(seeds, dtype=bool)  # up and not yet past the last waypoint
         frames, renderer = ([], Renderer(env)) if video_path and name == paths[0] else (None, None)
 
         def on_step(k, obs, state, raw):
             pos = obs["torso_pos"].numpy()
-            alive[:] &= pos[:, 2] >= fall_h
-            trace.append(pos[:, :2].copy())
+            alive[:] &= (pos[:, 2] >= fall_h) | ~active  # a fall after the path's end is not counted
+            active[:] &= alive & (pos[:, 0] <= x_end)
+            trace.append(np.where(active[:, None], pos[:, :2], np.nan))
             targets.append(obs["target_xy"].numpy().copy())
             if frames is not None and k % 2 == 0:
                 frames.append(renderer.frame(0))
 
         trial_loop(env, ctrl, obs, int(round(max_seconds / CONTROL_DT)), on_step, f"waypoints {controller} {name}",
-                   progress, stop=lambda: bool(trace) and bool((trace[-1][:, 0] > x_end).all()))
+                   progress, stop=lambda: not active.any())
         env.close()
         if frames is not None:
             write_video(video_path, frames)
@@ -111,9 +115,8 @@ def waypoints(controller: str = "global", paths=commands.PATHS, seeds: int = 3, 
         per_seed = []
         for s in range(seeds):
             e = tracking_errors(t, trace[:, s, 0], trace[:, s, 1], ref, x_end)
-            per_seed.append({"seed": seed0 + s, "fell": bool(not alive[s]),
-                             "reached_end": bool(trace[:, s, 0].max() > x_end), **e})
-            for k in range(0, len(t), 5):
+            per_seed.append({"seed": seed0 + s, "fell": bool(not alive[s]), "reached_end": bool(alive[s]), **e})
+            for k in np.nonzero(np.isfinite(trace[:, s, 0]))[0][::5]:
                 rows.append([controller, int(steer), name, "torso", seed0 + s, round(float(t[k]), 2), round(float(trace[k, s, 0]), 4),
                              round(float(trace[k, s, 1]), 4), round(float(targets[k, s, 0]), 4),
                              round(float(targets[k, s, 1]), 4)])
