@@ -369,7 +369,9 @@ def cmd_train(args: argparse.Namespace) -> int:
                 parser.error("give --iterations K or --steps S")
             cfg = resolve(args.method, args.env, args.preset, num_envs=args.num_envs, seed=args.seed,
                           heights_m=args.height, reward=args.reward, compile=args.compile or None, threads=args.threads,
-                          init_from=args.init_from, steer=args.steer, iterations=1)
+                          init_from=args.init_from, steer=args.steer, iterations=1,
+                          random_pushes_per_s=args.pushes[0] if args.pushes else None,
+                          random_push_range_n=args.pushes[1:] if args.pushes else None)
             iterations = args.iterations or -(-args.steps // cfg.ppo.frames_per_iteration)
             result = train(dataclasses.replace(cfg, iterations=iterations), args.run_dir, wandb_mode=args.wandb,
                            progress=not args.no_progress)
@@ -398,6 +400,16 @@ def _one_or_list(parse):
         return values if len(values) > 1 else values[0]
 
     return parse_text
+
+
+def _push_spec(text: str) -> tuple[float, float, float]:
+    try:
+        rate, lo, hi = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected RATE:LOW:HIGH (per s, N, N), got {text!r}") from None
+    if not (rate > 0 and 0 <= lo <= hi):
+        raise argparse.ArgumentTypeError(f"need RATE > 0 and 0 <= LOW <= HIGH, got {text!r}")
+    return rate, lo, hi
 
 
 def _height_list(text: str) -> tuple[float, ...]:
@@ -576,6 +588,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steer", type=_positive_float, nargs="?", const=0.5, default=None, metavar="RATE",
                    help="turn the core's walking heading towards the target, at most RATE rad/s "
                         "(default 0.5; control.steering)")
+    p.add_argument("--pushes", type=_push_spec, default=None, metavar="RATE:LOW:HIGH",
+                   help="random 0.1 s pushes in training: RATE per env and second, LOW-HIGH N, any direction")
     p.add_argument("--init-from", metavar="CHECKPOINT",
                    help="start from these networks (a run's checkpoint.pt or policy.pt): fine-tuning")
     p.add_argument("--run-dir", help="new run directory (must not hold a run)")

@@ -90,6 +90,10 @@ class TrainConfig:
     steer: float = 0.0
     """> 0: turn the core's walking heading towards the target at most this fast (rad/s;
     ``control.steering``), in training and in every evaluation of the policy; 0: no steering."""
+    random_pushes_per_s: float = 0.0
+    """Random 0.1 s pushes in training, per env and second (``EnvConfig.random_pushes_per_s``)."""
+    random_push_range_n: tuple[float, float] = (0.0, 0.0)
+    """Their magnitudes (N)."""
     init_from: str | None = None
     """Start from another run's networks: a ``checkpoint.pt`` (actor, critic, normaliser) or a
     ``policy.pt`` (actor and normaliser; the critic starts fresh). The optimiser, iteration
@@ -109,6 +113,8 @@ class TrainConfig:
         b = d["bounds"]
         d["bounds"] = ResidualBounds(foot_m=tuple(b["foot_m"]), stance_qd_rad_s=tuple(b["stance_qd_rad_s"]))
         d["heights_m"], d["speed_range_mps"] = tuple(d["heights_m"]), tuple(d["speed_range_mps"])
+        if "random_push_range_n" in d:
+            d["random_push_range_n"] = tuple(d["random_push_range_n"])
         if d.get("steer") is True:  # runs of 2026-12-16 stored a flag for the 0.5 rad/s default
             d["steer"] = MAX_TURN_RATE_RAD_S
         return TrainConfig(**d)
@@ -152,7 +158,8 @@ def make_env(cfg: TrainConfig, seed: int):
     heights = tuple(cfg.heights_m[i % len(cfg.heights_m)] for i in range(n))
     env_cfg = EnvConfig(num_envs=n, heights_m=heights, reward=cfg.reward, target_speed_range_mps=cfg.speed_range_mps,
                         resample_speed_with_target=True, init_forward_speed_mps=(LAUNCH_SPEED_MPS,) * 2,
-                        max_forward_m=1e9, max_episode_steps=cfg.max_episode_steps, threads=cfg.threads)
+                        max_forward_m=1e9, max_episode_steps=cfg.max_episode_steps, threads=cfg.threads,
+                        random_pushes_per_s=cfg.random_pushes_per_s, random_push_range_n=cfg.random_push_range_n)
     return ResidualEnv(env_cfg, seed=seed, controller=cfg.controller, bounds=cfg.bounds, compile=cfg.compile,
                        steer=cfg.steer)
 

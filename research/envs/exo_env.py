@@ -102,6 +102,12 @@ class EnvConfig:
     """Initial torso velocity along its heading, uniform in this range (m/s); the legs' joint
     velocities are set so that both feet stand still on the ground (a launch from double
     support, not a slide)."""
+    random_pushes_per_s: float = 0.0
+    """Training perturbations: each env takes random 0.1 s pushes at the torso centre at this
+    mean rate (a Poisson process, one push at a time), of a magnitude uniform in
+    ``random_push_range_n`` and a direction uniform in (-pi, pi] (Fig. 7's convention); 0: none."""
+    random_push_range_n: tuple[float, float] = (0.0, 0.0)
+    """Magnitudes of the random pushes (N)."""
     threads: int = 2
     """Threads stepping the physics."""
 
@@ -132,6 +138,10 @@ def _validate(config: EnvConfig) -> np.ndarray:
         raise ValueError(f"path_lookahead_m must be >= 0, got {config.path_lookahead_m}")
     if config.target_speeds_mps is not None and len(config.target_speeds_mps) != config.num_envs:
         raise ValueError(f"target_speeds_mps has {len(config.target_speeds_mps)} entries; give num_envs={config.num_envs}")
+    lo, hi = config.random_push_range_n
+    if not (config.random_pushes_per_s >= 0 and 0 <= lo <= hi):
+        raise ValueError(f"random pushes need a rate >= 0 and 0 <= low <= high N, got {config.random_pushes_per_s}, "
+                         f"{config.random_push_range_n}")
     if config.max_episode_steps < 1:
         raise ValueError(f"max_episode_steps must be >= 1, got {config.max_episode_steps}")
     return heights
@@ -249,6 +259,8 @@ class ExoBipedEnv(EnvBase):
         force = self.perturbations.force(ph.time, yaw(ph.qpos[:, 3:7]))
         unstable = ph.step(ctrl, force).unstable
         self.step_count += 1
+        if self.config.random_pushes_per_s > 0:
+            self._random_pushes()
         any_unstable = unstable.any()
         if any_unstable:
             ids = np.nonzero(unstable)[0]
@@ -273,6 +285,17 @@ class ExoBipedEnv(EnvBase):
         terminated = (fallen | (torso[:, 0] > self.config.max_forward_m)) & ~unstable
         truncated = (self.step_count >= self.config.max_episode_steps) | unstable
         return self._observe(unstable, terms, reward, terminated, truncated)
+
+    def _random_pushes(self) -> None:
+        """Start a random push (``EnvConfig.random_pushes_per_s``) in envs not being pushed."""
+        cfg, ph, pert = self.config, self.physics, self.perturbations
+        idle = ~(pert.active_magnitude(ph.time) > 0).any(axis=1)
+        start = idle & (self.rng.random(cfg.num_envs) < cfg.random_pushes_per_s / cfg.control_hz)
+        if start.any():
+            ids = np.nonzero(start)[0]
+            pert.clear(ids)  # their earlier pushes are over
+            pert.add(ids, self.rng.uniform(*cfg.random_push_range_n, ids.size),
+                     self.rng.uniform(-np.pi, np.pi, ids.size), ph.time[ids])
 
     def _reward_terms(self, x_before: np.ndarray) -> dict[str, np.ndarray]:
         ph = self.physics
