@@ -88,3 +88,20 @@ def test_persistent_force_and_escalating_schedule():
 def test_bad_push_is_a_clear_error(kwargs, message):
     with pytest.raises(ValueError, match=message):
         Perturbations(1).add([0], **kwargs)
+
+
+def test_random_training_pushes_one_at_a_time_within_their_range():
+    env = ExoBipedEnv(EnvConfig(num_envs=6, random_pushes_per_s=2.0, random_push_range_n=(100.0, 300.0)), seed=3)
+    td = env.reset()
+    pushed_ticks = 0
+    for _ in range(150):  # 3 s
+        td = env.step(td.update(env.zero_action()))["next"]
+        mag = env.perturbations.active_magnitude(env.physics.time)
+        assert ((mag > 0).sum(axis=1) <= 1).all()  # never two pushes at once in one env
+        active = mag[mag > 0]
+        assert ((active >= 100.0) & (active <= 300.0)).all()
+        pushed_ticks += int((mag > 0).any(axis=1).sum())
+    # about 2 pushes/s x 3 s x 6 envs = 36 pushes of 5 ticks (fewer: one at a time)
+    assert 60 < pushed_ticks < 300
+    with pytest.raises(ValueError, match="random pushes"):
+        ExoBipedEnv(EnvConfig(num_envs=1, random_pushes_per_s=1.0, random_push_range_n=(300.0, 100.0)))
