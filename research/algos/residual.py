@@ -35,7 +35,8 @@ from tensordict import TensorDict
 
 from research.control import gait
 from research.control.core import ControllerState, CoreController, Residual, load_params, quat_to_mat
-from research.control.steering import CONTROL_DT, steer_heading, with_heading
+from research.control.steering import steer_heading, with_heading
+from research.envs.exo_env import CONTROL_DT
 
 HISTORY_FRAMES = 5
 """0.1 s of motion in a 50 Hz loop (Sec. 5.2)."""

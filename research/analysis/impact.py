@@ -30,9 +30,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from research.analysis.walking import CONTROL_DT, start_trials, trial_loop, write_csv
-from research.envs.body import NOMINAL_HEIGHT_M
-from research.envs.exo_env import FALL_HEIGHT_M
+from research.analysis.walking import start_trials, trial_loop, write_csv
+from research.envs.exo_env import CONTROL_DT, fall_height
 
 STATURE_DIRECTIONS = {"forward": math.pi / 2, "rearward": -math.pi / 2, "lateral": 0.0}
 """Fig. 8's three directions (rad, Fig. 7 convention; lateral: towards the left)."""
@@ -97,7 +96,7 @@ class _Escalator:
         self.env, self.esc, self.n = env, esc, n
         self.directions = np.asarray(directions, float)
         self.rng = np.random.default_rng(seed + 7919)
-        self.fall_h = FALL_HEIGHT_M * np.asarray(heights, float) / NOMINAL_HEIGHT_M
+        self.fall_h = fall_height(heights)
         self.window = int(round(1.0 / CONTROL_DT))
         self.xy = np.zeros((self.window + 1, n, 2))  # ring buffer of COM xy, 1 s
         self.ref_sum, self.ref_count = np.zeros(n), 0

@@ -24,9 +24,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from research.analysis.impact import PATH_LOOKAHEAD_M, STATURE_DIRECTIONS
-from research.analysis.walking import CONTROL_DT, start_trials, trial_loop, write_csv
-from research.envs.body import NOMINAL_HEIGHT_M
-from research.envs.exo_env import FALL_HEIGHT_M
+from research.analysis.walking import start_trials, trial_loop, write_csv
+from research.envs.exo_env import CONTROL_DT, fall_height
 
 COLUMNS = ("controller", "height_m", "direction", "force_n", "repeat", "t", "speed_mps", "lateral_speed_mps",
            "lateral_m", "force_on", "survived")
@@ -81,7 +80,7 @@ def persistent_force(controller: str = "core-clipped", forces_n=FORCES_N, direct
     onset = p.settle_s + p.phase_step_s * np.array([c[2] for c in combos], float)
     env.perturbations.add(np.arange(n), [c[1] for c in combos], [STATURE_DIRECTIONS[c[0]] for c in combos], onset,
                           p.force_s)
-    fall_h = FALL_HEIGHT_M * height_m / NOMINAL_HEIGHT_M
+    fall_h = fall_height(height_m)
     window = int(round(1.0 / CONTROL_DT))
     steps = int(math.ceil((onset.max() + p.force_s + p.after_s) / CONTROL_DT))
     com = np.zeros((steps, n, 2))

@@ -11,9 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from research.analysis.impact import PATH_LOOKAHEAD_M
-from research.analysis.walking import CONTROL_DT, start_trials, trial_loop, write_csv
-from research.envs.body import NOMINAL_HEIGHT_M
-from research.envs.exo_env import FALL_HEIGHT_M
+from research.analysis.walking import start_trials, trial_loop, write_csv
+from research.envs.exo_env import CONTROL_DT, fall_height
 
 COLUMNS = ("controller", "height_m", "speed_cmd_mps", "seed", "speed_mps", "fell")
 
@@ -30,7 +29,7 @@ def speed_range(controller: str = "core-clipped", speeds_mps=None, seeds: int = 
     n = cmd.size
     env, ctrl, obs = start_trials(controller, [height_m] * n, cmd.tolist(), seed0, checkpoint, path="straight",
                                   lookahead_m=PATH_LOOKAHEAD_M)
-    fall_h = FALL_HEIGHT_M * height_m / NOMINAL_HEIGHT_M
+    fall_h = fall_height(height_m)
     steps = int(round(seconds / CONTROL_DT))
     settle_k = int(round(settle_s / CONTROL_DT)) - 1
     x = np.zeros((steps, n))

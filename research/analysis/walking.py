@@ -42,10 +42,8 @@ from tqdm import tqdm
 from research.control.core import CONTROLLERS as CORE_CONTROLLERS
 from research.control.core import CoreController, load_params
 from research.control.gait import SINGLE
-from research.envs.body import NOMINAL_HEIGHT_M
-from research.envs.exo_env import FALL_HEIGHT_M, EnvConfig, ExoBipedEnv, yaw
+from research.envs.exo_env import CONTROL_DT, EnvConfig, ExoBipedEnv, fall_height, yaw
 
-CONTROL_DT = 0.02
 CONTROLLERS = (*CORE_CONTROLLERS, "global")
 """Every controller the trials run: the core ones and the learned ones."""
 LAUNCH_SPEED_MPS = 0.2
@@ -135,7 +133,7 @@ class GaitRecorder:
     def __init__(self, n: int, heights_m, settle_s: float, start_xy: np.ndarray, seed0: int = 0,
                  log: bool = False):
         self.n, self.settle_s, self.seed0 = n, settle_s, seed0
-        self.fall_h = FALL_HEIGHT_M * np.broadcast_to(np.asarray(heights_m, dtype=float), (n,)) / NOMINAL_HEIGHT_M
+        self.fall_h = np.broadcast_to(fall_height(heights_m), (n,))
         self.start_xy = start_xy
         self.fell_at = np.full(n, np.nan)
         self.com_xy, self.torso_y, self.times = [], [], []

@@ -27,10 +27,9 @@ import math
 
 import numpy as np
 
-from research.analysis.walking import CONTROL_DT, Renderer, start_trials, trial_loop, write_csv, write_video
+from research.analysis.walking import Renderer, start_trials, trial_loop, write_csv, write_video
 from research.envs import commands
-from research.envs.body import NOMINAL_HEIGHT_M
-from research.envs.exo_env import FALL_HEIGHT_M
+from research.envs.exo_env import CONTROL_DT, fall_height
 
 COLUMNS = ("controller", "steer", "path", "kind", "seed", "t", "torso_x", "torso_y", "waypoint_x", "waypoint_y")
 """Rows of kind ``torso`` (10 Hz samples: the torso and its current target waypoint) and of
@@ -85,7 +84,7 @@ def waypoints(controller: str = "global", paths=commands.PATHS, seeds: int = 3, 
     if seeds < 1:
         raise ValueError(f"seeds must be >= 1, got {seeds}")
     rows, results = [], []
-    fall_h = FALL_HEIGHT_M * height_m / NOMINAL_HEIGHT_M
+    fall_h = fall_height(height_m)
     for name in paths:
         env, ctrl, obs = start_trials(controller, [height_m] * seeds, [speed_mps] * seeds, seed0, checkpoint,
                                       path=name, lookahead_m=lookahead_m, steer=steer)

@@ -16,8 +16,7 @@ from dataclasses import replace
 import torch
 
 from research.control.core import ControllerState
-
-CONTROL_DT = 0.02
+from research.envs.exo_env import CONTROL_DT
 MAX_TURN_RATE_RAD_S = 0.5
 """Default turning-rate limit of the commanded heading (rad/s)."""
 

@@ -53,6 +53,10 @@ from research.envs.physics import BatchedMujoco
 
 FALL_HEIGHT_M = 0.6
 """Torso height below which the 1.8 m biped has fallen (m); scales with stature."""
+CONTROL_HZ = 50.0
+"""The control rate of the paper (Hz), the env's default."""
+CONTROL_DT = 1.0 / CONTROL_HZ
+"""Its period (s): one env step."""
 CONTACT_THRESHOLD_N = 1.0
 """A sole touches the ground when its normal force exceeds this (N)."""
 
@@ -72,7 +76,7 @@ class EnvConfig:
     """Simulations in the batch (N)."""
     heights_m: tuple[float, ...] = (NOMINAL_HEIGHT_M,)
     """Statures (m): one for every env, or one per env (length N) to mix them."""
-    control_hz: float = 50.0
+    control_hz: float = CONTROL_HZ
     """Control rate (Hz); physics substeps at the model's 2 ms timestep in between."""
     max_episode_steps: int = 32_000
     """Truncation (control steps), Table 2."""
@@ -145,6 +149,11 @@ def _validate(config: EnvConfig) -> np.ndarray:
     if config.max_episode_steps < 1:
         raise ValueError(f"max_episode_steps must be >= 1, got {config.max_episode_steps}")
     return heights
+
+
+def fall_height(heights_m) -> np.ndarray:
+    """Torso height below which a biped of stature ``heights_m`` (m) has fallen (m)."""
+    return FALL_HEIGHT_M * np.asarray(heights_m, dtype=np.float64) / NOMINAL_HEIGHT_M
 
 
 def yaw(quat: np.ndarray) -> np.ndarray:
@@ -338,7 +347,7 @@ class ExoBipedEnv(EnvBase):
             src += list(cols)
         self._gather_dst, self._gather_src = np.array(dst), np.array(src)
         self._flat = np.zeros((self.config.num_envs, offsets[-1]))
-        self._fall_height = FALL_HEIGHT_M * self.scale
+        self._fall_height = fall_height(self.heights)
 
     def _observe(self, unstable, terms, reward=None, terminated=None, truncated=None) -> TensorDict:
         """The step's TensorDict: observations, reward terms, and (after a step) reward and flags."""
