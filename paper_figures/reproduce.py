@@ -44,8 +44,11 @@ PROTOCOLS = {
 RETRAIN = {
     "global_mixed_statures.pt": dict(method="global", preset="paper", heights_m=STATURES, reward="eq28_tracking",
                                      seed=0, iterations=350),
+    "global_steered.pt": dict(method="global", preset="paper", heights_m=STATURES, reward="eq28_waypoints",
+                              steer=0.25, seed=0, iterations=150, init_from_run="global_mixed_statures.pt"),
 }
-"""The committed policies and how each was trained (``research train`` settings)."""
+"""The committed policies and how each was trained (``research train`` settings), in order:
+``init_from_run`` fine-tunes from the networks of an earlier recipe's run."""
 
 
 def run_protocol(name: str, controller: str, out: Path) -> dict:
@@ -126,6 +129,9 @@ def retrain(runs: Path) -> None:
     for name, recipe in RETRAIN.items():
         recipe = dict(recipe)
         method, preset = recipe.pop("method"), recipe.pop("preset")
+        parent = recipe.pop("init_from_run", None)
+        if parent is not None:
+            recipe["init_from"] = str(runs / Path(parent).stem / "checkpoint.pt")
         run_dir = runs / Path(name).stem
         print(f"[retrain] {name} into {run_dir}", flush=True)
         train(resolve(method, None, preset, **recipe), run_dir, wandb_mode="offline")

@@ -18,8 +18,10 @@ from research.algos.residual import ACTION_SIZE, POLICY_INPUT_SIZE, LayerState, 
 from research.algos.train import TrainConfig
 
 CHECKPOINT_DIR = Path(__file__).with_name("checkpoints")
-DEFAULT_CHECKPOINTS = {"global": CHECKPOINT_DIR / "global_mixed_statures.pt"}
-"""The committed policy of each learned controller."""
+DEFAULT_CHECKPOINTS = {"global": CHECKPOINT_DIR / "global_steered.pt"}
+"""The committed policy of each learned controller. ``global_steered.pt``: ``global_mixed_statures.pt``
+(``paper`` preset, 1.4-2.2 m, 350 iterations) fine-tuned 150 iterations on the steered core
+(0.25 rad/s) with the ``eq28_waypoints`` reward (``paper_figures/reproduce.py``'s ``RETRAIN``)."""
 
 
 class CheckpointError(Exception):

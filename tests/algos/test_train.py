@@ -131,3 +131,4 @@ def test_the_committed_policies_load_and_name_their_training():
         assert data["iteration"] > 0 and path.stat().st_size < 5e6
     policy = GlobalPolicy([1.8, 1.8])
     assert len(policy.config.heights_m) == 9  # the committed default trained on 1.4-2.2 m
+    assert policy.config.steer == 0.25 and policy.layer.steer == 0.25  # ... on the steered core
