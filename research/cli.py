@@ -204,7 +204,7 @@ def cmd_walk(args: argparse.Namespace) -> int:
     _check_output(args.parser, args.log)
     _check_output(args.parser, args.video)
     result = run_walk(args.controller, args.height, args.speed, args.seconds, args.seeds, log_path=args.log,
-                      video_path=args.video, seed0=args.seed, checkpoint=args.checkpoint)
+                      video_path=args.video, seed0=args.seed, checkpoint=args.checkpoint, path=args.path)
     print(json.dumps(result, indent=2) if args.json else result)
     return 0
 
@@ -496,6 +496,8 @@ def build_parser() -> argparse.ArgumentParser:
     walking_args(p)
     p.add_argument("--seconds", type=_positive_float, default=60.0, help="trial length (default 60)")
     p.add_argument("--log", help="CSV with one row per control step and env")
+    p.add_argument("--path", choices=("straight",), default=None,
+                   help="walk along the straight line y = 0 (the protocols' path), not towards random targets")
     p.add_argument("--video", help="MP4 of seed 0")
     p.set_defaults(func=cmd_walk)
 

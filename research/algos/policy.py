@@ -63,6 +63,11 @@ class GlobalPolicy:
         self.mean = actor.module[0]  # obs_norm -> loc, scale
         self.mean.eval()
 
+    @property
+    def steers(self) -> bool:
+        """Whether the core under the policy is steered towards the target (its training's setting)."""
+        return self.layer.steer > 0
+
     def initial_state(self, obs: TensorDict) -> LayerState:
         return self.layer.initial_state(obs)
 

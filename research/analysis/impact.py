@@ -30,13 +30,11 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from research.analysis.walking import start_trials, trial_loop, write_csv
+from research.analysis.walking import PATH_LOOKAHEAD_M, start_trials, trial_loop, write_csv
 from research.envs.exo_env import CONTROL_DT, fall_height
 
 STATURE_DIRECTIONS = {"forward": math.pi / 2, "rearward": -math.pi / 2, "lateral": 0.0}
 """Fig. 8's three directions (rad, Fig. 7 convention; lateral: towards the left)."""
-PATH_LOOKAHEAD_M = 3.0
-"""The learned policies' target on the straight path: this far ahead (training drew 3-6 m)."""
 OUTCOMES = ("fell", "not_recovered", "cap", "fell_unpushed", "unstable")
 IMPACT_COLUMNS = ("controller", "height_m", "direction_rad", "direction", "repeat", "max_force_survived_n",
                   "ended_at_force_n", "outcome", "walked_unpushed", "impacts_survived", "end_s")

@@ -54,6 +54,8 @@ rather than the walking: with stage 8's parameters, 30 seeds x 15 s at 0.7 m/s, 
 at 0.2 / 0.3 / 0.4 / 0.5 / 0.6 / 0.7 m/s gave 0 / 1 / 1 / 4 / 22 / 20 falls, all in the first
 6.3 s (0 / 1 / 1 at 1.0 m/s for 0.2 / 0.3 / 0.5, and 0 / 1 / 0 at 1.3 m/s). Tuning stages 8-17
 launched at 0.5 m/s."""
+PATH_LOOKAHEAD_M = 3.0
+"""On a path, the target is the first waypoint this far ahead (training drew targets 3-6 m)."""
 PLACEMENT_SATURATED_M = 1e-3
 """An Eq. 17 forward target closer than this to the COM counts as clamped (m)."""
 
@@ -96,12 +98,13 @@ def start_trials(controller: str, heights, speeds, seed0: int = 0, checkpoint=No
     Launch as the module docstring says; ``path``: None for random targets (as in training),
     or a waypoint path of ``commands.ALL_PATHS`` with its target ``lookahead_m`` ahead;
     ``steer``: the controller's walking heading turned towards the target
-    (``control.steering.SteerToTarget``)."""
+    (``control.steering.SteerToTarget``; a policy trained on the steered core steers at its
+    training's rate whether asked or not)."""
     heights, speeds = list(heights), list(speeds)
     if len(heights) != len(speeds):
         raise ValueError(f"one stature and one speed per trial: got {len(heights)} and {len(speeds)}")
     ctrl = make_controller(controller, heights, params_path, params, checkpoint)
-    if steer:
+    if steer and not getattr(ctrl, "steers", False):  # a policy trained on the steered core steers itself
         from research.control.steering import SteerToTarget
 
         ctrl = SteerToTarget(ctrl)
@@ -204,13 +207,15 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
              seeds: int = 10, push: Push | None = None, log_path: str | Path | None = None, settle_s: float = 5.0,
              seed0: int = 0, params_path=None, video_path: str | Path | None = None, progress: bool = True,
              params=None, stop_when_all_fell: bool = False, launch_speed_mps: float | None = LAUNCH_SPEED_MPS,
-             checkpoint=None):
+             checkpoint=None, path: str | None = None):
     """Walk ``seeds`` envs for ``seconds`` and return the metrics (see module docstring).
 
     Groups of ``seeds`` envs walk in one batch, and the result is then a list of one metric
     dict per group: ``params`` a list of K CoreParams (e.g. CMA-ES candidates), or
     ``height_m`` and / or ``speed_mps`` lists of K statures and speeds (one broadcasts).
     ``checkpoint``: the policy file of a learned controller (default: the committed one).
+    ``path``: None for random targets 3-6 m ahead (as in training), or a path of
+    ``commands.ALL_PATHS`` (e.g. 'straight') with the target ``PATH_LOOKAHEAD_M`` ahead on it.
     """
     lists = [len(v) for v in (params, height_m, speed_mps) if isinstance(v, (list, tuple))]
     if len(set(lists)) > 1:
@@ -225,7 +230,7 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
     heights = [h for h in group_heights for _ in range(seeds)]
     speeds = [v for v in group_speeds for _ in range(seeds)]
     env, ctrl, obs = start_trials(controller, heights, speeds, seed0, checkpoint, params_path, params,
-                                  launch_speed_mps)
+                                  launch_speed_mps, path=path, lookahead_m=PATH_LOOKAHEAD_M if path else 0.0)
     launch = env.config.init_forward_speed_mps[0]
     if push is not None:
         env.perturbations.add(np.arange(n), push.force_n, push.direction_rad,

@@ -27,7 +27,7 @@ import math
 
 import numpy as np
 
-from research.analysis.walking import Renderer, start_trials, trial_loop, write_csv, write_video
+from research.analysis.walking import PATH_LOOKAHEAD_M, Renderer, start_trials, trial_loop, write_csv, write_video
 from research.envs import commands
 from research.envs.exo_env import CONTROL_DT, fall_height
 
@@ -36,8 +36,6 @@ COLUMNS = ("controller", "steer", "path", "kind", "seed", "t", "torso_x", "torso
 kind ``waypoint`` (the path's waypoints, once per path: no seed, time or torso)."""
 MAX_LAG_S = 5.0
 """Lags are searched within +-this (s)."""
-LOOKAHEAD_M = 3.0
-"""Default target lookahead of the protocol (m): training's nearest target distance."""
 
 
 def path_reference(path_name: str):
@@ -71,7 +69,7 @@ def tracking_errors(t, x, y, reference, x_end: float, max_lag_s: float = MAX_LAG
 
 
 def waypoints(controller: str = "global", paths=commands.PATHS, seeds: int = 3, height_m: float = 1.8,
-              speed_mps: float = 1.0, lookahead_m: float = LOOKAHEAD_M, max_seconds: float = 60.0,
+              speed_mps: float = 1.0, lookahead_m: float = PATH_LOOKAHEAD_M, max_seconds: float = 60.0,
               seed0: int = 0, checkpoint=None, out=None, progress: bool = True, video_path=None,
               steer: bool = False) -> dict:
     """Walk every path with ``seeds`` seeds. All paths in one batch needs one path per env, so
