@@ -217,7 +217,8 @@ def cmd_push(args: argparse.Namespace) -> int:
     _check_output(args.parser, args.video)
     push = Push(force_n=args.force, direction_rad=args.direction, duration_s=args.duration)
     result = run_walk(args.controller, args.height, args.speed, push.start_s + 0.07 * args.seeds + args.after,
-                      args.seeds, push=push, seed0=args.seed, checkpoint=args.checkpoint, video_path=args.video)
+                      args.seeds, push=push, seed0=args.seed, checkpoint=args.checkpoint, video_path=args.video,
+                      path=args.path)
     keys = ("controller", "height_m", "speed_cmd_mps", "force_n", "direction_rad", "duration_s", "seeds",
             "survived", "falls", "fell_at_s")
     out = [{k: r[k] for k in keys} for r in result] if isinstance(result, list) else {k: result[k] for k in keys}
@@ -489,6 +490,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--seeds", type=_positive_int, default=10, help="envs, one seed each (default 10)")
         p.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
         p.add_argument("--checkpoint", help="policy file of a learned controller (default: the committed one)")
+        p.add_argument("--path", choices=("straight",), default=None,
+                       help="walk along the straight line y = 0 (the protocols' path), not towards random targets")
         p.add_argument("--json", action="store_true", help="print JSON")
         p.set_defaults(parser=p)
 
@@ -496,8 +499,6 @@ def build_parser() -> argparse.ArgumentParser:
     walking_args(p)
     p.add_argument("--seconds", type=_positive_float, default=60.0, help="trial length (default 60)")
     p.add_argument("--log", help="CSV with one row per control step and env")
-    p.add_argument("--path", choices=("straight",), default=None,
-                   help="walk along the straight line y = 0 (the protocols' path), not towards random targets")
     p.add_argument("--video", help="MP4 of seed 0")
     p.set_defaults(func=cmd_walk)
 

@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -116,3 +117,26 @@ def test_reproduce_names_a_missing_csv(tmp_path):
         fig_9.draw(tmp_path / "f.png", tmp_path / "absent.csv")
     r = run("paper_figures/reproduce.py", "--only", "spiral")
     assert r.returncode == 2 and "unknown protocols" in r.stderr
+
+
+def test_the_retrain_recipes_resolve_and_chain():
+    sys.path.insert(0, str(ROOT / "paper_figures"))
+    import reproduce
+
+    from research.algos.policy import CHECKPOINT_DIR, DEFAULT_CHECKPOINTS
+    from research.algos.train import resolve
+
+    names = list(reproduce.RETRAIN)
+    assert DEFAULT_CHECKPOINTS["global"].name in names
+    for k, (name, recipe) in enumerate(reproduce.RETRAIN.items()):
+        assert (CHECKPOINT_DIR / name).is_file()
+        recipe = dict(recipe)
+        parent = recipe.pop("init_from_run", None)
+        assert parent is None or parent in names[:k]  # fine-tunes start from an earlier recipe's run
+        cfg = resolve(recipe.pop("method"), None, recipe.pop("preset"), **recipe)
+        data = torch.load(CHECKPOINT_DIR / name, weights_only=False)
+        committed = data["config"]
+        assert data["iteration"] == cfg.iterations, name
+        for key in ("reward", "steer", "seed", "preset"):
+            assert getattr(cfg, key) == committed.get(key, getattr(cfg, key)), (name, key)
+        assert tuple(cfg.heights_m) == tuple(committed["heights_m"])
