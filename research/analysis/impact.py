@@ -19,7 +19,7 @@ a trial that falls before its first impact scores 0 with ``walked_unpushed`` fal
 that recovers from ``max_n`` ends there (outcome ``cap``).
 
 The protocols walk along the straight path y = 0 (``commands.ALL_PATHS``), the learned
-policies' target ``lookahead_m`` ahead, so that forward and lateral mean the same for every
+policies' target ``PATH_LOOKAHEAD_M`` ahead, so that forward and lateral mean the same for every
 controller; the core controllers ignore targets.
 """
 
