@@ -588,6 +588,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reward", type=_reward, default=None, help="exo env reward preset (default eq28_tracking)")
     p.add_argument("--compile", action="store_true", help="compile the core controller's tick (about a minute)")
     p.add_argument("--threads", type=_positive_int, default=None, help="CPU threads of physics and torch (default 2)")
+    # const: steering.MAX_TURN_RATE_RAD_S, written out so that building the parser imports no torch
     p.add_argument("--steer", type=_positive_float, nargs="?", const=0.5, default=None, metavar="RATE",
                    help="turn the core's walking heading towards the target, at most RATE rad/s "
                         "(default 0.5; control.steering)")

@@ -23,8 +23,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from research.analysis.impact import PATH_LOOKAHEAD_M, STATURE_DIRECTIONS
-from research.analysis.walking import start_trials, trial_loop, write_csv
+from research.analysis.impact import STATURE_DIRECTIONS
+from research.analysis.walking import PATH_LOOKAHEAD_M, start_trials, still_up, trial_loop, write_csv
 from research.envs.exo_env import CONTROL_DT, fall_height
 
 COLUMNS = ("controller", "height_m", "direction", "force_n", "repeat", "t", "speed_mps", "lateral_speed_mps",
@@ -90,7 +90,7 @@ def persistent_force(controller: str = "core-clipped", forces_n=FORCES_N, direct
     def on_step(k, obs, state, raw):
         pos = obs["torso_pos"].numpy()
         com[k] = pos[:, :2] + obs["com_pos"].numpy()[:, :2]
-        alive[:] &= (pos[:, 2] >= fall_h) & ~obs["unstable"].numpy().reshape(-1)
+        alive[:] &= still_up(obs, fall_h)
 
     trial_loop(env, ctrl, obs, steps, on_step, f"persistent force {controller} {height_m} m", progress)
     env.close()

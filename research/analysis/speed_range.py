@@ -10,8 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from research.analysis.impact import PATH_LOOKAHEAD_M
-from research.analysis.walking import start_trials, trial_loop, write_csv
+from research.analysis.walking import PATH_LOOKAHEAD_M, start_trials, still_up, trial_loop, write_csv
 from research.envs.exo_env import CONTROL_DT, fall_height
 
 COLUMNS = ("controller", "height_m", "speed_cmd_mps", "seed", "speed_mps", "fell")
@@ -38,7 +37,7 @@ def speed_range(controller: str = "core-clipped", speeds_mps=None, seeds: int = 
     def on_step(k, obs, state, raw):
         pos = obs["torso_pos"].numpy()
         x[k] = pos[:, 0] + obs["com_pos"].numpy()[:, 0]
-        alive[:] &= (pos[:, 2] >= fall_h) & ~obs["unstable"].numpy().reshape(-1)
+        alive[:] &= still_up(obs, fall_h)
 
     trial_loop(env, ctrl, obs, steps, on_step, f"speed range {controller} {height_m} m", progress)
     env.close()

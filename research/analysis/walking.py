@@ -116,6 +116,11 @@ def start_trials(controller: str, heights, speeds, seed0: int = 0, checkpoint=No
     return env, ctrl, env.reset()
 
 
+def still_up(obs, fall_h) -> np.ndarray:
+    """(N,) True where the torso centre is above ``fall_h`` (N,) m and the env did not blow up."""
+    return (obs["torso_pos"][:, 2].numpy() >= fall_h) & ~obs["unstable"].numpy().reshape(-1)
+
+
 def trial_loop(env, controller, obs, steps: int, on_step, desc: str = "trial", progress: bool = True, stop=None):
     """The one trial loop for any controller ``(obs, state) -> (action, state, raw)``: ``steps``
     control steps of the batched ``env`` from its reset observations ``obs``;
