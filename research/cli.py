@@ -370,7 +370,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                 parser.error("give --iterations K or --steps S")
             cfg = resolve(args.method, args.env, args.preset, num_envs=args.num_envs, seed=args.seed,
                           heights_m=args.height, reward=args.reward, compile=args.compile or None, threads=args.threads,
-                          init_from=args.init_from, steer=args.steer, iterations=1,
+                          init_from=args.init_from, steer=args.steer, iterations=1, action_space=args.action_space,
                           random_pushes_per_s=args.pushes[0] if args.pushes else None,
                           random_push_range_n=args.pushes[1:] if args.pushes else None)
             iterations = args.iterations or -(-args.steps // cfg.ppo.frames_per_iteration)
@@ -594,6 +594,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default 0.5; control.steering)")
     p.add_argument("--pushes", type=_push_spec, default=None, metavar="RATE:LOW:HIGH",
                    help="random 0.1 s pushes in training: RATE per env and second, LOW-HIGH N, any direction")
+    p.add_argument("--action-space", choices=("paper", "extended"), default=None,
+                   help="the residual's action space: paper (default: foot placement and stance joint velocities) "
+                        "or extended (also the swing duration and the stance ankle torque)")
     p.add_argument("--init-from", metavar="CHECKPOINT",
                    help="start from these networks (a run's checkpoint.pt or policy.pt): fine-tuning")
     p.add_argument("--run-dir", help="new run directory (must not hold a run)")

@@ -14,7 +14,7 @@ import torch
 from tensordict import TensorDict
 
 from research.algos.networks import ObsNorm, make_actor
-from research.algos.residual import ACTION_SIZE, POLICY_INPUT_SIZE, LayerState, ResidualLayer
+from research.algos.residual import POLICY_INPUT_SIZE, LayerState, ResidualLayer
 from research.algos.train import TrainConfig
 
 CHECKPOINT_DIR = Path(__file__).with_name("checkpoints")
@@ -58,7 +58,7 @@ class GlobalPolicy:
         self.batch = self.layer.batch
         self.norm = ObsNorm(POLICY_INPUT_SIZE)
         self.norm.load_state_dict(data["norm"])
-        actor = make_actor(POLICY_INPUT_SIZE, ACTION_SIZE, cfg.ppo.hidden, cfg.ppo.activation, cfg.ppo.init_std)
+        actor = make_actor(POLICY_INPUT_SIZE, cfg.bounds.action_size, cfg.ppo.hidden, cfg.ppo.activation, cfg.ppo.init_std)
         actor.load_state_dict(data["actor"])
         self.mean = actor.module[0]  # obs_norm -> loc, scale
         self.mean.eval()

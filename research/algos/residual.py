@@ -44,7 +44,9 @@ FRAME_SIZE = 42
 RAW_SIZE = 8
 POLICY_INPUT_SIZE = HISTORY_FRAMES * FRAME_SIZE + RAW_SIZE + 3
 ACTION_SIZE = 6
-"""Foot placement (x, y, z) and stance joint velocities (hip-y, hip-x, knee)."""
+"""The paper's action space: foot placement (x, y, z) and stance joint velocities (hip-y,
+hip-x, knee). The extended one (``ResidualBounds.extended``) adds the swing duration and
+the stance ankle's torque: 8."""
 HIP_TORQUE_SCALE_NM = 100.0
 
 
@@ -60,13 +62,37 @@ class ResidualBounds:
     """Stance hip-y, hip-x and knee velocity targets (rad/s): with the committed damping
     (hip 43 N m s/rad, knee 75) at most about 43 N m at the hips and 38 N m at the knee."""
 
+    swing_s: float = 0.0
+    """Swing-duration residual (s), every tick; > 0 (with ``stance_ankle_nm``) makes the
+    action space the extended one (8 components)."""
+    stance_ankle_nm: float = 0.0
+    """Stance ankle-y torque residual (N m), every tick (the extended action space)."""
+
+    @staticmethod
+    def extended() -> "ResidualBounds":
+        """The extended action space of the ablation: the paper's six plus the swing duration
+        (+-0.08 s of the core's 0.32 s) and the stance ankle's pitch torque (+-40 N m, a fifth
+        of the ankle's 200 N m limit)."""
+        return ResidualBounds(swing_s=0.08, stance_ankle_nm=40.0)
+
+    @property
+    def is_extended(self) -> bool:
+        return self.swing_s > 0 or self.stance_ankle_nm > 0
+
+    @property
+    def action_size(self) -> int:
+        return ACTION_SIZE + 2 if self.is_extended else ACTION_SIZE
+
     def scale(self) -> torch.Tensor:
-        return torch.tensor([*self.foot_m, *self.stance_qd_rad_s], dtype=torch.float32)
+        extra = (self.swing_s, self.stance_ankle_nm) if self.is_extended else ()
+        return torch.tensor([*self.foot_m, *self.stance_qd_rad_s, *extra], dtype=torch.float32)
 
 
 def to_residual(action: torch.Tensor, bounds: ResidualBounds) -> Residual:
-    """The core's residual from the policy's action (B, 6), clamped to [-1, 1] and scaled."""
+    """The core's residual from the policy's action (B, 6 or 8), clamped to [-1, 1] and scaled."""
     r = action.clamp(-1.0, 1.0) * bounds.scale().to(action.device)
+    if bounds.is_extended:
+        return Residual(foot=r[:, :3], stance_qd=r[:, 3:6], swing_s=r[:, 6], stance_ankle=r[:, 7])
     return Residual(foot=r[:, :3], stance_qd=r[:, 3:])
 
 
@@ -165,7 +191,7 @@ class ResidualLayer:
         return x, replace(state, history=history)
 
     def act(self, obs: TensorDict, state: LayerState, action: torch.Tensor | None):
-        """The env's joint command with the residual of ``action`` (B, 6) in [-1, 1] (None: the
+        """The env's joint command with the residual of ``action`` (B, 6 or 8) in [-1, 1] (None: the
         core alone): ``(command, state, raw)``."""
         residual = None if action is None else to_residual(action, self.bounds)
         core_state = state.core
@@ -189,5 +215,5 @@ def state_fields(state: LayerState) -> dict:
 
 def state_from_fields(d: dict) -> LayerState:
     g = gait.GaitState(**{k.split(".", 1)[1]: v for k, v in d.items() if k.startswith("gait.")})
-    core = ControllerState(gait=g, **{f.name: d[f.name] for f in fields(ControllerState) if f.name != "gait"})
+    core = ControllerState(gait=g, **{f.name: d.get(f.name) for f in fields(ControllerState) if f.name != "gait"})
     return LayerState(core=core, history=d["history"], core_raw=d["core_raw"])

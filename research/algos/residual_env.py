@@ -1,7 +1,7 @@
 """The residual env for training (Fig. 4): ``ExoBipedEnv`` driven by the core plus a policy's residual.
 
 A TorchRL ``EnvBase`` with ``batch_size=[N]``. The action is the residual layer's
-``action`` (N, 6) in [-1, 1] (clamped there); the observation ``observation`` is the global
+``action`` (N, 6; 8 with the extended bounds) in [-1, 1] (clamped there); the observation ``observation`` is the global
 policy's input (``residual.policy_input``, unnormalised). The reward, ``done``,
 ``terminated``, ``truncated`` and ``unstable`` flags and the reward terms are the inner
 env's. The layer's state (core controller, history) is reset with the env's ``_reset``
@@ -19,7 +19,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from research.algos.residual import (ACTION_SIZE, POLICY_INPUT_SIZE, ResidualBounds, ResidualLayer,
+from research.algos.residual import (POLICY_INPUT_SIZE, ResidualBounds, ResidualLayer,
                                      state_fields, state_from_fields)
 from research.envs.exo_env import EnvConfig, ExoBipedEnv
 
@@ -51,7 +51,7 @@ class ResidualEnv(EnvBase):
                "reward_terms": self.inner.observation_spec["reward_terms"].clone()}
         obs.update({k: self.inner.observation_spec[k].clone() for k in TRACKED_KEYS})
         self.observation_spec = Composite(obs, shape=n)
-        self.action_spec = Bounded(low=-1.0, high=1.0, shape=(*n, ACTION_SIZE), dtype=torch.float32)
+        self.action_spec = Bounded(low=-1.0, high=1.0, shape=(*n, bounds.action_size), dtype=torch.float32)
         self.reward_spec = self.inner.reward_spec.clone()
         self.done_spec = self.inner.done_spec.clone()
         self._obs = None

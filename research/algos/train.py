@@ -38,7 +38,7 @@ from tqdm import tqdm
 
 from research.algos import ppo
 from research.algos.networks import ObsNorm, make_actor, make_critic
-from research.algos.residual import ACTION_SIZE, POLICY_INPUT_SIZE, ResidualBounds
+from research.algos.residual import POLICY_INPUT_SIZE, ResidualBounds
 from research.analysis.walking import LAUNCH_SPEED_MPS  # training episodes launch as the trials do
 from research.control.steering import MAX_TURN_RATE_RAD_S
 from research.envs.body import NOMINAL_HEIGHT_M
@@ -111,7 +111,8 @@ class TrainConfig:
         d = dict(d)
         d["ppo"] = ppo.PPOConfig(**{**d["ppo"], "hidden": tuple(d["ppo"]["hidden"])})
         b = d["bounds"]
-        d["bounds"] = ResidualBounds(foot_m=tuple(b["foot_m"]), stance_qd_rad_s=tuple(b["stance_qd_rad_s"]))
+        d["bounds"] = ResidualBounds(foot_m=tuple(b["foot_m"]), stance_qd_rad_s=tuple(b["stance_qd_rad_s"]),
+                                     swing_s=b.get("swing_s", 0.0), stance_ankle_nm=b.get("stance_ankle_nm", 0.0))
         d["heights_m"], d["speed_range_mps"] = tuple(d["heights_m"]), tuple(d["speed_range_mps"])
         if "random_push_range_n" in d:
             d["random_push_range_n"] = tuple(d["random_push_range_n"])
@@ -130,6 +131,11 @@ def resolve(method: str | None = "global", env: str | None = None, preset: str |
     elif method not in METHODS:
         raise RunError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
     preset = preset or ("gym_mujoco" if env else "paper")
+    space = kwargs.pop("action_space", None)
+    if space not in (None, "paper", "extended"):
+        raise RunError(f"unknown action space {space!r}; choose paper or extended")
+    if space == "extended":
+        kwargs["bounds"] = ResidualBounds.extended()
     ppo_overrides = {k: kwargs.pop(k) for k in list(kwargs) if k in ppo.PPOConfig.__dataclass_fields__}
     try:
         ppo_cfg = ppo.preset(preset, **{k: v for k, v in ppo_overrides.items() if v is not None})
@@ -167,7 +173,7 @@ def make_env(cfg: TrainConfig, seed: int):
 def _sizes(cfg: TrainConfig, env) -> tuple[int, int]:
     if cfg.env:
         return env.observation_spec["observation"].shape[-1], env.action_spec.shape[-1]
-    return POLICY_INPUT_SIZE, ACTION_SIZE
+    return POLICY_INPUT_SIZE, cfg.bounds.action_size
 
 
 # ---- the run ------------------------------------------------------------------------------------

@@ -225,10 +225,10 @@ class Residual:
     core does rather than overriding its joint commands.
     """
 
-    foot: torch.Tensor
+    foot: torch.Tensor | None = None
     """(B, 3) swing-foot placement residual (m), heading frame (forward, left, up): added to
     Eq. 17's target (after its corrections) before the swing trajectory and Eq. 26."""
-    stance_qd: torch.Tensor
+    stance_qd: torch.Tensor | None = None
     """(B, 3) stance-leg joint-velocity residual (rad/s) of hip-y, hip-x and knee. The core
     drives the stance hips by torque (Eqs. 10-14) with damping ``stance_hip_kd``, and the
     knee by a damped PD: the residual is their velocity target, acting through that damping
@@ -236,6 +236,19 @@ class Residual:
     the hips' torque control (which has no position target) and carry an integrator that the
     stance-swing switches must reset; through the damping it acts at once, needs no state, and
     its torque is bounded by kd times the residual's bound."""
+    swing_s: torch.Tensor | None = None
+    """(B,) swing-duration residual (s), every tick: added to the swing duration that the
+    phase machine and the swing trajectory use (the extended action space)."""
+    stance_ankle: torch.Tensor | None = None
+    """(B,) stance ankle-y torque residual (N m), every tick (the extended action space)."""
+    step: torch.Tensor | None = None
+    """(B, 3) a once-per-footstep decision (the local method's foot-placement net): the swing
+    leg's angle about the hip's lateral axis beyond the core's placement (rad; the foot goes
+    ``leg length x sin`` further forward), the swing-duration change (s), and the timing of
+    the knee extension: the shift of the swing's clearance peak, where the knee stops
+    flexing and extends towards the target (fraction of the swing; the core's peak is at
+    0.5). The core latches it at lift-off (``ControllerState.step``) and holds it to
+    touchdown: a value given at any other tick is ignored."""
 
 
 @dataclass(frozen=True)
@@ -250,6 +263,13 @@ class ControllerState:
     heading: torch.Tensor
     """(B,) walking direction, world yaw (rad): the frame of Eq. 17 and the torso's and swing
     foot's yaw target. Set at reset to the world +x (0); a path follower may steer it."""
+    step: torch.Tensor | None = None
+    """(B, 3) the step decision held since the last lift-off (``Residual.step``); zeros."""
+
+
+def _held(state: ControllerState, batch: int, dtype) -> torch.Tensor:
+    """The state's held step decision (zeros for a state made before the field existed)."""
+    return state.step if state.step is not None else torch.zeros(batch, 3, dtype=dtype)
 
 
 def quat_to_mat(q: torch.Tensor) -> torch.Tensor:
@@ -341,6 +361,8 @@ class CoreController:
         self.q_low = torch.tensor([j.range_rad[0] for j in JOINTS] * 2, **to)
         self.q_high = torch.tensor([j.range_rad[1] for j in JOINTS] * 2, **to)
         self.tau_limit = torch.tensor([j.torque_limit_nm for j in JOINTS] * 2, **to)
+        self.leg_length = torch.tensor([body_spec(float(h)).leg_length_m for h in heights], **to)
+        """(B,) hip-to-sole length (m): the lever of a step decision's angle."""
         self._lateral_speedup = bool((p.lateral_swing_speedup_s_per_mps > 0).any())
         """Whether any env shortens its swing with lateral speed (the parameters are fixed)."""
         self.compiled = compile
@@ -351,7 +373,7 @@ class CoreController:
         q = obs["joint_pos"].to(self.dtype)
         z3 = torch.zeros(self.batch, 3, dtype=self.dtype)
         return ControllerState(gait=gait.GaitState.initial(self.batch), q_des=q.clone(), liftoff_xf=z3,
-                               heading=torch.zeros(self.batch, dtype=self.dtype))
+                               heading=torch.zeros(self.batch, dtype=self.dtype), step=z3.clone())
 
     def reset_where(self, state: ControllerState, mask: torch.Tensor, obs: TensorDict) -> ControllerState:
         """Fresh state for the envs in ``mask`` (B,) bool, e.g. after the env reset them."""
@@ -362,6 +384,7 @@ class CoreController:
             q_des=torch.where(m[:, None], fresh.q_des, state.q_des),
             liftoff_xf=torch.where(m[:, None], fresh.liftoff_xf, state.liftoff_xf),
             heading=torch.where(m, fresh.heading, state.heading),
+            step=torch.where(m[:, None], fresh.step, _held(state, self.batch, self.dtype)),
         )
 
     # ---- the tick -----------------------------------------------------------------------------
@@ -374,23 +397,28 @@ class CoreController:
         if self.p.heading_hold:
             inputs["contact_force"] = obs["contact_force"]
         gait_state = {f: getattr(state.gait, f) for f in _GAIT_FIELDS}
-        foot, stance_qd = (None, None) if residual is None else (residual.foot.to(self.dtype),
-                                                                 residual.stance_qd.to(self.dtype))
+        r = {}
+        if residual is not None:  # the given fields, by the tick's argument names
+            names = {"foot": "foot_residual", "stance_qd": "stance_qd_residual", "swing_s": "swing_s_residual",
+                     "stance_ankle": "stance_ankle", "step": "step"}
+            r = {arg: getattr(residual, f).to(self.dtype) for f, arg in names.items() if getattr(residual, f) is not None}
         action, new_state, raw = self._tick_fn(inputs, gait_state, state.q_des, state.liftoff_xf, state.heading,
-                                               foot, stance_qd)
+                                               held_step=_held(state, self.batch, self.dtype), **r)
         new_state = ControllerState(gait=gait.GaitState(**new_state.pop("gait")), **new_state)
         return TensorDict(action, batch_size=[self.batch]), new_state, raw
 
     def _tick(self, obs: dict[str, torch.Tensor], gait_state: dict[str, torch.Tensor], q_des: torch.Tensor,
               liftoff_xf: torch.Tensor, heading: torch.Tensor, foot_residual: torch.Tensor | None = None,
-              stance_qd_residual: torch.Tensor | None = None):
+              stance_qd_residual: torch.Tensor | None = None, held_step: torch.Tensor | None = None,
+              swing_s_residual: torch.Tensor | None = None, stance_ankle: torch.Tensor | None = None,
+              step: torch.Tensor | None = None):
         """The tick on plain tensors: the observations ``_OBS_KEYS`` (and ``contact_force``
         with ``heading_hold``), the state's fields and the residual's (None: none); returns the
         action's, the new state's (``gait`` a dict of the GaitState's fields) and the raw
         outputs, as dicts. Pure tensor code without data-dependent Python branches, so that
         ``torch.compile`` takes it whole."""
         state = ControllerState(gait=gait.GaitState(**gait_state), q_des=q_des, liftoff_xf=liftoff_xf,
-                                heading=heading)
+                                heading=heading, step=held_step)
         p, dt, dtype = self.p, self.dt, self.dtype
         B = self.batch
         get = lambda k: obs[k].to(dtype)  # noqa: E731
@@ -415,9 +443,17 @@ class CoreController:
             v_lat = -sy * com_vel[:, 0] + cy * com_vel[:, 1]
             toward_swing = torch.where(state.gait.swing == gait.LEFT, v_lat, -v_lat)
             swing_s = swing_s - p.lateral_swing_speedup_s_per_mps * (toward_swing - p.lateral_swing_speed_mps).clamp(min=0)
-        swing_s = swing_s.clamp(min=MIN_SWING_S)
-        gait_params = replace(p.gait, swing_s=swing_s)
+        if swing_s_residual is not None:
+            swing_s = swing_s + swing_s_residual
+        base_swing_s = swing_s
+        if step is not None:  # the held decision's duration (the new one is latched below)
+            swing_s = swing_s + held_step[:, 1]
+        gait_params = replace(p.gait, swing_s=swing_s.clamp(min=MIN_SWING_S))
         g_state = gait.advance(state.gait, gait_params, contact, speed, dt)
+        if step is not None:  # a new decision at lift-off, held to touchdown
+            held_step = torch.where(g_state.liftoff[:, None], step, held_step)
+            swing_s = base_swing_s + held_step[:, 1]
+        swing_s = swing_s.clamp(min=MIN_SWING_S)
         stance, swing_side = g_state.stance, g_state.swing
         single = g_state.swinging()
 
@@ -451,7 +487,7 @@ class CoreController:
         # Swing leg command first: its hip reaction on the torso is cancelled by the stance hip.
         swing_cmd, xf_target, q_des_swing, xf_now, xf_traj, xf_model = self._swing(
             state, g_state, kin, kin_des, q_prev, R, w_world, com, com_vel, qd, cy, sy, q_p, swing_s, speed_cmd,
-            foot_residual)
+            foot_residual, held_step if step is not None else None)
         swing_tau_est = (swing_cmd["kp"] * (swing_cmd["q"] - _leg(q[..., None], swing_side)[..., 0])
                          + swing_cmd["kd"] * (swing_cmd["qd"] - _leg(qd[..., None], swing_side)[..., 0])
                          + swing_cmd["tau"])
@@ -499,6 +535,8 @@ class CoreController:
         late = single & (g_state.t_phase > p.push_off_start * swing_s)
         st_tau[:, ANKLE_Y] = st_tau[:, ANKLE_Y] - torch.where(late, push_off, torch.zeros_like(push_off))
         st_kd[:, ANKLE_Y:] = p.ankle_level_kd[:, None]
+        if stance_ankle is not None:
+            st_tau[:, ANKLE_Y] = st_tau[:, ANKLE_Y] + stance_ankle
 
         # ---- double support: the trailing leg holds where it landed ----
         tr_q = _leg(state.q_des[..., None], swing_side)[..., 0]
@@ -517,7 +555,7 @@ class CoreController:
         q_des = torch.where(g_state.touchdown[:, None], q, q_des)  # freeze the landing pose for DS
         new_state = dict(gait={f: getattr(g_state, f) for f in _GAIT_FIELDS}, q_des=q_des,
                          liftoff_xf=torch.where(g_state.liftoff[:, None], xf_now, state.liftoff_xf),
-                         heading=state.heading)
+                         heading=state.heading, step=held_step)
         f32 = torch.float32
         action = {
             "q_target": cmd["q"].clamp(self.q_low, self.q_high).to(f32),
@@ -528,7 +566,8 @@ class CoreController:
         raw = {"stance_pendulum_torque": pend.torque, "stance_hip_torque": hip_tau, "foot_target": xf_target,
                "swing_foot": xf_now, "swing_foot_traj": xf_traj, "swing_foot_model": xf_model,
                "grf": pend.grf, "clip_iterations": pend.iterations, "torso_angle_P": st.torso_angle(q_p),
-               "phase": g_state.phase, "stance": stance, "touchdown": g_state.touchdown}
+               "phase": g_state.phase, "stance": stance, "touchdown": g_state.touchdown, "liftoff": g_state.liftoff,
+               "swing_s": swing_s}
         return action, new_state, raw
 
     # ---- pieces ---------------------------------------------------------------------------------
@@ -579,9 +618,10 @@ class CoreController:
         return type(both)(**halves[0]), type(both)(**halves[1])
 
     def _swing(self, state, g_state, kin, kin_des, q_prev, R, w_world, com, com_vel, qd, cy, sy, q_p, swing_s,
-               speed_cmd, foot_residual=None):
-        """Swing-leg command: Eq. 17 target (plus the foot residual, heading frame), a clearance
-        trajectory in X_f, Eq. 26 velocities."""
+               speed_cmd, foot_residual=None, step=None):
+        """Swing-leg command: Eq. 17 target (plus the foot residual, heading frame, and the held
+        step decision's angle and clearance timing, ``Residual.step``), a clearance trajectory
+        in X_f, Eq. 26 velocities."""
         p, dt = self.p, self.dt
         B, dtype = self.batch, self.dtype
         side = g_state.swing
@@ -604,6 +644,8 @@ class CoreController:
         if foot_residual is not None:
             place = place + foot_residual[:, :2]
             depth = depth + foot_residual[:, 2]
+        if step is not None:  # the step angle, as a forward offset of the foot at the leg's length
+            place = torch.stack([place[:, 0] + self.leg_length * torch.sin(step[:, 0]), place[:, 1]], -1)
         target_xy = torch.stack([cy * place[:, 0] - sy * place[:, 1], sy * place[:, 0] + cy * place[:, 1]], -1)
         target = torch.cat([target_xy, depth[:, None]], -1)
 
@@ -612,12 +654,20 @@ class CoreController:
         blend, dblend = _min_jerk(s)
         traj = start + (target - start) * blend[:, None]
         vel = (target - start) * (dblend / swing_s)[:, None]
-        lift = torch.sin(torch.pi * s)
+        # Clearance: a sine arch, peaking at half the swing; a step decision moves the peak
+        # (piecewise-linear time warp u(s), u = 1/2 at the peak; u = s for the core's).
+        u, du = s, None
+        if step is not None:
+            peak = (0.5 + step[:, 2]).clamp(0.2, 0.8)
+            u = torch.where(s <= peak, 0.5 * s / peak, 0.5 + 0.5 * (s - peak) / (1 - peak))
+            du = torch.where(s <= peak, 0.5 / peak, 0.5 / (1 - peak))
+        lift = torch.sin(torch.pi * u)
         traj = traj.clone()
         traj[:, 2] = traj[:, 2] + p.clearance_m * lift
-        vel[:, 2] = vel[:, 2] + p.clearance_m * torch.pi / swing_s * torch.cos(torch.pi * s) * (s < 1)
+        rate = torch.pi / swing_s if du is None else torch.pi * du / swing_s
+        vel[:, 2] = vel[:, 2] + p.clearance_m * rate * torch.cos(torch.pi * u) * (s < 1)
         acc = (target - start) * (_min_jerk_acc(s) / swing_s**2)[:, None] * (s < 1)[:, None]
-        acc[:, 2] = acc[:, 2] - p.clearance_m * (torch.pi / swing_s) ** 2 * lift * (s < 1)
+        acc[:, 2] = acc[:, 2] - p.clearance_m * rate ** 2 * lift * (s < 1)
         # Past the nominal swing the foot keeps descending until it touches down.
         overdue = (g_state.t_phase - swing_s).clamp(min=0.0)
         traj[:, 2] = traj[:, 2] - p.descent_speed_mps * overdue

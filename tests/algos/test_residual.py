@@ -12,16 +12,17 @@ from research.envs.exo_env import EnvConfig, ExoBipedEnv
 CFG = EnvConfig(num_envs=4, init_forward_speed_mps=(0.2, 0.2))
 
 
-def test_zero_residual_gives_the_core_actions_bitwise():
+@pytest.mark.parametrize("bounds", [ResidualBounds(), ResidualBounds.extended()], ids=["paper", "extended"])
+def test_zero_residual_gives_the_core_actions_bitwise(bounds):
     env_a, env_b = ExoBipedEnv(CFG, seed=5), ExoBipedEnv(CFG, seed=5)
     core = CoreController(env_a.heights, load_params())
-    layer = ResidualLayer(env_b.heights)
+    layer = ResidualLayer(env_b.heights, bounds=bounds)
     obs_a, obs_b = env_a.reset(), env_b.reset()
     st_a, st_b = core.initial_state(obs_a), layer.initial_state(obs_b)
     for _ in range(60):  # through the launch, liftoffs and touchdowns
         act_a, st_a, _ = core(obs_a, st_a)
         _, st_b = layer.observe(obs_b, st_b)
-        act_b, st_b, _ = layer.act(obs_b, st_b, torch.zeros(4, 6))
+        act_b, st_b, _ = layer.act(obs_b, st_b, torch.zeros(4, bounds.action_size))
         for k in act_a.keys():
             assert torch.equal(act_a[k], act_b[k]), k
         obs_a = env_a.step(obs_a.update(act_a))["next"]
@@ -49,6 +50,22 @@ def test_a_residual_changes_the_core_where_it_enters():
     _, _, raw2 = layer.act(obs, st, foot)
     heading_x = raw2["foot_target"][:, 0] - raw0["foot_target"][:, 0]  # heading 0: world x
     assert torch.allclose(heading_x, torch.full((4,), bounds.foot_m[0]), atol=1e-6)
+
+
+def test_the_extended_residual_moves_the_swing_duration_and_the_stance_ankle():
+    env = ExoBipedEnv(CFG, seed=1)
+    bounds = ResidualBounds.extended()
+    layer = ResidualLayer(env.heights, bounds=bounds)
+    obs = env.reset()
+    st = layer.initial_state(obs)
+    base, _, raw0 = layer.act(obs, st, torch.zeros(4, 8))
+    action = torch.zeros(4, 8)
+    action[:, 6], action[:, 7] = 1.0, -1.0
+    moved, _, raw1 = layer.act(obs, st, action)
+    assert torch.allclose(raw1["swing_s"] - raw0["swing_s"], torch.full((4,), bounds.swing_s))
+    dtau = (moved["tau_ff"] - base["tau_ff"]).abs()
+    assert torch.allclose(dtau.amax(1), torch.full((4,), bounds.stance_ankle_nm))
+    assert int((dtau > 0).sum(1).max()) == 1  # the stance ankle-y alone
 
 
 def test_residuals_are_clamped_to_their_bounds():
