@@ -177,15 +177,16 @@ def _check_output(parser, path) -> None:
 
 def _check_checkpoint(args: argparse.Namespace) -> None:
     """A learned controller's policy file must exist and load; a core controller takes none."""
+    learned = ("global", "local")
     if args.checkpoint is None:
-        if args.controller != "global":
+        if args.controller not in learned:
             return
-    elif args.controller != "global":
-        args.parser.error(f"--checkpoint is for a learned controller (global), not {args.controller}")
-    from research.algos.policy import DEFAULT_CHECKPOINTS, CheckpointError, load_policy_file
+    elif args.controller not in learned:
+        args.parser.error(f"--checkpoint is for a learned controller (global, local), not {args.controller}")
+    from research.algos.policy import CheckpointError, load_policy
 
     try:
-        load_policy_file(args.checkpoint or DEFAULT_CHECKPOINTS[args.controller])
+        load_policy([1.8], args.checkpoint, args.controller)
     except CheckpointError as e:
         args.parser.error(str(e))
 
@@ -365,12 +366,13 @@ def cmd_train(args: argparse.Namespace) -> int:
             if not args.run_dir:
                 parser.error("give --run-dir DIR for a new run (or --resume DIR)")
             if bool(args.method) == bool(args.env):
-                parser.error("give one of --method global or --env gym:NAME")
+                parser.error("give one of --method global|local or --env gym:NAME")
             if args.iterations is None and args.steps is None:
                 parser.error("give --iterations K or --steps S")
             cfg = resolve(args.method, args.env, args.preset, num_envs=args.num_envs, seed=args.seed,
                           heights_m=args.height, reward=args.reward, compile=args.compile or None, threads=args.threads,
                           init_from=args.init_from, steer=args.steer, iterations=1, action_space=args.action_space,
+                          schedule_block=args.schedule_block,
                           random_pushes_per_s=args.pushes[0] if args.pushes else None,
                           random_push_range_n=args.pushes[1:] if args.pushes else None)
             iterations = args.iterations or -(-args.steps // cfg.ppo.frames_per_iteration)
@@ -576,7 +578,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_speed_range)
 
     p = sub.add_parser("train", help="train a residual PPO policy (or PPO on a gymnasium task)")
-    p.add_argument("--method", choices=("global",), help="residual method on the core controller")
+    p.add_argument("--method", choices=("global", "local"),
+                   help="residual method on the core controller: global (one net) or local (foot-placement and "
+                        "stance nets, trained alternately; default 1.8 m, 1.0 m/s)")
+    p.add_argument("--schedule-block", type=_positive_int, default=None,
+                   help="local method: iterations per phase of the alternation (default 25)")
     p.add_argument("--env", help="gym:NAME, e.g. gym:Hopper-v5 (PPO alone, no residual layer)")
     p.add_argument("--preset", help="PPO preset: paper (default with --method) or gym_mujoco (default with --env)")
     p.add_argument("--height", type=_height_list, default=None,

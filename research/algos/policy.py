@@ -18,7 +18,7 @@ from research.algos.residual import POLICY_INPUT_SIZE, LayerState, ResidualLayer
 from research.algos.train import TrainConfig
 
 CHECKPOINT_DIR = Path(__file__).with_name("checkpoints")
-DEFAULT_CHECKPOINTS = {"global": CHECKPOINT_DIR / "global_steered.pt"}
+DEFAULT_CHECKPOINTS = {"global": CHECKPOINT_DIR / "global_steered.pt", "local": CHECKPOINT_DIR / "local.pt"}
 """The committed policy of each learned controller. ``global_steered.pt``: ``global_mixed_statures.pt``
 (``paper`` preset, 1.4-2.2 m, 350 iterations) fine-tuned 150 iterations on the steered core
 (0.25 rad/s) with the ``eq28_waypoints`` reward (``paper_figures/reproduce.py``'s ``RETRAIN``)."""
@@ -36,9 +36,22 @@ def load_policy_file(path: str | Path) -> dict:
         data = torch.load(path, weights_only=False, map_location="cpu")
     except Exception as e:  # a truncated or foreign file
         raise CheckpointError(f"cannot read the policy checkpoint {path}: {e}") from None
-    if not isinstance(data, dict) or not {"actor", "norm", "config"} <= set(data):
+    if not isinstance(data, dict) or not ({"actor", "norm", "config"} <= set(data) or LOCAL_KEYS <= set(data)):
         raise CheckpointError(f"{path} is not a policy checkpoint (needs actor, norm and config)")
     return data
+
+
+LOCAL_KEYS = {"step_actor", "step_norm", "stance_actor", "stance_norm", "config"}
+
+
+def load_policy(heights_m, checkpoint: str | Path | None = None, method: str = "global"):
+    """The learned controller in ``checkpoint`` (default: the committed one of ``method``); a
+    file of the other method is a CheckpointError."""
+    path = Path(checkpoint) if checkpoint else DEFAULT_CHECKPOINTS[method]
+    kind = "local" if LOCAL_KEYS <= set(load_policy_file(path)) else "global"
+    if kind != method:
+        raise CheckpointError(f"{path} holds a {kind} policy, not a {method} one")
+    return LocalPolicy(heights_m, path) if kind == "local" else GlobalPolicy(heights_m, path)
 
 
 class GlobalPolicy:
@@ -79,3 +92,50 @@ class GlobalPolicy:
         x, state = self.layer.observe(obs, state)
         loc = self.mean(TensorDict({"obs_norm": self.norm(x)}, batch_size=[self.batch]))["loc"]
         return self.layer.act(obs, state, loc)
+
+
+class LocalPolicy:
+    """The local method's two nets on the core controller, for B envs (``algos.local``).
+
+    Args:
+        heights_m: (B,) statures.
+        checkpoint: a local run's ``policy.pt`` (default: the committed one).
+    """
+
+    steers = False
+
+    def __init__(self, heights_m, checkpoint: str | Path | None = None):
+        from research.algos.local import (STANCE_ACTION_SIZE, STANCE_INPUT_SIZE, STEP_ACTION_SIZE, STEP_INPUT_SIZE,
+                                          LocalLayer)
+
+        self.checkpoint = Path(checkpoint) if checkpoint else DEFAULT_CHECKPOINTS["local"]
+        data = load_policy_file(self.checkpoint)
+        cfg = TrainConfig.from_dict(data["config"])
+        self.config, self.iteration = cfg, data.get("iteration")
+        self.layer = LocalLayer(heights_m, cfg.controller, cfg.local_bounds)
+        self.batch = self.layer.batch
+        self.nets = {}
+        for name, size, act in (("step", STEP_INPUT_SIZE, STEP_ACTION_SIZE), ("stance", STANCE_INPUT_SIZE,
+                                                                              STANCE_ACTION_SIZE)):
+            norm = ObsNorm(size)
+            norm.load_state_dict(data[f"{name}_norm"])
+            actor = make_actor(size, act, cfg.ppo.hidden, cfg.ppo.activation, cfg.ppo.init_std)
+            actor.load_state_dict(data[f"{name}_actor"])
+            mean = actor.module[0]
+            mean.eval()
+            self.nets[name] = (norm, mean)
+
+    def initial_state(self, obs: TensorDict):
+        return self.layer.initial_state(obs)
+
+    def reset_where(self, state, mask: torch.Tensor, obs: TensorDict):
+        return self.layer.reset_where(state, mask, obs)
+
+    def _mean(self, name: str, x: torch.Tensor) -> torch.Tensor:
+        norm, mean = self.nets[name]
+        return mean(TensorDict({"obs_norm": norm(x)}, batch_size=[self.batch]))["loc"]
+
+    @torch.no_grad()
+    def __call__(self, obs: TensorDict, state):
+        xs, xt = self.layer.inputs(obs, state)
+        return self.layer.act(obs, state, self._mean("step", xs), self._mean("stance", xt))

@@ -37,13 +37,14 @@ from tensordict import TensorDict
 from tqdm import tqdm
 
 from research.algos import ppo
+from research.algos.local import LocalBounds
 from research.algos.networks import ObsNorm, make_actor, make_critic
 from research.algos.residual import POLICY_INPUT_SIZE, ResidualBounds
 from research.analysis.walking import LAUNCH_SPEED_MPS  # training episodes launch as the trials do
 from research.control.steering import MAX_TURN_RATE_RAD_S
 from research.envs.body import NOMINAL_HEIGHT_M
 
-METHODS = ("global",)
+METHODS = ("global", "local")
 CSV_COLUMNS = ("iteration", "env_steps", "wall_s", "mean_step_reward", "mean_episode_reward", "mean_episode_length",
                "episodes", "falls", "unstable", "mean_speed_error_mps", "mean_target_error_m", "policy_loss",
                "value_loss", "approx_kl", "clip_fraction", "entropy", "collect_s", "update_s")
@@ -60,7 +61,7 @@ class TrainConfig:
     """One training run."""
 
     method: str | None = "global"
-    """Residual method (``global``), or None with ``env`` set."""
+    """Residual method (``global`` or ``local``), or None with ``env`` set."""
     env: str | None = None
     """``gym:NAME`` (e.g. ``gym:Hopper-v5``): a gymnasium task, without the residual layer."""
     heights_m: tuple[float, ...] = (NOMINAL_HEIGHT_M,)
@@ -99,6 +100,11 @@ class TrainConfig:
     ``policy.pt`` (actor and normaliser; the critic starts fresh). The optimiser, iteration
     count and env start fresh: a fine-tuning run (e.g. on another reward)."""
 
+    schedule_block: int = 25
+    """Local method: iterations per phase of the alternation (foot-placement net first)."""
+    local_bounds: LocalBounds = field(default_factory=LocalBounds)
+    """Local method: the two nets' residual bounds."""
+
     @property
     def task(self) -> str:
         return self.env if self.env else f"exo_{self.method}"
@@ -114,6 +120,9 @@ class TrainConfig:
         d["bounds"] = ResidualBounds(foot_m=tuple(b["foot_m"]), stance_qd_rad_s=tuple(b["stance_qd_rad_s"]),
                                      swing_s=b.get("swing_s", 0.0), stance_ankle_nm=b.get("stance_ankle_nm", 0.0))
         d["heights_m"], d["speed_range_mps"] = tuple(d["heights_m"]), tuple(d["speed_range_mps"])
+        if "local_bounds" in d:
+            lb = d["local_bounds"]
+            d["local_bounds"] = LocalBounds(**{**lb, "stance_qd_rad_s": tuple(lb["stance_qd_rad_s"])})
         if "random_push_range_n" in d:
             d["random_push_range_n"] = tuple(d["random_push_range_n"])
         if d.get("steer") is True:  # runs of 2026-12-16 stored a flag for the 0.5 rad/s default
@@ -136,6 +145,9 @@ def resolve(method: str | None = "global", env: str | None = None, preset: str |
         raise RunError(f"unknown action space {space!r}; choose paper or extended")
     if space == "extended":
         kwargs["bounds"] = ResidualBounds.extended()
+    if method == "local":  # the paper's local nets see no speed or target: one stature, one speed
+        kwargs["heights_m"] = kwargs.get("heights_m") or (NOMINAL_HEIGHT_M,)
+        kwargs["speed_range_mps"] = kwargs.get("speed_range_mps") or (1.0, 1.0)
     ppo_overrides = {k: kwargs.pop(k) for k in list(kwargs) if k in ppo.PPOConfig.__dataclass_fields__}
     try:
         ppo_cfg = ppo.preset(preset, **{k: v for k, v in ppo_overrides.items() if v is not None})
@@ -158,16 +170,29 @@ def make_env(cfg: TrainConfig, seed: int):
         env.set_seed(seed)
         return TransformedEnv(env, DoubleToFloat())  # MuJoCo tasks observe float64
     from research.algos.residual_env import ResidualEnv
+
+    return ResidualEnv(exo_env_config(cfg), seed=seed, controller=cfg.controller, bounds=cfg.bounds,
+                       compile=cfg.compile, steer=cfg.steer)
+
+
+def exo_env_config(cfg: TrainConfig):
+    """The exo env's EnvConfig of a residual run: envs cycling through the training statures,
+    launched as the walking trials are, targets and speeds drawn as ``cfg`` says."""
     from research.envs.exo_env import EnvConfig
 
     n = cfg.ppo.num_envs
     heights = tuple(cfg.heights_m[i % len(cfg.heights_m)] for i in range(n))
-    env_cfg = EnvConfig(num_envs=n, heights_m=heights, reward=cfg.reward, target_speed_range_mps=cfg.speed_range_mps,
-                        resample_speed_with_target=True, init_forward_speed_mps=(LAUNCH_SPEED_MPS,) * 2,
-                        max_forward_m=1e9, max_episode_steps=cfg.max_episode_steps, threads=cfg.threads,
-                        random_pushes_per_s=cfg.random_pushes_per_s, random_push_range_n=cfg.random_push_range_n)
-    return ResidualEnv(env_cfg, seed=seed, controller=cfg.controller, bounds=cfg.bounds, compile=cfg.compile,
-                       steer=cfg.steer)
+    return EnvConfig(num_envs=n, heights_m=heights, reward=cfg.reward, target_speed_range_mps=cfg.speed_range_mps,
+                     resample_speed_with_target=True, init_forward_speed_mps=(LAUNCH_SPEED_MPS,) * 2,
+                     max_forward_m=1e9, max_episode_steps=cfg.max_episode_steps, threads=cfg.threads,
+                     random_pushes_per_s=cfg.random_pushes_per_s, random_push_range_n=cfg.random_push_range_n)
+
+
+def make_exo_env(cfg: TrainConfig, seed: int):
+    """The bare exo env of a residual run (the local method drives the core itself)."""
+    from research.envs.exo_env import ExoBipedEnv
+
+    return ExoBipedEnv(exo_env_config(cfg), seed=seed)
 
 
 def _sizes(cfg: TrainConfig, env) -> tuple[int, int]:
@@ -348,6 +373,15 @@ class Trainer:
         self.env.close()
 
 
+def trainer_class(cfg: TrainConfig):
+    """``Trainer``, or the local method's ``LocalTrainer`` (two nets, alternating)."""
+    if cfg.method == "local":
+        from research.algos.local_train import LocalTrainer
+
+        return LocalTrainer
+    return Trainer
+
+
 def policy_state(trainer: Trainer) -> dict:
     """What evaluation needs: the actor, the frozen normaliser and the config."""
     return {"actor": trainer.actor.state_dict(), "norm": trainer.norm.state_dict(), "config": trainer.cfg.to_dict(),
@@ -362,7 +396,7 @@ def train(cfg: TrainConfig, run_dir: str | Path, wandb_mode: str = "disabled", p
         raise RunError(f"{run_dir} already holds a run; use --resume {run_dir} to continue it")
     if wandb_mode not in ("offline", "disabled"):
         raise RunError(f"wandb mode must be offline or disabled, got {wandb_mode!r}")
-    trainer = Trainer(cfg, run_dir, wandb_mode="disabled", progress=progress)  # builds before anything is written
+    trainer = trainer_class(cfg)(cfg, run_dir, wandb_mode="disabled", progress=progress)  # builds first
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
     (run_dir / "git.txt").write_text(_git_info())
@@ -382,7 +416,8 @@ def resume(run_dir: str | Path, iterations: int | None = None, wandb_mode: str =
         raise RunError(f"no run to resume in {run_dir} (config.json and checkpoint.pt are needed)")
     cfg = TrainConfig.from_dict(json.loads(conf.read_text()))
     until = iterations or cfg.iterations
-    trainer = Trainer(replace(cfg, iterations=until), run_dir, wandb_mode=wandb_mode, progress=progress, fresh=False)
+    trainer = trainer_class(cfg)(replace(cfg, iterations=until), run_dir, wandb_mode=wandb_mode, progress=progress,
+                                 fresh=False)
     trainer.load(torch.load(ckpt, weights_only=False))
     try:
         return trainer.run(until)
@@ -395,8 +430,16 @@ def read_progress(path: str | Path) -> list[dict]:
     if not path.exists():
         return []
     with path.open() as f:
-        return [{k: float(v) if k not in ("iteration", "env_steps", "episodes", "falls", "unstable") else int(v)
-                 for k, v in row.items()} for row in csv.DictReader(f)]
+        return [{k: _parse(k, v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def _parse(key: str, value: str):
+    if key in ("iteration", "env_steps", "episodes", "falls", "unstable", "decisions"):
+        return int(value)
+    try:
+        return float(value)
+    except ValueError:  # the local method's phase
+        return value
 
 
 def peak_rss_mb() -> float:
@@ -415,7 +458,7 @@ def _atomic_save(obj, path: Path) -> None:
 def _append_csv(path: Path, row: dict) -> None:
     new = not path.exists()
     with path.open("a", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=CSV_COLUMNS)
+        w = csv.DictWriter(f, fieldnames=[*CSV_COLUMNS, *(k for k in row if k not in CSV_COLUMNS)])
         if new:
             w.writeheader()
         w.writerow(row)

@@ -44,7 +44,8 @@ from research.control.core import CoreController, load_params
 from research.control.gait import SINGLE
 from research.envs.exo_env import CONTROL_DT, EnvConfig, ExoBipedEnv, fall_height, yaw
 
-CONTROLLERS = (*CORE_CONTROLLERS, "global")
+CONTROLLERS = (*CORE_CONTROLLERS, "global", "local")
+LEARNED = ("global", "local")
 """Every controller the trials run: the core ones and the learned ones."""
 LAUNCH_SPEED_MPS = 0.2
 """Initial torso speed of a trial (or the command, if lower), m/s: the feet planted side by
@@ -78,10 +79,10 @@ def make_controller(name: str, heights, params_path=None, params=None, checkpoin
     (default: the committed policy). Every one is called ``action, state, raw = c(obs, state)``."""
     if name not in CONTROLLERS:
         raise ValueError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}")
-    if name == "global":
-        from research.algos.policy import GlobalPolicy
+    if name in LEARNED:
+        from research.algos.policy import load_policy
 
-        return GlobalPolicy(heights, checkpoint)
+        return load_policy(heights, checkpoint, name)
     if params is not None:
         clip = name == "core-clipped"
         if isinstance(params, (list, tuple)):

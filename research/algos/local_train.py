@@ -1,0 +1,345 @@
+"""Training the local method (Sec. 5.1): the foot-placement and stance nets, trained alternately.
+
+    research train --method local --iterations 150 --seed 0 --run-dir runs/local0
+
+Schedule (``TrainConfig.schedule_block``, preset 25): iterations 1-25 train the
+foot-placement net with the stance net frozen and acting deterministically (its mean), 26-50
+the reverse, and so on; the frozen net's parameters and normaliser do not change. Every
+iteration collects ``num_envs x steps_per_env`` ticks of the one batched env, as the global
+method does, so that the two methods' curves compare per env step.
+
+* **Stance phase**: one transition per env and tick, GAE over [N, T] as the global method's.
+* **Foot-placement phase**: one decision per env and footstep, a semi-MDP. A decision made
+  at a lift-off ends at the next lift-off (or at the episode's end); its reward is the
+  discounted sum of the ticks' forward travel, ``sum_j gamma^j r_j``, and its
+  ``steps_to_next_obs`` (the number of ticks) makes GAE discount the next decision's value by
+  ``gamma^ticks``: long, slow steps earn no more per decision than short ones. An unfinished
+  decision is carried over to the next batch (its log-probability is then one update old).
+  A batch's decisions are laid out [N, K] (K: the most decisions of one env), each env's
+  last one a truncation (bootstrapped from the value of the state where the next decision
+  is pending), the padding masked out of the loss. ~230 decisions come per iteration, so
+  this net's PPO uses minibatches of 64, 40 per iteration (about 10 epochs; ``step_ppo``).
+
+The run directory is the global method's (``train``): config.json, git.txt, progress.csv
+(with ``phase``, ``decisions``, ``step_reward`` and ``stance_reward`` columns),
+checkpoint.pt, policy.pt, policies/, wandb/. ``mean_step_reward`` is Eq. 28's per-tick
+reward of the env (not what either net maximises), so that Fig. 6 compares both methods on
+one scale. A resumed run continues its networks, optimisers, normalisers and counters; its
+episodes restart (the env's state is not saved).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+from tqdm import tqdm
+
+from research.algos import ppo
+from research.algos.local import (STANCE_ACTION_SIZE, STANCE_INPUT_SIZE, STEP_ACTION_SIZE, STEP_INPUT_SIZE,
+                                  LocalLayer, forward_travel, stance_input, stance_reward, step_input)
+from research.algos.networks import ObsNorm, make_actor, make_critic
+
+PHASES = ("step", "stance")
+LOCAL_COLUMNS = ("phase", "decisions", "step_reward", "stance_reward")
+
+
+def step_ppo(cfg: ppo.PPOConfig) -> ppo.PPOConfig:
+    """The foot-placement net's PPO settings: the run's, with minibatches sized to ~230 decisions."""
+    return replace(cfg, minibatch_size=64, minibatches_per_iteration=40)
+
+
+def phase_of(iteration: int, block: int) -> str:
+    """The net trained at (0-based) ``iteration``: blocks of ``block`` iterations, foot placement first."""
+    return PHASES[(iteration // block) % 2]
+
+
+@dataclass
+class Net:
+    """One of the two policies with its critic, normaliser, loss, GAE and optimiser."""
+
+    norm: ObsNorm
+    actor: torch.nn.Module
+    critic: torch.nn.Module
+    loss: torch.nn.Module
+    gae: torch.nn.Module
+    optimizer: torch.optim.Optimizer
+    cfg: ppo.PPOConfig
+
+    @staticmethod
+    def build(obs_size: int, act_size: int, cfg: ppo.PPOConfig) -> "Net":
+        norm = ObsNorm(obs_size)
+        actor = make_actor(obs_size, act_size, cfg.hidden, cfg.activation, cfg.init_std)
+        critic = make_critic(obs_size, cfg.hidden, cfg.activation)
+        loss, gae = ppo.make_loss(actor, critic, cfg)
+        return Net(norm, actor, critic, loss, gae, ppo.make_optimizer(actor, critic, cfg), cfg)
+
+    @torch.no_grad()
+    def act(self, x: torch.Tensor, sample: bool) -> tuple[torch.Tensor, torch.Tensor]:
+        """Action (B, A) and its log-probability (B,): sampled, or the mean (log-probability 0)."""
+        td = self.actor(TensorDict({"obs_norm": self.norm(x)}, batch_size=[x.shape[0]]))
+        if sample:
+            return td["action"], td["action_log_prob"]
+        return td["loc"], torch.zeros(x.shape[0])
+
+    def state_dict(self) -> dict:
+        return {"actor": self.actor.state_dict(), "critic": self.critic.state_dict(), "norm": self.norm.state_dict(),
+                "optimizer": self.optimizer.state_dict()}
+
+    def load_state_dict(self, d: dict) -> None:
+        self.actor.load_state_dict(d["actor"])
+        self.critic.load_state_dict(d["critic"])
+        self.norm.load_state_dict(d["norm"])
+        self.optimizer.load_state_dict(d["optimizer"])
+
+
+def decisions_to_batch(slots: list[dict], norm: ObsNorm) -> TensorDict | None:
+    """The completed decisions of one batch, [N, K] (time order per env), for GAE.
+
+    ``slots``: one dict per record point, each field (N, ...), with ``emit`` (N,) bool marking
+    the envs that completed a decision there: ``x``, ``action``, ``logp``, ``reward`` (the
+    discounted sum), ``ticks``, ``next_x``, ``terminated``, ``truncated``. Each env's last
+    decision in the batch is made a truncation (``done``, bootstrapped), and ``mask`` marks the
+    real entries (the padding is left out of the loss). None when no decision completed."""
+    cat = {k: torch.stack([s[k] for s in slots], 1) for k in slots[0]}  # [N, S, ...]
+    emit = cat["emit"]
+    n, S = emit.shape
+    count = emit.sum(1)
+    K = int(count.max())
+    if K == 0:
+        return None
+    order = torch.argsort((~emit).long() * S + torch.arange(S), dim=1)[:, :K]  # emitted first, in time order
+    pick = {k: torch.gather(v, 1, order.reshape(n, K, *([1] * (v.dim() - 2))).expand(n, K, *v.shape[2:]))
+            for k, v in cat.items()}
+    mask = torch.arange(K)[None] < count[:, None]
+    last = torch.arange(K)[None] == (count - 1)[:, None]
+    terminated = pick["terminated"] & mask | ~mask
+    done = terminated | pick["truncated"] | last | ~mask
+    col = lambda v: v[..., None]  # noqa: E731  [N, K] -> [N, K, 1]
+    return TensorDict({
+        "obs_norm": norm(pick["x"]), "action": pick["action"], "action_log_prob": pick["logp"],
+        "steps_to_next_obs": col(pick["ticks"].float()), "mask": mask,
+        "next": {"obs_norm": norm(pick["next_x"]), "reward": col(torch.where(mask, pick["reward"], 0.0)),
+                 "done": col(done), "terminated": col(terminated)},
+    }, batch_size=[n, K])
+
+
+class LocalTrainer:
+    """The local method's run; the same interface as ``train.Trainer`` (``run``, ``save``, ``load``)."""
+
+    def __init__(self, cfg, run_dir: Path, wandb_mode: str = "disabled", progress: bool = True, fresh: bool = True):
+        from research.algos.train import EPISODE_WINDOW, _wandb_run, make_exo_env
+
+        self.cfg, self.run_dir, self.progress = cfg, Path(run_dir), progress
+        torch.manual_seed(cfg.seed)
+        np.random.seed(cfg.seed)
+        torch.set_num_threads(cfg.threads)
+        self.env = make_exo_env(cfg, cfg.seed)
+        self.layer = LocalLayer(self.env.heights, cfg.controller, cfg.local_bounds)
+        self.nets = {"step": Net.build(STEP_INPUT_SIZE, STEP_ACTION_SIZE, step_ppo(cfg.ppo)),
+                     "stance": Net.build(STANCE_INPUT_SIZE, STANCE_ACTION_SIZE, cfg.ppo)}
+        self.sampler = torch.Generator().manual_seed(cfg.seed + 1)
+        self.iteration, self.env_steps, self.wall_s = 0, 0, 0.0
+        self.episodes: deque = deque(maxlen=EPISODE_WINDOW)
+        self._restart()
+        self.wandb = _wandb_run(cfg, self.run_dir, wandb_mode)
+
+    def _restart(self) -> None:
+        """Fresh episodes and no pending decision (at the start and on resume)."""
+        self.obs = self.env._reset()
+        self.state = self.layer.initial_state(self.obs)
+        n = self.layer.batch
+        self.ep_return, self.ep_length = torch.zeros(n), torch.zeros(n, dtype=torch.long)
+        self.pending = {"on": torch.zeros(n, dtype=torch.bool), "x": torch.zeros(n, STEP_INPUT_SIZE),
+                        "action": torch.zeros(n, STEP_ACTION_SIZE), "logp": torch.zeros(n),
+                        "reward": torch.zeros(n), "ticks": torch.zeros(n, dtype=torch.long)}
+
+    # ---- checkpoints ----------------------------------------------------------------------------
+    def state_dict(self) -> dict:
+        return {"iteration": self.iteration, "env_steps": self.env_steps, "wall_s": self.wall_s,
+                "nets": {k: v.state_dict() for k, v in self.nets.items()}, "torch_rng": torch.get_rng_state(),
+                "sampler_rng": self.sampler.get_state(), "episodes": list(self.episodes)}
+
+    def load(self, st: dict) -> None:
+        self.iteration, self.env_steps, self.wall_s = st["iteration"], st["env_steps"], st["wall_s"]
+        for k, v in st["nets"].items():
+            self.nets[k].load_state_dict(v)
+        torch.set_rng_state(st["torch_rng"])
+        self.sampler.set_state(st["sampler_rng"])
+        self.episodes = deque(st["episodes"], maxlen=self.episodes.maxlen)
+
+    def policy(self) -> dict:
+        """What evaluation needs (``policy.LocalPolicy``): both actors, their normalisers, the config."""
+        return {"method": "local", "config": self.cfg.to_dict(), "iteration": self.iteration,
+                "env_steps": self.env_steps,
+                **{f"{k}_{part}": getattr(net, part).state_dict() for k, net in self.nets.items()
+                   for part in ("actor", "norm")}}
+
+    def save(self) -> None:
+        from research.algos.train import _atomic_save
+
+        _atomic_save(self.state_dict(), self.run_dir / "checkpoint.pt")
+        _atomic_save(self.policy(), self.run_dir / "policy.pt")
+        if self.iteration % self.cfg.save_every == 0:
+            (self.run_dir / "policies").mkdir(exist_ok=True)
+            _atomic_save(self.policy(), self.run_dir / "policies" / f"iter_{self.iteration:04d}.pt")
+
+    # ---- one iteration --------------------------------------------------------------------------
+    @torch.no_grad()
+    def collect(self, phase: str):
+        """``steps_per_env`` ticks; the trained net's batch ([N, T] or [N, K]) and the stats."""
+        step_net, stance_net = self.nets["step"], self.nets["stance"]
+        gamma = step_net.cfg.gamma
+        pend, slots, frames = self.pending, [], []
+        stats = {"falls": 0, "unstable": 0, "reward": [], "speed_err": [], "stance_reward": [], "travel": []}
+        obs, state = self.obs, self.state
+        for _ in range(self.cfg.ppo.steps_per_env):
+            xs, xt = self.layer.inputs(obs, state)
+            (step_net if phase == "step" else stance_net).norm.update(xs if phase == "step" else xt)
+            a_step, logp_step = step_net.act(xs, sample=phase == "step")
+            a_st, logp_st = stance_net.act(xt, sample=phase == "stance")
+            command, new_state, raw = self.layer.act(obs, state, a_step, a_st)
+            nxt = self.env._step(command)
+            done, unstable = nxt["done"][:, 0], nxt["unstable"][:, 0]
+            terminated, truncated = nxt["terminated"][:, 0], nxt["truncated"][:, 0] & ~unstable
+            r_stance = stance_reward(nxt)
+            self._episode_stats(nxt, stats, r_stance)
+            if phase == "step":
+                lift, on = raw["liftoff"], pend["on"]
+                xs_next = step_input(nxt, new_state)
+                slots.append({"emit": lift & on, "x": pend["x"], "action": pend["action"], "logp": pend["logp"],
+                              "reward": pend["reward"], "ticks": pend["ticks"], "next_x": xs,
+                              "terminated": torch.zeros_like(lift), "truncated": torch.zeros_like(lift)})
+                w = lift[:, None]
+                pend = {"on": on | lift, "x": torch.where(w, xs, pend["x"]),
+                        "action": torch.where(w, a_step, pend["action"]),
+                        "logp": torch.where(lift, logp_step, pend["logp"]),
+                        "reward": torch.where(lift, 0.0, pend["reward"]),
+                        "ticks": torch.where(lift, 0, pend["ticks"])}
+                travel = forward_travel(obs, nxt, state.heading)
+                stats["travel"].append(float(travel.mean()))
+                pend["reward"] = pend["reward"] + torch.where(pend["on"], gamma ** pend["ticks"].float() * travel, 0.0)
+                pend["ticks"] = pend["ticks"] + pend["on"].long()
+                slots.append({"emit": pend["on"] & done & ~unstable, "x": pend["x"], "action": pend["action"],
+                              "logp": pend["logp"], "reward": pend["reward"], "ticks": pend["ticks"],
+                              "next_x": xs_next, "terminated": terminated, "truncated": truncated})
+                pend["on"] = pend["on"] & ~done
+            else:
+                frames.append({"x": xt, "action": a_st, "logp": logp_st, "reward": r_stance,
+                               "next_x": stance_input(nxt, new_state), "done": done, "terminated": terminated,
+                               "unstable": unstable})
+            if done.any():
+                obs = self.env._reset(TensorDict({"_reset": done[:, None]}, batch_size=self.env.batch_size))
+                state = self.layer.reset_where(new_state, done, obs)
+            else:
+                obs, state = nxt, new_state
+        self.obs, self.state, self.pending = obs, state, pend
+        if phase == "step":
+            return decisions_to_batch(slots, step_net.norm), stats
+        return self._stance_batch(frames, stance_net.norm), stats
+
+    @staticmethod
+    def _stance_batch(frames: list[dict], norm: ObsNorm) -> TensorDict:
+        f = {k: torch.stack([fr[k] for fr in frames], 1) for k in frames[0]}  # [N, T, ...]
+        col = lambda v: v[..., None]  # noqa: E731
+        return TensorDict({
+            "obs_norm": norm(f["x"]), "action": f["action"], "action_log_prob": f["logp"],
+            "mask": ~f["unstable"],
+            "next": {"obs_norm": norm(f["next_x"]), "reward": col(f["reward"]), "done": col(f["done"]),
+                     "terminated": col(f["terminated"] | f["unstable"])},
+        }, batch_size=f["x"].shape[:2])
+
+    def _episode_stats(self, nxt: TensorDict, stats: dict, r_stance: torch.Tensor) -> None:
+        reward, done = nxt["reward"][:, 0], nxt["done"][:, 0]
+        unstable = nxt["unstable"][:, 0]
+        self.ep_return += reward
+        self.ep_length += 1
+        stats["reward"].append(float(reward.mean()))
+        stats["stance_reward"].append(float(r_stance.mean()))
+        stats["falls"] += int((nxt["terminated"][:, 0] & ~unstable).sum())
+        stats["unstable"] += int(unstable.sum())
+        speed = nxt["torso_linvel"][:, :2].norm(dim=-1)
+        stats["speed_err"].append(float((speed - nxt["target_speed"][:, 0]).abs().mean()))
+        for r, n in zip(self.ep_return[done & ~unstable].tolist(), self.ep_length[done & ~unstable].tolist()):
+            self.episodes.append((r, n))
+        self.ep_return = torch.where(done, 0.0, self.ep_return)
+        self.ep_length = torch.where(done, 0, self.ep_length)
+
+    def iterate(self) -> dict:
+        phase = phase_of(self.iteration, self.cfg.schedule_block)
+        if phase == "step" and phase_of(self.iteration - 1, self.cfg.schedule_block) != "step":
+            self.pending["on"] = torch.zeros_like(self.pending["on"])  # decisions of the frozen net: not its samples
+        t0 = time.perf_counter()
+        batch, stats = self.collect(phase)
+        t1 = time.perf_counter()
+        net = self.nets[phase]
+        losses, decisions = {}, 0
+        if batch is not None:
+            batch = ppo.advantages(net.gae, batch)
+            flat = batch.reshape(-1)
+            flat = flat[flat["mask"]]
+            decisions = flat.shape[0] if phase == "step" else 0
+            losses = ppo.update(net.loss, net.optimizer, flat, net.cfg, self.sampler)
+        t2 = time.perf_counter()
+        self.iteration += 1
+        self.env_steps += self.cfg.ppo.frames_per_iteration
+        self.wall_s += t2 - t0
+        eps = list(self.episodes)
+        mean = lambda xs: float(np.mean(xs)) if xs else math.nan  # noqa: E731
+        step_reward = math.nan
+        if phase == "step" and batch is not None:
+            step_reward = float(batch["next", "reward"][batch["mask"]].mean())
+        return {
+            "iteration": self.iteration, "env_steps": self.env_steps, "wall_s": round(self.wall_s, 3),
+            "mean_step_reward": mean(stats["reward"]), "mean_episode_reward": mean([r for r, _ in eps]),
+            "mean_episode_length": mean([n for _, n in eps]), "episodes": len(eps), "falls": stats["falls"],
+            "unstable": stats["unstable"], "mean_speed_error_mps": mean(stats["speed_err"]),
+            "mean_target_error_m": math.nan, "policy_loss": losses.get("loss_objective", math.nan),
+            "value_loss": losses.get("loss_critic", math.nan), "approx_kl": losses.get("kl_approx", math.nan),
+            "clip_fraction": losses.get("clip_fraction", math.nan), "entropy": losses.get("entropy", math.nan),
+            "collect_s": round(t1 - t0, 4), "update_s": round(t2 - t1, 4),
+            "phase": phase, "decisions": decisions, "step_reward": step_reward,
+            "stance_reward": mean(stats["stance_reward"]),
+        }
+
+    def run(self, until: int) -> dict:
+        from research.algos.train import _append_csv, _truncate_csv
+
+        csv_path = self.run_dir / "progress.csv"
+        _truncate_csv(csv_path, self.iteration)
+        bar = tqdm(total=until, initial=self.iteration, desc=f"train {self.cfg.task}", disable=not self.progress,
+                   mininterval=2.0)
+        while self.iteration < until:
+            row = self.iterate()
+            self.save()
+            _append_csv(csv_path, row)
+            if self.wandb is not None:
+                self.wandb.log({f"charts/{k}": v for k, v in row.items() if k not in ("iteration", "phase")},
+                               step=row["iteration"])
+            bar.update(1)
+            bar.set_postfix(phase=row["phase"], reward=f"{row['mean_step_reward']:.3f}")
+        bar.close()
+        return self.summary()
+
+    def summary(self) -> dict:
+        from research.algos.train import peak_rss_mb, read_progress
+
+        rows = read_progress(self.run_dir / "progress.csv")
+        tail = rows[-max(1, len(rows) // 10):] if rows else []
+        return {"task": self.cfg.task, "iterations": self.iteration, "env_steps": self.env_steps,
+                "wall_s": round(self.wall_s, 2),
+                "final_mean_step_reward": round(float(np.mean([r["mean_step_reward"] for r in tail])), 5)
+                if tail else None,
+                "checkpoint": str(self.run_dir / "checkpoint.pt"), "policy": str(self.run_dir / "policy.pt"),
+                "run_dir": str(self.run_dir), "peak_rss_mb": round(peak_rss_mb(), 1)}
+
+    def close(self) -> None:
+        if self.wandb is not None:
+            self.wandb.finish()
+        self.env.close()
