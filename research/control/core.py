@@ -654,20 +654,26 @@ class CoreController:
         blend, dblend = _min_jerk(s)
         traj = start + (target - start) * blend[:, None]
         vel = (target - start) * (dblend / swing_s)[:, None]
-        # Clearance: a sine arch, peaking at half the swing; a step decision moves the peak
-        # (piecewise-linear time warp u(s), u = 1/2 at the peak; u = s for the core's).
-        u, du = s, None
-        if step is not None:
+        # Clearance: a sine arch, peaking at half the swing.
+        lift = torch.sin(torch.pi * s)
+        lift_rate = p.clearance_m * torch.pi / swing_s * torch.cos(torch.pi * s)
+        lift_acc = p.clearance_m * (torch.pi / swing_s) ** 2 * lift
+        if step is not None:  # a step decision moves the peak: the arch of a warped time u(s), u = 1/2 at the peak
             peak = (0.5 + step[:, 2]).clamp(0.2, 0.8)
-            u = torch.where(s <= peak, 0.5 * s / peak, 0.5 + 0.5 * (s - peak) / (1 - peak))
-            du = torch.where(s <= peak, 0.5 / peak, 0.5 / (1 - peak))
-        lift = torch.sin(torch.pi * u)
+            first = s <= peak
+            u = torch.where(first, 0.5 * s / peak, 0.5 + 0.5 * (s - peak) / (1 - peak))
+            du = torch.where(first, 0.5 / peak, 0.5 / (1 - peak))  # du/ds
+            shifted = step[:, 2] != 0  # elsewhere the core's own arithmetic, bitwise
+            lift_u = torch.sin(torch.pi * u)
+            lift_rate = torch.where(shifted, p.clearance_m * torch.pi * du / swing_s * torch.cos(torch.pi * u),
+                                    lift_rate)
+            lift_acc = torch.where(shifted, p.clearance_m * (torch.pi * du / swing_s) ** 2 * lift_u, lift_acc)
+            lift = torch.where(shifted, lift_u, lift)
         traj = traj.clone()
         traj[:, 2] = traj[:, 2] + p.clearance_m * lift
-        rate = torch.pi / swing_s if du is None else torch.pi * du / swing_s
-        vel[:, 2] = vel[:, 2] + p.clearance_m * rate * torch.cos(torch.pi * u) * (s < 1)
+        vel[:, 2] = vel[:, 2] + lift_rate * (s < 1)
         acc = (target - start) * (_min_jerk_acc(s) / swing_s**2)[:, None] * (s < 1)[:, None]
-        acc[:, 2] = acc[:, 2] - p.clearance_m * rate ** 2 * lift * (s < 1)
+        acc[:, 2] = acc[:, 2] - lift_acc * (s < 1)
         # Past the nominal swing the foot keeps descending until it touches down.
         overdue = (g_state.t_phase - swing_s).clamp(min=0.0)
         traj[:, 2] = traj[:, 2] - p.descent_speed_mps * overdue

@@ -88,7 +88,8 @@ def test_wandb_offline_writes_its_files_without_the_network(tmp_path, monkeypatc
 
 
 @pytest.mark.parametrize("args, message", [
-    (["--method", "local"], "invalid choice: 'local'"),
+    (["--method", "walk"], "invalid choice: 'walk'"),
+    (["--method", "global", "--action-space", "wide"], "invalid choice: 'wide'"),
     (["--env", "Hopper-v5"], "expected gym:NAME"),
     (["--method", "global", "--preset", "fast"], "unknown PPO preset 'fast'"),
     (["--method", "global"], "give --iterations K or --steps S"),
@@ -127,7 +128,7 @@ def test_the_committed_policies_load_and_name_their_training():
     assert DEFAULT_CHECKPOINTS["global"].is_file()
     for path in CHECKPOINT_DIR.glob("*.pt"):
         data = load_policy_file(path)
-        assert data["config"]["method"] == "global" and data["config"]["heights_m"], path
+        assert data["config"]["method"] in ("global", "local") and data["config"]["heights_m"], path
         assert data["iteration"] > 0 and path.stat().st_size < 5e6
     policy = GlobalPolicy([1.8, 1.8])
     assert len(policy.config.heights_m) == 9  # the committed default trained on 1.4-2.2 m
