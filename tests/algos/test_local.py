@@ -81,21 +81,22 @@ def test_a_step_decision_is_held_from_liftoff_to_touchdown():
     obs = env.reset()
     st = layer.initial_state(obs)
     gen = torch.Generator().manual_seed(0)
-    liftoffs, swing_s = 0, []
+    liftoffs, singles = 0, 0
     for _ in range(80):
         before = st.step.clone()
         a = torch.rand(3, 3, generator=gen) * 2 - 1  # a new output every tick
+        _, _, raw_core = layer.core(obs, st)  # the core alone, from the same state
         cmd, st, raw = layer.act(obs, st, a, torch.zeros(3, 2))
         lift = raw["liftoff"]
         liftoffs += int(lift.sum())
         expected = torch.where(lift[:, None], a * LocalBounds().step_scale(), before)
         assert torch.allclose(st.step, expected), "latched at lift-off only"
-        swing_s.append(torch.where(st.gait.phase == 0, raw["swing_s"], torch.nan))
+        # in single support the swing lasts the core's duration plus the held decision's
+        single = st.gait.phase == 0
+        singles += int(single.sum())
+        assert torch.allclose((raw["swing_s"] - raw_core["swing_s"])[single], st.step[single, 1], atol=1e-6)
         obs = env.step(obs.update(cmd))["next"]
-    assert liftoffs >= 3
-    s = torch.stack(swing_s, 1)  # within one swing the duration stays what was decided at lift-off
-    same = (s[:, 1:] == s[:, :-1]) | s[:, 1:].isnan() | s[:, :-1].isnan()
-    assert bool(same.all())
+    assert liftoffs >= 3 and singles > 30
 
 
 def test_the_frozen_net_does_not_change_in_the_others_phase(tmp_path):
