@@ -1,4 +1,4 @@
-"""Fig. 6 of the paper: the average reward per training iteration (global method).
+"""Fig. 6 of the paper: the average reward per training iteration, local and global methods.
 
 Reads ``paper_figures/data/fig_6_training.csv`` (one row per method, seed and iteration:
 ``method,seed,iteration,env_steps,mean_step_reward,mean_speed_error_mps,falls``), written from
@@ -8,7 +8,11 @@ The reward is the mean per-step reward of each iteration's collected batch (Eq. 
 speed term of the ``eq28_tracking`` preset): with 32,000-step episodes an iteration of 20 steps
 per env rarely ends one, so a per-episode average would be an average over falls. Lines are
 the mean over training seeds, shaded between the lowest and highest seed, as in the paper;
-a second panel gives the mean speed error.
+the first panel compares the local and global methods trained at 1.8 m (both collect 5,120
+env steps per iteration, so the iteration axis is also an env-step axis), the second the
+global method's other arms (mixed statures; the extended action space), the third the mean
+speed error. The local method's nets do not maximise this reward (``algos.local``): its
+curve is the same env reward, measured while they train.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 DATA = Path(__file__).resolve().parent / "data" / "fig_6_training.csv"
+FIRST_PANEL = ("local", "global")
 COLUMNS = ("method", "seed", "iteration", "env_steps", "mean_step_reward", "mean_speed_error_mps", "falls")
 
 
@@ -33,6 +38,8 @@ def collect(run_dirs: list[Path], out: Path = DATA) -> Path:
         method = cfg["method"] or cfg["env"]
         if cfg["preset"] != "paper":
             method = f"{method}_{cfg['preset']}"
+        if cfg.get("bounds", {}).get("swing_s", 0) > 0:
+            method = f"{method}_extended"
         if len(cfg["heights_m"]) > 1:
             method = f"{method}_mixed_statures"
         with (d / "progress.csv").open() as f:
@@ -71,18 +78,24 @@ def draw(out: Path, path: Path = DATA) -> Path:
     import matplotlib.pyplot as plt
 
     data = load(path)
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 3.6))
+    fig, (ax1, ax2, ax3) = plt.subplots(1, 3, figsize=(15, 3.8))
+    colors = iter(plt.rcParams["axes.prop_cycle"].by_key()["color"])
     for method, d in data.items():
-        it = d["iteration"]
-        for ax, key in ((ax1, "reward"), (ax2, "speed_error")):
+        it, color = d["iteration"], next(colors)
+        label = f"{method} ({len(d['seeds'])} seed{'s' * (len(d['seeds']) > 1)})"
+        first = ax1 if method in FIRST_PANEL else ax2
+        for ax, key in ((first, "reward"), (ax3, "speed_error")):
             v = d[key]
-            line, = ax.plot(it, v.mean(0), label=f"{method} ({len(d['seeds'])} seed{'s' * (len(d['seeds']) > 1)})")
-            ax.fill_between(it, v.min(0), v.max(0), color=line.get_color(), alpha=0.25, lw=0)
-    ax1.set(xlabel="iteration", ylabel="average reward per step", title="Training reward (Fig. 6)")
-    ax2.set(xlabel="iteration", ylabel="|speed - target| (m/s)", title="Speed error during training")
-    ax1.legend(loc="lower right", fontsize=8)
-    for ax in (ax1, ax2):
+            ax.plot(it, v.mean(0), color=color, label=label)
+            ax.fill_between(it, v.min(0), v.max(0), color=color, alpha=0.25, lw=0)
+    ax1.set(xlabel="iteration (x 5,120 env steps)", ylabel="average reward per step",
+            title="Local vs global, trained at 1.8 m (Fig. 6)")
+    ax2.set(xlabel="iteration", ylabel="average reward per step", title="Global: other arms")
+    ax3.set(xlabel="iteration", ylabel="|speed - target| (m/s)", title="Speed error during training")
+    for ax in (ax1, ax2, ax3):
         ax.grid(alpha=0.3)
+        if ax.lines:
+            ax.legend(loc="lower right", fontsize=7)
     fig.tight_layout()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)

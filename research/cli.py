@@ -292,6 +292,28 @@ def cmd_speed_range(args: argparse.Namespace) -> int:
                                     progress=not args.no_progress))
 
 
+def cmd_ablate(args: argparse.Namespace) -> int:
+    from research.analysis.ablations import AblationError, run_ablation, summarize, write_rows
+
+    _check_output(args.parser, args.out)
+    try:
+        rows = run_ablation(args.ablation, dict(args.arm), args.iteration, progress=not args.no_progress)
+    except AblationError as e:
+        args.parser.error(str(e))
+    if args.out:
+        write_rows(args.out, rows)
+    summary = summarize(rows)
+    print(json.dumps(summary, indent=2) if args.json else summary)
+    return 0
+
+
+def _arm(text: str) -> tuple[str, list[str]]:
+    name, sep, dirs = text.partition("=")
+    if not sep or not name or not dirs:
+        raise argparse.ArgumentTypeError(f"expected NAME=RUN_DIR[,RUN_DIR...], got {text!r}")
+    return name, [d for d in dirs.split(",") if d]
+
+
 def _direction_range(text: str):
     from research.analysis.impact import direction_range
 
@@ -569,6 +591,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steer", action="store_true",
                    help="turn the core's walking heading towards the target (control.steering)")
     p.set_defaults(func=cmd_waypoints)
+
+    p = sub.add_parser("ablate", help="train-run arms measured alike (local vs global, action space, statures)")
+    p.add_argument("ablation", choices=("local-vs-global", "action-space", "statures"))
+    p.add_argument("--arm", type=_arm, action="append", default=[], metavar="NAME=RUN_DIR[,RUN_DIR...]",
+                   help="an arm: its training runs (one per seed); repeat for each arm")
+    p.add_argument("--iteration", type=_positive_int, default=None,
+                   help="take every run's policy at this iteration (policies/iter_K.pt; default: the final one)")
+    p.add_argument("--out", help="tidy CSV, one row per run and metric")
+    p.add_argument("--json", action="store_true", help="print the per-arm summary as JSON")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_ablate, parser=p)
 
     p = sub.add_parser("speed-range", help="commanded vs walked speed, 0.7-1.3 m/s")
     protocol_args(p)

@@ -1,0 +1,45 @@
+"""Ablations: arms of runs measured alike, tidy rows, per-arm summaries, clear errors."""
+
+import pytest
+
+from research.algos.train import resolve, train
+from research.analysis import ablations
+from research.analysis.ablations import AblationError, read_rows, run_ablation, summarize, write_rows
+from tests.algos.test_train import TINY, run_cli
+
+
+@pytest.fixture(scope="module")
+def local_run(tmp_path_factory):
+    d = tmp_path_factory.mktemp("runs") / "local"
+    train(resolve("local", iterations=1, seed=4, **TINY), d, progress=False)
+    return d
+
+
+def test_an_ablation_measures_every_run_and_writes_tidy_rows(local_run, tmp_path, monkeypatch):
+    for name, value in (("WALK_S", 6.0), ("WALK_SEEDS", 2), ("PUSH_SEEDS", 1), ("PUSH_AFTER_S", 0.2)):
+        monkeypatch.setattr(ablations, name, value)
+    rows = run_ablation("local-vs-global", {"local": [local_run]}, progress=False)
+    metrics = {r["metric"]: r["value"] for r in rows}
+    assert {"iterations", "env_steps", "milestone_iteration", "walk_falls", "walk_speed_mps", "push_survived",
+            "push_forward_survived", "footstep_decisions"} <= set(metrics)
+    assert metrics["iterations"] == 1 and 0 <= metrics["push_survived"] <= 4
+    assert all(r["arm"] == "local" and r["seed"] == 4 for r in rows)
+    path = write_rows(tmp_path / "a.csv", rows)
+    back = read_rows(path)
+    assert [r["metric"] for r in back] == [r["metric"] for r in rows]
+    two = back + [{**r, "seed": 5, "value": r["value"] + 2} for r in back]
+    s = summarize(two)["local"]
+    assert s["seeds"] == [4, 5]
+    assert s["iterations"] == {"mean": 2.0, "min": 1.0, "max": 3.0}
+
+
+def test_bad_arms_are_clear_errors(local_run, tmp_path):
+    with pytest.raises(AblationError, match="no policy at iteration 7"):
+        run_ablation("statures", {"a": [local_run]}, iteration=7, progress=False)
+    with pytest.raises(AblationError, match="not a training run"):
+        run_ablation("statures", {"a": [tmp_path]}, progress=False)
+    r = run_cli("ablate", "statures", "--arm", "nodirs", "--out", str(tmp_path / "x.csv"))
+    assert r.returncode == 2 and "expected NAME=RUN_DIR" in r.stderr and "Traceback" not in r.stderr
+    r = run_cli("ablate", "statures", "--arm", f"a={tmp_path / 'none'}", "--out", str(tmp_path / "x.csv"))
+    assert r.returncode == 2 and "not a training run" in r.stderr
+    assert not (tmp_path / "x.csv").exists()
