@@ -46,6 +46,7 @@ RETRAIN = {
                                      seed=0, iterations=350),
     "global_steered.pt": dict(method="global", preset="paper", heights_m=STATURES, reward="eq28_waypoints",
                               steer=0.25, seed=0, iterations=150, init_from_run="global_mixed_statures.pt"),
+    "local.pt": dict(method="local", preset="paper", heights_m=(1.8,), seed=0, iterations=150),
 }
 """The committed policies and how each was trained (``research train`` settings), in order:
 ``init_from_run`` fine-tunes from the networks of an earlier recipe's run."""

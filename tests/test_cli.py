@@ -127,7 +127,7 @@ def test_the_retrain_recipes_resolve_and_chain():
     from research.algos.train import resolve
 
     names = list(reproduce.RETRAIN)
-    assert DEFAULT_CHECKPOINTS["global"].name in names
+    assert DEFAULT_CHECKPOINTS["global"].name in names and DEFAULT_CHECKPOINTS["local"].name in names
     for k, (name, recipe) in enumerate(reproduce.RETRAIN.items()):
         assert (CHECKPOINT_DIR / name).is_file()
         recipe = dict(recipe)
