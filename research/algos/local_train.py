@@ -39,12 +39,12 @@ from pathlib import Path
 import numpy as np
 import torch
 from tensordict import TensorDict
-from tqdm import tqdm
 
 from research.algos import ppo
 from research.algos.local import (STANCE_ACTION_SIZE, STANCE_INPUT_SIZE, STEP_ACTION_SIZE, STEP_INPUT_SIZE,
                                   LocalLayer, forward_travel, stance_input, stance_reward, step_input)
 from research.algos.networks import ObsNorm, make_actor, make_critic
+from research.algos.train import EPISODE_WINDOW, Trainer, _atomic_save, _wandb_run, iteration_row, make_exo_env
 
 PHASES = ("step", "stance")
 LOCAL_COLUMNS = ("phase", "decisions", "step_reward", "stance_reward")
@@ -134,8 +134,6 @@ class LocalTrainer:
     """The local method's run; the same interface as ``train.Trainer`` (``run``, ``save``, ``load``)."""
 
     def __init__(self, cfg, run_dir: Path, wandb_mode: str = "disabled", progress: bool = True, fresh: bool = True):
-        from research.algos.train import EPISODE_WINDOW, _wandb_run, make_exo_env
-
         self.cfg, self.run_dir, self.progress = cfg, Path(run_dir), progress
         torch.manual_seed(cfg.seed)
         np.random.seed(cfg.seed)
@@ -182,8 +180,6 @@ class LocalTrainer:
                    for part in ("actor", "norm")}}
 
     def save(self) -> None:
-        from research.algos.train import _atomic_save
-
         _atomic_save(self.state_dict(), self.run_dir / "checkpoint.pt")
         _atomic_save(self.policy(), self.run_dir / "policy.pt")
         if self.iteration % self.cfg.save_every == 0:
@@ -290,56 +286,12 @@ class LocalTrainer:
         self.iteration += 1
         self.env_steps += self.cfg.ppo.frames_per_iteration
         self.wall_s += t2 - t0
-        eps = list(self.episodes)
-        mean = lambda xs: float(np.mean(xs)) if xs else math.nan  # noqa: E731
         step_reward = math.nan
         if phase == "step" and batch is not None:
             step_reward = float(batch["next", "reward"][batch["mask"]].mean())
-        return {
-            "iteration": self.iteration, "env_steps": self.env_steps, "wall_s": round(self.wall_s, 3),
-            "mean_step_reward": mean(stats["reward"]), "mean_episode_reward": mean([r for r, _ in eps]),
-            "mean_episode_length": mean([n for _, n in eps]), "episodes": len(eps), "falls": stats["falls"],
-            "unstable": stats["unstable"], "mean_speed_error_mps": mean(stats["speed_err"]),
-            "mean_target_error_m": math.nan, "policy_loss": losses.get("loss_objective", math.nan),
-            "value_loss": losses.get("loss_critic", math.nan), "approx_kl": losses.get("kl_approx", math.nan),
-            "clip_fraction": losses.get("clip_fraction", math.nan), "entropy": losses.get("entropy", math.nan),
-            "collect_s": round(t1 - t0, 4), "update_s": round(t2 - t1, 4),
-            "phase": phase, "decisions": decisions, "step_reward": step_reward,
-            "stance_reward": mean(stats["stance_reward"]),
-        }
+        stance_reward = float(np.mean(stats["stance_reward"]))
+        return iteration_row(self, stats, losses, t1 - t0, t2 - t1, phase=phase, decisions=decisions,
+                             step_reward=step_reward, stance_reward=stance_reward)
 
-    def run(self, until: int) -> dict:
-        from research.algos.train import _append_csv, _truncate_csv
-
-        csv_path = self.run_dir / "progress.csv"
-        _truncate_csv(csv_path, self.iteration)
-        bar = tqdm(total=until, initial=self.iteration, desc=f"train {self.cfg.task}", disable=not self.progress,
-                   mininterval=2.0)
-        while self.iteration < until:
-            row = self.iterate()
-            self.save()
-            _append_csv(csv_path, row)
-            if self.wandb is not None:
-                self.wandb.log({f"charts/{k}": v for k, v in row.items() if k not in ("iteration", "phase")},
-                               step=row["iteration"])
-            bar.update(1)
-            bar.set_postfix(phase=row["phase"], reward=f"{row['mean_step_reward']:.3f}")
-        bar.close()
-        return self.summary()
-
-    def summary(self) -> dict:
-        from research.algos.train import peak_rss_mb, read_progress
-
-        rows = read_progress(self.run_dir / "progress.csv")
-        tail = rows[-max(1, len(rows) // 10):] if rows else []
-        return {"task": self.cfg.task, "iterations": self.iteration, "env_steps": self.env_steps,
-                "wall_s": round(self.wall_s, 2),
-                "final_mean_step_reward": round(float(np.mean([r["mean_step_reward"] for r in tail])), 5)
-                if tail else None,
-                "checkpoint": str(self.run_dir / "checkpoint.pt"), "policy": str(self.run_dir / "policy.pt"),
-                "run_dir": str(self.run_dir), "peak_rss_mb": round(peak_rss_mb(), 1)}
-
-    def close(self) -> None:
-        if self.wandb is not None:
-            self.wandb.finish()
-        self.env.close()
+    # the global trainer's loop, summary and close: they use only the attributes both have
+    run, summary, close = Trainer.run, Trainer.summary, Trainer.close

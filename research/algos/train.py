@@ -146,6 +146,9 @@ def resolve(method: str | None = "global", env: str | None = None, preset: str |
     if space == "extended":
         kwargs["bounds"] = ResidualBounds.extended()
     if method == "local":  # the paper's local nets see no speed or target: one stature, one speed
+        unsupported = [k for k in ("steer", "init_from") if kwargs.get(k)] + (["action_space"] if space else [])
+        if unsupported:
+            raise RunError(f"the local method takes no {', '.join('--' + k.replace('_', '-') for k in unsupported)}")
         kwargs["heights_m"] = kwargs.get("heights_m") or (NOMINAL_HEIGHT_M,)
         kwargs["speed_range_mps"] = kwargs.get("speed_range_mps") or (1.0, 1.0)
     ppo_overrides = {k: kwargs.pop(k) for k in list(kwargs) if k in ppo.PPOConfig.__dataclass_fields__}
@@ -325,35 +328,10 @@ class Trainer:
         self.iteration += 1
         self.env_steps += batch.numel()
         self.wall_s += t2 - t0
-        eps = list(self.episodes)
-        mean = lambda xs: float(np.mean(xs)) if xs else math.nan  # noqa: E731
-        return {
-            "iteration": self.iteration, "env_steps": self.env_steps, "wall_s": round(self.wall_s, 3),
-            "mean_step_reward": mean(stats["reward"]), "mean_episode_reward": mean([r for r, _ in eps]),
-            "mean_episode_length": mean([n for _, n in eps]), "episodes": len(eps), "falls": stats["falls"],
-            "unstable": stats["unstable"], "mean_speed_error_mps": mean(stats["speed_err"]),
-            "mean_target_error_m": mean(stats["target_err"]), "policy_loss": losses.get("loss_objective", math.nan),
-            "value_loss": losses.get("loss_critic", math.nan), "approx_kl": losses.get("kl_approx", math.nan),
-            "clip_fraction": losses.get("clip_fraction", math.nan), "entropy": losses.get("entropy", math.nan),
-            "collect_s": round(t1 - t0, 4), "update_s": round(t2 - t1, 4),
-        }
+        return iteration_row(self, stats, losses, t1 - t0, t2 - t1)
 
     def run(self, until: int) -> dict:
-        csv_path = self.run_dir / "progress.csv"
-        _truncate_csv(csv_path, self.iteration)
-        bar = tqdm(total=until, initial=self.iteration, desc=f"train {self.cfg.task}", disable=not self.progress,
-                   mininterval=2.0)
-        while self.iteration < until:
-            row = self.iterate()
-            self.save()
-            _append_csv(csv_path, row)
-            if self.wandb is not None:
-                self.wandb.log({f"charts/{k}": v for k, v in row.items() if k != "iteration"}, step=row["iteration"])
-            bar.update(1)
-            bar.set_postfix(reward=f"{row['mean_step_reward']:.3f}",
-                            steps_per_s=f"{row['env_steps'] / max(row['wall_s'], 1e-9):.0f}")
-        bar.close()
-        return self.summary()
+        return run_iterations(self, until)
 
     def summary(self) -> dict:
         rows = read_progress(self.run_dir / "progress.csv")
@@ -371,6 +349,42 @@ class Trainer:
         if self.wandb is not None:
             self.wandb.finish()
         self.env.close()
+
+
+def iteration_row(trainer, stats: dict, losses: dict, collect_s: float, update_s: float, **extra) -> dict:
+    """One progress.csv row (``CSV_COLUMNS``, then ``extra``) after an iteration of ``trainer``."""
+    eps = list(trainer.episodes)
+    mean = lambda xs: float(np.mean(xs)) if xs else math.nan  # noqa: E731
+    return {
+        "iteration": trainer.iteration, "env_steps": trainer.env_steps, "wall_s": round(trainer.wall_s, 3),
+        "mean_step_reward": mean(stats["reward"]), "mean_episode_reward": mean([r for r, _ in eps]),
+        "mean_episode_length": mean([n for _, n in eps]), "episodes": len(eps), "falls": stats["falls"],
+        "unstable": stats["unstable"], "mean_speed_error_mps": mean(stats["speed_err"]),
+        "mean_target_error_m": mean(stats.get("target_err", [])), "policy_loss": losses.get("loss_objective", math.nan),
+        "value_loss": losses.get("loss_critic", math.nan), "approx_kl": losses.get("kl_approx", math.nan),
+        "clip_fraction": losses.get("clip_fraction", math.nan), "entropy": losses.get("entropy", math.nan),
+        "collect_s": round(collect_s, 4), "update_s": round(update_s, 4), **extra,
+    }
+
+
+def run_iterations(trainer, until: int) -> dict:
+    """Train ``trainer`` to ``until`` iterations: iterate, save, a CSV row and a wandb log each."""
+    csv_path = trainer.run_dir / "progress.csv"
+    _truncate_csv(csv_path, trainer.iteration)
+    bar = tqdm(total=until, initial=trainer.iteration, desc=f"train {trainer.cfg.task}", disable=not trainer.progress,
+               mininterval=2.0)
+    while trainer.iteration < until:
+        row = trainer.iterate()
+        trainer.save()
+        _append_csv(csv_path, row)
+        if trainer.wandb is not None:
+            trainer.wandb.log({f"charts/{k}": v for k, v in row.items() if isinstance(v, (int, float))
+                               and k != "iteration"}, step=row["iteration"])
+        bar.update(1)
+        bar.set_postfix(reward=f"{row['mean_step_reward']:.3f}", **({"phase": row["phase"]} if "phase" in row else {}),
+                        steps_per_s=f"{row['env_steps'] / max(row['wall_s'], 1e-9):.0f}")
+    bar.close()
+    return trainer.summary()
 
 
 def trainer_class(cfg: TrainConfig):

@@ -90,6 +90,7 @@ def test_wandb_offline_writes_its_files_without_the_network(tmp_path, monkeypatc
 @pytest.mark.parametrize("args, message", [
     (["--method", "walk"], "invalid choice: 'walk'"),
     (["--method", "global", "--action-space", "wide"], "invalid choice: 'wide'"),
+    (["--method", "local", "--steer", "0.25"], "the local method takes no --steer"),
     (["--env", "Hopper-v5"], "expected gym:NAME"),
     (["--method", "global", "--preset", "fast"], "unknown PPO preset 'fast'"),
     (["--method", "global"], "give --iterations K or --steps S"),
