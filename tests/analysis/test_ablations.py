@@ -43,3 +43,23 @@ def test_bad_arms_are_clear_errors(local_run, tmp_path):
     r = run_cli("ablate", "statures", "--arm", f"a={tmp_path / 'none'}", "--out", str(tmp_path / "x.csv"))
     assert r.returncode == 2 and "not a training run" in r.stderr
     assert not (tmp_path / "x.csv").exists()
+
+
+def test_the_ablation_table_renders_between_its_markers(tmp_path):
+    import sys
+
+    sys.path.insert(0, str(ablations.Path(__file__).resolve().parents[2] / "paper_figures"))
+    import ablation_table
+
+    rows = [{"ablation": "statures", "arm": arm, "seed": s, "run_dir": "r", "iteration": 150, "metric": m, "value": v}
+            for arm, base in (("1.8m", 0.0), ("mixed", 1.0)) for s in (0, 1, 2)
+            for m, v in (("walk_falls", base + s), ("walk_speed_mps", 0.95 + 0.01 * s))]
+    write_rows(tmp_path / "ablation_statures.csv", rows)
+    doc = tmp_path / "doc.md"
+    doc.write_text("intro\n<!-- table:statures -->\nold\n<!-- end -->\nafter\n")
+    ablation_table.render(doc, tmp_path)
+    text = doc.read_text()
+    assert text.startswith("intro\n<!-- table:statures -->\n| metric | 1.8m (seeds 0, 1, 2) | mixed (seeds 0, 1, 2) |")
+    assert "| falls, 10 × 60 s at 1.8 m | 1 [0–2] | 2 [1–3] |" in text
+    assert "| speed (m/s) | 0.960 [0.950–0.970] | 0.960 [0.950–0.970] |" in text
+    assert "old" not in text and text.endswith("<!-- end -->\nafter\n")
