@@ -24,6 +24,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import style
 
 DATA = Path(__file__).resolve().parent / "data" / "fig_6_training.csv"
 FIRST_PANEL = ("local", "global")
@@ -79,15 +80,22 @@ def draw(out: Path, path: Path = DATA) -> Path:
 
     data = load(path)
     fig, (ax1, ax2, ax3) = plt.subplots(1, 3, figsize=(15, 3.8))
-    colors = iter(plt.rcParams["axes.prop_cycle"].by_key()["color"])
+    colors = iter(["#9467bd", "#ff7f0e", "#8c564b", "#17becf"])
     for method, d in data.items():
-        it, color = d["iteration"], next(colors)
+        it = d["iteration"]
+        color = style.color(method) if method in FIRST_PANEL else next(colors)
         label = f"{method} ({len(d['seeds'])} seed{'s' * (len(d['seeds']) > 1)})"
         first = ax1 if method in FIRST_PANEL else ax2
         for ax, key in ((first, "reward"), (ax3, "speed_error")):
             v = d[key]
             ax.plot(it, v.mean(0), color=color, label=label)
             ax.fill_between(it, v.min(0), v.max(0), color=color, alpha=0.25, lw=0)
+    local = data.get("local")
+    if local is not None:  # the local method's foot-placement blocks (schedule_block 25: 1-25, 51-75, ...)
+        block = 25
+        for start in range(0, int(local["iteration"][-1]), 2 * block):
+            ax1.axvspan(start, start + block, color="0.9", lw=0, zorder=0,
+                        label="local: foot-placement net training" if start == 0 else None)
     ax1.set(xlabel="iteration (x 5,120 env steps)", ylabel="average reward per step",
             title="Local vs global, trained at 1.8 m (Fig. 6)")
     ax2.set(xlabel="iteration", ylabel="average reward per step", title="Global: other arms")

@@ -34,11 +34,12 @@ sys.path.insert(0, str(ROOT))  # the fig_<n>.py scripts beside this one
 STATURES = (1.4, 1.5, 1.6, 1.7, 1.8, 1.9, 2.0, 2.1, 2.2)
 PROTOCOLS = {
     # name: (CSV, controllers, what the protocol runs)
-    "impact": ("fig_7_impact_scan.csv", ("core-clipped", "raw-core", "global"), "32 directions x 6 repeats, 1.8 m"),
+    "impact": ("fig_7_impact_scan.csv", ("core-clipped", "raw-core", "global", "local"),
+               "32 directions x 6 repeats, 1.8 m"),
     "stature": ("fig_8_stature_scan.csv", ("core-clipped", "global"), "9 statures x 3 directions x 6 repeats"),
     "persistent": ("fig_9_persistent_force.csv", ("core-clipped", "global"), "3 directions x 4 forces x 3 repeats"),
     "waypoints": ("fig_10_waypoints.csv", ("core-clipped", "global"), "4 paths x 3 seeds, heading steered"),
-    "speed": ("speed_range.csv", ("core-clipped", "raw-core", "global"), "7 speeds x 6 seeds x 30 s"),
+    "speed": ("speed_range.csv", ("core-clipped", "raw-core", "global", "local"), "7 speeds x 6 seeds x 30 s"),
 }
 """Every protocol that ``--recompute`` reruns, with its CSV and its controllers."""
 RETRAIN = {
