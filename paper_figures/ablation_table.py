@@ -30,11 +30,35 @@ LABELS = {
 }
 
 
+def _fmt(v: float, counts: bool) -> str:
+    """Counts (integer per seed) with one decimal in the mean; measurements with 3 decimals
+    below 10, whole numbers above."""
+    if v == int(v):
+        return f"{int(v)}"
+    if counts:
+        return f"{v:.1f}" if abs(v) < 100 else f"{v:.0f}"
+    return f"{v:.3f}" if abs(v) < 10 else f"{v:.0f}"
+
+
 def _cell(s: dict) -> str:
-    fmt = (lambda v: f"{v:.3f}") if abs(s["max"]) < 10 and s["max"] != int(s["max"]) else (lambda v: f"{v:g}")
+    counts = s["min"] == int(s["min"]) and s["max"] == int(s["max"])
     if s["min"] == s["max"]:
-        return fmt(s["mean"])
-    return f"{fmt(s['mean'])} [{fmt(s['min'])}–{fmt(s['max'])}]"
+        return _fmt(s["mean"], counts)
+    return f"{_fmt(s['mean'], counts)} [{_fmt(s['min'], counts)}–{_fmt(s['max'], counts)}]"
+
+
+def _order(metric: str) -> float:
+    """The table's row order: as ``LABELS``; the per-stature falls before their total."""
+    keys = list(LABELS)
+    if metric.startswith("falls_at_"):
+        return keys.index("stature_falls") - 0.5
+    return keys.index(metric) if metric in keys else len(keys)
+
+
+def _label(metric: str) -> str:
+    if metric.startswith("falls_at_"):
+        return f"falls at {metric[len('falls_at_'):-1]} m (of 5)"
+    return LABELS.get(metric, metric.replace("_", " "))
 
 
 def table(csv_path: Path) -> str:
@@ -42,12 +66,12 @@ def table(csv_path: Path) -> str:
 
     summary = summarize(read_rows(csv_path))
     arms = list(summary)
-    metrics = list(dict.fromkeys(m for arm in arms for m in summary[arm] if m != "seeds"))
+    metrics = sorted(dict.fromkeys(m for arm in arms for m in summary[arm] if m != "seeds"), key=_order)
     head = "| metric | " + " | ".join(f"{a} (seeds {', '.join(map(str, summary[a]['seeds']))})" for a in arms) + " |"
     lines = [head, "| --- |" + " --- |" * len(arms)]
     for m in metrics:
         cells = [_cell(summary[a][m]) if m in summary[a] else "—" for a in arms]
-        lines.append(f"| {LABELS.get(m, m.replace('_', ' '))} | " + " | ".join(cells) + " |")
+        lines.append(f"| {_label(m)} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
