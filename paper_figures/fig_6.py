@@ -103,7 +103,7 @@ def draw(out: Path, path: Path = DATA) -> Path:
     for ax in (ax1, ax2, ax3):
         ax.grid(alpha=0.3)
         if ax.lines:
-            ax.legend(loc="lower right", fontsize=7)
+            ax.legend(loc="upper right" if ax is ax3 else "lower right", fontsize=7)
     fig.tight_layout()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
