@@ -23,6 +23,7 @@ LABELS = {
     "iterations": "iterations", "env_steps": "env steps", "wall_s": "training wall-clock (s, one thread)",
     "milestone_iteration": "reward milestone: iteration", "milestone_env_steps": "reward milestone: env steps",
     "final_mean_step_reward": "final mean step reward (Eq. 28)", "footstep_decisions": "footstep decisions trained on",
+    "milestone_footstep_decisions": "reward milestone: footstep decisions",
     "walk_falls": "falls, 10 × 60 s at 1.8 m", "walk_speed_mps": "speed (m/s)", "walk_step_length_m": "step length (m)",
     "push_survived": "300 N pushes survived (of 24)", "push_forward_survived": "… forward (of 6)",
     "push_rearward_survived": "… rearward (of 6)", "push_left_survived": "… left (of 6)",

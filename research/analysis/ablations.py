@@ -85,8 +85,9 @@ def training_metrics(run_dir: Path, iteration: int | None) -> dict:
     out = {"iterations": last["iteration"], "env_steps": last["env_steps"], "wall_s": last["wall_s"],
            "milestone_iteration": m["iteration"], "milestone_env_steps": m["env_steps"],
            "final_mean_step_reward": m["final"]}
-    if "decisions" in last:
+    if "decisions" in last:  # the local method: footstep decisions trained on, in all and to the milestone
         out["footstep_decisions"] = int(sum(r["decisions"] for r in rows))
+        out["milestone_footstep_decisions"] = int(sum(r["decisions"] for r in rows if r["iteration"] <= m["iteration"]))
     return out
 
 
