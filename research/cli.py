@@ -633,9 +633,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default 0.5; control.steering)")
     p.add_argument("--pushes", type=_push_spec, default=None, metavar="RATE:LOW:HIGH",
                    help="random 0.1 s pushes in training: RATE per env and second, LOW-HIGH N, any direction")
-    p.add_argument("--action-space", choices=("paper", "extended"), default=None,
-                   help="the residual's action space: paper (default: foot placement and stance joint velocities) "
-                        "or extended (also the swing duration and the stance ankle torque)")
+    p.add_argument("--action-space", choices=("paper", "extended", "sagittal"), default=None,
+                   help="the residual's action space: paper (default: foot placement and stance joint velocities), "
+                        "extended (also the swing duration and the stance ankle torque) or sagittal (paper without "
+                        "the lateral foot placement)")
     p.add_argument("--init-from", metavar="CHECKPOINT",
                    help="start from these networks (a run's checkpoint.pt or policy.pt): fine-tuning")
     p.add_argument("--run-dir", help="new run directory (must not hold a run)")

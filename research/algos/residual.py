@@ -75,6 +75,13 @@ class ResidualBounds:
         of the ankle's 200 N m limit)."""
         return ResidualBounds(swing_s=0.08, stance_ankle_nm=40.0)
 
+    @staticmethod
+    def sagittal() -> "ResidualBounds":
+        """The paper's action space without the lateral foot-placement residual: the core's
+        Eq. 17 sets the step width alone. (The committed global policy narrows the step after a
+        lateral push: it lands the foot 0.08-0.13 m out where Eq. 17 asks for 0.19-0.21 m.)"""
+        return ResidualBounds(foot_m=(0.15, 0.0, 0.05))
+
     @property
     def is_extended(self) -> bool:
         return self.swing_s > 0 or self.stance_ankle_nm > 0

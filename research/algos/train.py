@@ -141,10 +141,10 @@ def resolve(method: str | None = "global", env: str | None = None, preset: str |
         raise RunError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
     preset = preset or ("gym_mujoco" if env else "paper")
     space = kwargs.pop("action_space", None)
-    if space not in (None, "paper", "extended"):
-        raise RunError(f"unknown action space {space!r}; choose paper or extended")
-    if space == "extended":
-        kwargs["bounds"] = ResidualBounds.extended()
+    if space not in (None, "paper", "extended", "sagittal"):
+        raise RunError(f"unknown action space {space!r}; choose paper, extended or sagittal")
+    if space in ("extended", "sagittal"):
+        kwargs["bounds"] = getattr(ResidualBounds, space)()
     if method == "local":  # the paper's local nets see no speed or target: one stature, one speed
         unsupported = [k for k in ("steer", "init_from") if kwargs.get(k)] + (["action_space"] if space else [])
         if unsupported:

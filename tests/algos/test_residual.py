@@ -68,6 +68,11 @@ def test_the_extended_residual_moves_the_swing_duration_and_the_stance_ankle():
     assert int((dtau > 0).sum(1).max()) == 1  # the stance ankle-y alone
 
 
+def test_the_sagittal_action_space_leaves_the_step_width_to_the_core():
+    r = to_residual(torch.ones(2, 6), ResidualBounds.sagittal())
+    assert torch.equal(r.foot[:, 1], torch.zeros(2)) and torch.allclose(r.foot[:, 0], torch.full((2,), 0.15))
+
+
 def test_residuals_are_clamped_to_their_bounds():
     bounds = ResidualBounds()
     r = to_residual(torch.tensor([[5.0, -5.0, 0.5, 3.0, -3.0, 0.0]]), bounds)
