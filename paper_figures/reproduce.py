@@ -8,7 +8,7 @@ By default this builds the nominal 1.8 m model, prints its summary, writes its M
 draws every figure from the CSVs committed in ``paper_figures/data/``: Fig. 1 (the model
 at 1.4, 1.8 and 2.2 m), Fig. 2 (torso angle in single support), Fig. 6 (training reward),
 Fig. 7 (impact scan), Fig. 8 (stature scan), Fig. 9 (persistent force), Fig. 10 (waypoints)
-and the speed-range figure.
+and the speed-range figure, and renders the tables of ``ablations.md`` from their CSVs.
 
 ``--recompute`` first reruns every protocol of ``PROTOCOLS`` from the committed checkpoints
 and rewrites its CSV (and its summary JSON in ``data/summaries/``); ``--only`` and
@@ -165,6 +165,9 @@ def draw_all(out: Path, quick: bool) -> None:
     for name, module in (("fig_2", fig_2), ("fig_6", fig_6), ("fig_7", fig_7), ("fig_8", fig_8), ("fig_9", fig_9),
                          ("fig_10", fig_10), ("fig_speed_range", fig_speed_range)):
         print(f"wrote {module.draw(out / f'{name}.png')}")
+    import ablation_table
+
+    print(f"wrote {ablation_table.render()} (the ablation tables)")
 
 
 def main(argv: list[str] | None = None) -> int:
