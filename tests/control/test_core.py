@@ -40,7 +40,44 @@ def test_the_gait_leaves_double_support_and_the_swing_leg_gets_eq_26_targets(rol
     phases = torch.stack([raw["phase"] for _, raw in steps])
     assert (phases[0] == DOUBLE).all() and (phases != DOUBLE).any(dim=0).all()
     targets = torch.stack([raw["foot_target"] for _, raw in steps])
-    assert torch.isfinite(targets).all() and targets[..., 0].abs().max() > 0.05
+    assert torch.isfinite(targets).all() and targets[..., 0].abs().max() > 0.05  # Eq. 26: the test below
+
+
+def test_the_swing_legs_targets_integrate_eq_26_and_bring_its_foot_to_the_target():
+    env = ExoBipedEnv(EnvConfig(num_envs=2, init_forward_speed_mps=(0.2, 0.2)), seed=3)
+    ctrl = CoreController(env.heights, load_params("core-clipped"))
+    obs = env.reset()
+    state = ctrl.initial_state(obs)
+    prev, checked, swings = None, 0, []
+    for _ in range(60):
+        action, state, raw = ctrl(obs, state)
+        single = state.gait.phase == 0
+        side = state.gait.swing
+        swing_q = torch.stack([action["q_target"][i, 6 * int(side[i]):6 * int(side[i]) + 6] for i in range(2)])
+        swing_qd = torch.stack([action["qd_target"][i, 6 * int(side[i]):6 * int(side[i]) + 6] for i in range(2)])
+        gap = (raw["swing_foot_model"] - raw["foot_target"]).norm(dim=-1)
+        if prev is not None:
+            same = single & prev["single"] & (side == prev["side"]) & ~raw["liftoff"]
+            for i in torch.nonzero(same).flatten().tolist():  # Eq. 26's velocities, integrated over the tick
+                expected = prev["q"][i] + swing_qd[i] * ctrl.dt
+                inside = (expected > ctrl.q_low[:6] + 1e-3) & (expected < ctrl.q_high[:6] - 1e-3)
+                assert torch.allclose(swing_q[i][inside], expected[inside], atol=1e-5)
+                checked += 1
+        for i in range(2):
+            if bool(raw["liftoff"][i]):
+                swings.append({"env": i, "start": float(gap[i]), "end": None})
+            if bool(raw["touchdown"][i]):
+                for sw in swings:
+                    if sw["env"] == i and sw["end"] is None:
+                        sw["end"] = float(prev["gap"][i])  # the landing foot, one tick before touchdown
+        prev = {"single": single, "side": side.clone(), "q": swing_q, "gap": gap}
+        obs = env.step(obs.update(action))["next"]
+    done = [sw for sw in swings if sw["end"] is not None]
+    assert checked > 20 and len(done) >= 2
+    for sw in done:  # the commanded foot closes on Eq. 17's target over the swing (touchdown may come early)
+        assert sw["end"] < sw["start"], sw
+        assert sw["start"] < 0.1 or sw["end"] < 0.5 * sw["start"], sw
+    assert any(sw["start"] > 0.1 for sw in done)
 
 
 def test_stance_hips_are_torque_controlled(rollout):
