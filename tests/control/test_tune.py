@@ -54,8 +54,17 @@ def test_a_generation_walks_in_one_batch_and_scores_each_candidate():
 def test_a_push_trial_scores_the_fraction_of_seeds_that_fell():
     from research.analysis.walking import Push
 
-    cost, res = evaluate(CoreParams(), seconds=0.4, seeds=2, push=Push(0.0, 0.0, start_s=0.1))
-    assert res["force_n"] == 0.0 and cost == res["falls"] / 2 == 0.0
+    import math
+
+    from research.control.core import load_params
+
+    # With the committed parameters, 300 N from behind topples the core's gait and 300 N from
+    # the front does not (paper_figures/results.md)
+    params = load_params()
+    forward, res_f = evaluate(params, seconds=8.0, seeds=2, push=Push(300.0, math.pi / 2))
+    rearward, res_r = evaluate(params, seconds=8.0, seeds=2, push=Push(300.0, -math.pi / 2))
+    assert res_f["force_n"] == 300.0 and res_f["falls"] >= 1 and forward == res_f["falls"] / 2
+    assert res_r["falls"] == 0 and rearward == 0.0
 
 
 def test_a_search_subset_varies_only_the_named_parameters():
