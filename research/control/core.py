@@ -47,9 +47,8 @@ from research.control import stance as st
 from research.control import swing as sw
 from research.envs.body import body_spec
 from research.envs.kinematics import Kinematics
-from research.envs.mjcf import ARMATURE_KG_M2, JOINTS
+from research.envs.mjcf import ARMATURE_KG_M2, GRAVITY_M_S2 as GRAVITY, JOINTS
 
-GRAVITY = 9.81
 PARAMS_DIR = Path(__file__).with_name("params")
 CONTROLLERS = ("core-clipped", "raw-core")
 MIN_SWING_S = 0.15

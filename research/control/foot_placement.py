@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import torch
 
-GRAVITY_M_S2 = 9.81
-"""Gravitational acceleration g of Eqs. 15-17 (m/s^2)."""
+from research.envs.mjcf import GRAVITY_M_S2  # g of Eqs. 15-17: the model's gravity (m/s^2), defined once
+
 TORSO_ANGLE_GAIN = 0.1
 """Coefficient of |P| in Eq. 17's torso-angle compensation (1 + 0.1 |P|), 1/rad."""
 

@@ -36,9 +36,7 @@ import torch
 from torch.func import grad, hessian, jacfwd, vmap
 
 from research.envs.body import ANKLE_TO_FOOT_CENTRE_FRACTION, body_spec
-
-GRAVITY_M_S2 = 9.81
-"""Gravitational acceleration (m/s^2), along -z."""
+from research.envs.mjcf import GRAVITY_M_S2  # the model's gravity (m/s^2, along -z), defined once
 
 
 @dataclass(frozen=True)

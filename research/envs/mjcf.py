@@ -55,6 +55,8 @@ from research.envs.body import BodySpec, body_spec
 
 TIMESTEP_S = 0.002
 """Physics timestep (s)."""
+GRAVITY_M_S2 = 9.81
+"""Gravitational acceleration (m/s^2), world -z: the model's and every controller model's."""
 LIGHT_LINK_MASS_KG = 1e-3
 """Mass of the massless-in-spirit bodies that carry a second or third joint axis (kg)."""
 LIGHT_LINK_INERTIA = 1e-6
@@ -295,7 +297,7 @@ def build_mjcf(spec: BodySpec | float, free_joint: bool = True) -> str:
     )
     return f"""<mujoco model="exo_biped_{spec.height_m:.3f}m">
   <compiler angle="radian" inertiafromgeom="true" autolimits="true"/>
-  <option timestep="{TIMESTEP_S}" integrator="implicitfast"/>
+  <option timestep="{TIMESTEP_S}" gravity="0 0 {-GRAVITY_M_S2}" integrator="implicitfast"/>
   <default>
     <joint armature="{ARMATURE_KG_M2}" damping="{JOINT_DAMPING_NMS}"/>
   </default>
