@@ -362,7 +362,7 @@ def _speed_range_arg(text: str):
 
 
 def cmd_tune_core(args: argparse.Namespace) -> int:
-    from research.control.tune import tune
+    from research.analysis.tune import tune
 
     out_dir = Path(args.out_dir) if args.out_dir else None
     kwargs = {"out_dir": out_dir} if out_dir else {}
@@ -460,7 +460,7 @@ def _speed_list(text: str) -> tuple[float, ...]:
 
 
 def _search_list(text: str) -> tuple[str, ...]:
-    from research.control.tune import SEARCH_SPACE
+    from research.analysis.tune import SEARCH_SPACE
 
     names = tuple(n for n in text.split(",") if n)
     unknown = [n for n in names if n not in SEARCH_SPACE]

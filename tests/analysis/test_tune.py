@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from research.control.core import CoreParams
-from research.control.tune import MIN_STEP_LENGTH_M, SEARCH_SPACE, decode, encode, evaluate
+from research.analysis.tune import MIN_STEP_LENGTH_M, SEARCH_SPACE, decode, encode, evaluate
 
 
 def test_encode_decode_round_trip_and_bounds():
@@ -32,7 +32,7 @@ def test_a_generation_walks_in_one_batch_and_scores_each_candidate():
     """The first candidate of a batch scores what it scores alone (its envs start alike)."""
     from dataclasses import replace
 
-    from research.control.tune import _cost
+    from research.analysis.tune import _cost
 
     good = CoreParams()
     bad = replace(good, stance_knee_kp=100.0, stance_knee_rad=0.3)
@@ -87,7 +87,7 @@ def test_confirmation_rewalks_the_generation_best_on_other_seeds(tmp_path, monke
     import csv
     import json
 
-    import research.control.tune as tune_module
+    import research.analysis.tune as tune_module
 
     calls = []
 
