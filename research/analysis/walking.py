@@ -243,7 +243,7 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
                               push.start_s + push.phase_step_s * (np.arange(n) % seeds), push.duration_s)
     start_xy = obs["torso_pos"][:, :2].numpy().copy()
     rec = GaitRecorder(n, heights, settle_s, start_xy, seed0, log=log_path is not None)
-    frames, renderer = ([], Renderer(env)) if video_path else (None, None)
+    frames, renderer = ([], tracking_renderer(env)) if video_path else (None, None)
 
     def on_step(k, obs, state, raw):
         rec(k, obs, state, raw)
@@ -333,27 +333,10 @@ def write_csv(path, header, rows) -> Path:
     return path
 
 
-class Renderer:
-    """Offscreen frames of env 0, the camera tracking the torso."""
+def tracking_renderer(env):
+    from research.envs.render import TrackingRenderer  # offscreen GL only when a video is asked for
 
-    def __init__(self, env, width=640, height=400):
-        import mujoco
-
-        self.env, self.mujoco = env, mujoco
-        self.model = env.physics.models[0]
-        self.data = mujoco.MjData(self.model)
-        self.renderer = mujoco.Renderer(self.model, height=height, width=width)
-        self.camera = mujoco.MjvCamera()
-        self.camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
-        self.camera.trackbodyid, self.camera.distance = 1, 3.5
-        self.camera.elevation, self.camera.azimuth = -12.0, 110.0
-
-    def frame(self, i):
-        m = self.mujoco
-        m.mj_setState(self.model, self.data, self.env.physics.state[i], m.mjtState.mjSTATE_FULLPHYSICS)
-        m.mj_forward(self.model, self.data)
-        self.renderer.update_scene(self.data, camera=self.camera)
-        return self.renderer.render().copy()
+    return TrackingRenderer(env.physics)
 
 
 def write_video(path, frames, fps=25):

@@ -27,7 +27,8 @@ import math
 
 import numpy as np
 
-from research.analysis.walking import PATH_LOOKAHEAD_M, Renderer, start_trials, trial_loop, write_csv, write_video
+from research.analysis.walking import (PATH_LOOKAHEAD_M, tracking_renderer, start_trials, trial_loop, write_csv,
+                                      write_video)
 from research.envs import commands
 from research.envs.exo_env import CONTROL_DT, fall_height
 
@@ -90,7 +91,7 @@ def waypoints(controller: str = "global", paths=commands.PATHS, seeds: int = 3, 
         trace, targets = [], []
         alive = np.ones(seeds, dtype=bool)
         active = np.ones(seeds, dtype=bool)  # up and not yet past the last waypoint
-        frames, renderer = ([], Renderer(env)) if video_path and name == paths[0] else (None, None)
+        frames, renderer = ([], tracking_renderer(env)) if video_path and name == paths[0] else (None, None)
 
         def on_step(k, obs, state, raw):
             pos = obs["torso_pos"].numpy()

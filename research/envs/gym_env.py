@@ -67,19 +67,12 @@ class ExoBipedGymEnv(gymnasium.Env):
     def render(self):
         if self.render_mode != "rgb_array":
             return None
-        import mujoco
+        from research.envs.render import TrackingRenderer
 
-        model = self._env.physics.models[0]
         if self._renderer is None:
-            self._renderer = mujoco.Renderer(model, height=480, width=640)
-            self._data = mujoco.MjData(model)
-        mujoco.mj_setState(model, self._data, self._env.physics.state[0], mujoco.mjtState.mjSTATE_FULLPHYSICS)
-        mujoco.mj_forward(model, self._data)
-        camera = mujoco.MjvCamera()
-        camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
-        camera.trackbodyid, camera.distance, camera.elevation = 1, 4.0, -10.0
-        self._renderer.update_scene(self._data, camera=camera)
-        return self._renderer.render().copy()
+            self._renderer = TrackingRenderer(self._env.physics, 640, 480, distance_m=4.0, elevation_deg=-10.0,
+                                              azimuth_deg=90.0)
+        return self._renderer.frame(0)
 
     def close(self):
         if self._renderer is not None:

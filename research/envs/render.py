@@ -15,6 +15,32 @@ CAMERA_AZIMUTH_DEG = 125.0
 CAMERA_ELEVATION_DEG = -8.0
 
 
+class TrackingRenderer:
+    """Offscreen frames of one env of a batched ``physics`` (``physics.Physics``), the camera
+    tracking the torso: the one renderer of videos and of ``gym_env``'s ``render()``."""
+
+    def __init__(self, physics, width: int = 640, height: int = 400, distance_m: float = 3.5,
+                 elevation_deg: float = -12.0, azimuth_deg: float = 110.0):
+        self.physics = physics
+        self.model = physics.models[0]
+        self.data = mujoco.MjData(self.model)
+        self.renderer = mujoco.Renderer(self.model, height=height, width=width)
+        self.camera = mujoco.MjvCamera()
+        self.camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+        self.camera.trackbodyid, self.camera.distance = 1, distance_m
+        self.camera.elevation, self.camera.azimuth = elevation_deg, azimuth_deg
+
+    def frame(self, i: int = 0) -> np.ndarray:
+        """RGB image (height, width, 3) uint8 of env ``i`` now."""
+        mujoco.mj_setState(self.model, self.data, self.physics.state[i], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        mujoco.mj_forward(self.model, self.data)
+        self.renderer.update_scene(self.data, camera=self.camera)
+        return self.renderer.render().copy()
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
 def render_standing(height_m: float, width: int = 480, height: int = 720) -> np.ndarray:
     """RGB image (height, width, 3) uint8 of the model standing with every joint at zero.
 
