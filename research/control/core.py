@@ -23,9 +23,8 @@ reaction on the torso (the paper neglects it, assumption 3) and the gravity mome
 upper body's off-axis COM; optionally (``heading_hold``) the stance hip-z holds the walking
 heading within the sole's torsional friction; the stance knee bears the body's weight by
 a Jacobian-transpose feedforward (``stance_knee_support``); the swing leg gets an
-inverse-dynamics feedforward (``swing_inertia_ff``); optionally the ankles push off late in
-stance and in double support (``push_off_*``) and the stance ankle gets a dorsiflexion
-spring (``ankle_spring_*``).
+inverse-dynamics feedforward (``swing_inertia_ff``). Experiments that did not earn their
+place (push-off, an ankle spring, SIMBICON-like forward terms) are retired (``RETIRED``).
 
 Every float parameter may differ per env (``CoreController(heights, [params, ...])``), so
 that a CMA-ES generation walks in one batch.
@@ -125,12 +124,6 @@ class CoreParams:
     """Feedback keeping the swing foot level and pointing along the heading (1/s)."""
     midstance_speed_ratio: float = 0.85
     """Forward orbital energy: that of a LIPM passing the stance foot at this fraction of the command."""
-    forward_target_offset_m: float = 0.0
-    """Added to Eq. 17's forward target (m): a constant term, as in SIMBICON's foot placement
-    (0: the paper's Eq. 17). Not used by the committed gait (see paper_figures/results.md)."""
-    forward_target_per_mps: float = 0.0
-    """Added to Eq. 17's forward target per m/s of forward COM speed (s): SIMBICON's velocity
-    term c_v (0: the paper's Eq. 17). Not used by the committed gait."""
     lateral_energy: float = -0.08
     """Lateral orbital energy (J/kg): negative, so the COM does not cross the stance foot."""
     reflex_knee_nm: float = 40.0
@@ -143,21 +136,6 @@ class CoreParams:
     """Scale of the swing leg's inverse-dynamics feedforward (0: PD and gravity only)."""
     swing_reaction_compensation: bool = True
     """Stance hip also cancels the swing hip's reaction torque on the torso."""
-    ankle_spring_nm_per_rad: float = 0.0
-    """Correction (0: off): a stance-ankle spring, plantarflexion torque per rad of
-    dorsiflexion past ``ankle_spring_from_rad`` (N m/rad). The tuned gait otherwise rests on
-    the 20 deg dorsiflexion stop through stance (98% of stance ticks, measured); 800 N m/rad
-    from 0.17 rad kept the ankle off the stop entirely, at 0.34 m/s."""
-    ankle_spring_from_rad: float = 0.2
-    """Dorsiflexion at which the stance-ankle spring starts (rad)."""
-    push_off_nm_per_mps: float = 0.0
-    """Correction (0: off): ankle push-off, a plantarflexion torque per m/s of commanded speed
-    (N m s/m) on the stance ankle late in single support (``push_off_start``) and on the
-    trailing ankle in double support."""
-    push_off_start: float = 0.7
-    """Fraction of the nominal swing time after which the stance ankle pushes off."""
-    push_off_speed_gain: float = 0.0
-    """Added push-off torque per m/s of speed deficit, command minus COM speed (N m s/m)."""
     no_crossing: bool = False
     """Correction (False: off): Eq. 17's lateral target stays at least ``min_foot_separation_m``
     from the stance foot, on the swing leg's side. Eq. 17 clips relative to the COM only:
@@ -178,14 +156,31 @@ class CoreParams:
 
     @staticmethod
     def from_dict(d: dict) -> "CoreParams":
+        d = _without_retired(d, RETIRED)
         known = {f.name for f in fields(CoreParams)}
         unknown = set(d) - known
         if unknown:
             raise ValueError(f"unknown core parameters: {sorted(unknown)}")
-        d = dict(d)
         if "gait" in d:
-            d["gait"] = gait.GaitParams(**d["gait"])
+            d["gait"] = gait.GaitParams(**_without_retired(d["gait"], gait.RETIRED))
         return CoreParams(**d)
+
+
+RETIRED = {"forward_target_offset_m": 0.0, "forward_target_per_mps": 0.0, "ankle_spring_nm_per_rad": 0.0,
+           "ankle_spring_from_rad": None, "push_off_nm_per_mps": 0.0, "push_off_start": None,
+           "push_off_speed_gain": 0.0}
+"""Experiments that did not earn their place (their trials: ``params/tuning/`` and
+paper_figures/results.md): a SIMBICON-like forward target (offset and velocity term), a
+stance-ankle spring, an ankle push-off. Files that carry them load when each is at its
+neutral value (None: any value, the parameter being inert when its gain is 0)."""
+
+
+def _without_retired(d: dict, retired: dict) -> dict:
+    """``d`` without the retired keys; a retired parameter away from its neutral value is an error."""
+    active = {k: d[k] for k, neutral in retired.items() if k in d and neutral is not None and d[k] != neutral}
+    if active:
+        raise ValueError(f"retired core parameters set: {active} (each had to be {[retired[k] for k in active]})")
+    return {k: v for k, v in d.items() if k not in retired}
 
 
 def load_params(controller: str = "core-clipped", path: str | Path | None = None) -> CoreParams:
@@ -434,8 +429,8 @@ class CoreController:
         frame_yaw = state.heading if p.heading_hold else yaw
         cy, sy = torch.cos(frame_yaw), torch.sin(frame_yaw)
 
-        # Swing duration per env: linear in the commanded speed (quicker steps when faster).
-        swing_s = p.gait.swing_s + p.gait.swing_per_speed_s * (speed_cmd - 1.0)
+        # Swing duration per env.
+        swing_s = p.gait.swing_s
         if self._lateral_speedup:  # per env; skipped where all are off
             # Quicker swings while the COM moves sideways towards the swing leg faster than in
             # normal walking (after a lateral push): the foot lands before the body outruns it.
@@ -527,12 +522,6 @@ class CoreController:
         st_tau[:, KNEE] = p.stance_knee_support * self._knee_support_torque(kin, R, stance, single)
         level = self._ankle_level_torque(kin, R, stance, axes_w)
         st_tau[:, ANKLE_Y:] = p.ankle_level_kp[:, None] * level
-        push_off = (p.push_off_nm_per_mps * speed_cmd + p.push_off_speed_gain * (speed_cmd - com_vel[:, 0])).clamp(
-            min=0.0)
-        dorsiflexion = q_st[:, ANKLE_Y] - p.ankle_spring_from_rad
-        st_tau[:, ANKLE_Y] = st_tau[:, ANKLE_Y] - p.ankle_spring_nm_per_rad * dorsiflexion.clamp(min=0.0)
-        late = single & (g_state.t_phase > p.push_off_start * swing_s)
-        st_tau[:, ANKLE_Y] = st_tau[:, ANKLE_Y] - torch.where(late, push_off, torch.zeros_like(push_off))
         st_kd[:, ANKLE_Y:] = p.ankle_level_kd[:, None]
         if stance_ankle is not None:
             st_tau[:, ANKLE_Y] = st_tau[:, ANKLE_Y] + stance_ankle
@@ -543,7 +532,6 @@ class CoreController:
                 "kd": p.trailing_kd[:, None].expand(B, 6).clone()}
         trail_level = self._ankle_level_torque(kin, R, swing_side, axes_w)
         hold["tau"][:, ANKLE_Y:] = p.ankle_level_kp[:, None] * trail_level
-        hold["tau"][:, ANKLE_Y] = hold["tau"][:, ANKLE_Y] - push_off
         hold["kp"][:, ANKLE_Y:] = 0.0
         other = {k: torch.where(single[:, None], swing_cmd[k], hold[k]) for k in hold}
         stance_cmd = {"q": st_q, "qd": st_qd, "tau": st_tau, "kp": st_kp, "kd": st_kd}
@@ -631,8 +619,6 @@ class CoreController:
         energy = fp.desired_energies(speed_cmd, p.midstance_speed_ratio, p.lateral_energy)
         place = fp.foot_placement(v_head, com_height, st.torso_angle(q_p), energy, self.hip_lateral,
                                   side == gait.LEFT)
-        place = torch.stack([place[:, 0] + p.forward_target_offset_m + p.forward_target_per_mps * v_head[:, 0],
-                             place[:, 1]], -1)
         if p.no_crossing:
             stance_rel = sw.foot_position_rel_com(kin, R, com[:, 2], g_state.stance)
             stance_lateral = -sy * stance_rel[:, 0] + cy * stance_rel[:, 1]

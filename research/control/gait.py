@@ -32,9 +32,6 @@ class GaitParams:
 
     swing_s: float = 0.32
     """Nominal swing duration at a 1 m/s command."""
-    swing_per_speed_s: float = 0.0
-    """Change of the swing duration per m/s of commanded speed above 1 m/s (the controller
-    applies it; the phase machine sees the resulting ``swing_s``)."""
     min_swing_fraction: float = 0.55
     """A touchdown before this fraction of ``swing_s`` is premature."""
     ds_base_s: float = 0.06
@@ -45,6 +42,11 @@ class GaitParams:
     """Length of the toe-off phase at the start of swing."""
     reflex_s: float = 0.12
     """How long the reflexive knee flexion lasts after a premature contact."""
+
+
+RETIRED = {"swing_per_speed_s": 0.0}
+"""Retired timing parameters and their neutral values (``core.CoreParams.from_dict``): a swing
+duration linear in the commanded speed (longer swings fell, paper_figures/results.md)."""
 
 
 @dataclass(frozen=True)

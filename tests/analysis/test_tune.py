@@ -69,11 +69,11 @@ def test_a_push_trial_scores_the_fraction_of_seeds_that_fell():
 
 def test_a_search_subset_varies_only_the_named_parameters():
     base = CoreParams()
-    names = ("push_off_nm_per_mps", "gait.swing_s")
+    names = ("midstance_speed_ratio", "gait.swing_s")
     x = encode(base, names)
     assert x.shape == (2,)
     moved = decode(np.ones(2), base, names)
-    assert moved.push_off_nm_per_mps == pytest.approx(SEARCH_SPACE["push_off_nm_per_mps"][1])
+    assert moved.midstance_speed_ratio == pytest.approx(SEARCH_SPACE["midstance_speed_ratio"][1])
     assert moved.gait.swing_s == pytest.approx(SEARCH_SPACE["gait.swing_s"][1])
     assert moved.swing_kp == base.swing_kp and moved.torso_freq_hz == base.torso_freq_hz
     with pytest.raises(ValueError, match="not in the search space"):

@@ -91,6 +91,23 @@ def test_stance_hips_are_torque_controlled(rollout):
     assert (action["tau_ff"].abs() <= limits + 1e-4).all()
 
 
+def test_retired_experiments_load_only_at_their_neutral_values():
+    from dataclasses import asdict
+
+    from research.control.core import CoreParams
+
+    d = asdict(load_params())
+    d.update(push_off_nm_per_mps=0.0, push_off_start=0.85, ankle_spring_nm_per_rad=0.0, forward_target_per_mps=0.0)
+    d["gait"] = {**d["gait"], "swing_per_speed_s": 0.0}
+    assert CoreParams.from_dict(d) == load_params()
+    with pytest.raises(ValueError, match="retired core parameters set"):
+        CoreParams.from_dict({**d, "push_off_nm_per_mps": 110.0})
+    with pytest.raises(ValueError, match="retired core parameters set"):
+        CoreParams.from_dict({**d, "gait": {**d["gait"], "swing_per_speed_s": -0.1}})
+    with pytest.raises(ValueError, match="unknown core parameters"):
+        CoreParams.from_dict({**d, "push_harder": 1.0})
+
+
 def test_unknown_controller_is_a_clear_error():
     with pytest.raises(ValueError, match="unknown controller 'pid'; choose one of core-clipped, raw-core"):
         load_params("pid")
@@ -188,40 +205,6 @@ def test_per_env_parameters_equal_separate_controllers():
         CoreController([1.8, 1.8], [base] * 3)
 
 
-def test_push_off_plantarflexes_the_stance_ankle_late_in_single_support_only():
-    """The push-off torque (ankle_y axis -y: plantarflexion is negative) is push_off_nm_per_mps
-    times the command, added after push_off_start of the swing and not before."""
-    from dataclasses import replace
-
-    ctrl, obs, state = _single_support_obs(0.0)
-    pushing = CoreController([1.8], replace(ctrl.params, push_off_nm_per_mps=100.0, push_off_speed_gain=0.0))
-    command = float(obs["target_speed"][0, 0])
-    obs["contact"][0, int(state.gait.swing[0])] = 0.0  # the swing foot is in the air: no touchdown
-    for t_phase, expected in ((0.01, 0.0), (0.3, -100.0 * command)):
-        s = replace(state, gait=replace(state.gait, t_phase=torch.full_like(state.gait.t_phase, t_phase)))
-        base, _, raw = ctrl(obs, s)
-        pushed, _, _ = pushing(obs, s)
-        ankle = 6 * int(raw["stance"][0]) + 4
-        diff = float(pushed["tau_ff"][0, ankle] - base["tau_ff"][0, ankle])
-        assert diff == pytest.approx(expected, abs=1e-3), t_phase
-
-
-def test_ankle_spring_plantarflexes_the_stance_ankle_past_its_onset_only():
-    from dataclasses import replace
-
-    ctrl, obs, state = _single_support_obs(0.0)
-    stance = int(state.gait.stance[0])
-    ankle = 6 * stance + 4
-    dorsiflexion = float(obs["joint_pos"][0, ankle])
-    for onset, expected in ((dorsiflexion + 0.05, 0.0), (dorsiflexion - 0.1, -500.0 * 0.1)):
-        spring = CoreController([1.8], replace(ctrl.params, ankle_spring_nm_per_rad=500.0, ankle_spring_from_rad=onset))
-        base, _, raw = ctrl(obs, state)
-        sprung, _, _ = spring(obs, state)
-        assert int(raw["stance"][0]) == stance
-        diff = float(sprung["tau_ff"][0, ankle] - base["tau_ff"][0, ankle])
-        assert diff == pytest.approx(expected, abs=1e-3), onset
-
-
 def _push_sideways(obs, state, toward_swing_mps: float):
     """``obs`` with the torso's velocity turned sideways, ``toward_swing_mps`` towards the swing leg."""
     obs = obs.clone()
@@ -246,19 +229,6 @@ def test_no_crossing_keeps_the_swing_target_beside_the_stance_foot():
     separated = CoreController([1.8], replace(ctrl.params, no_crossing=True, min_foot_separation_m=0.1))
     _, _, raw = separated(obs, state)
     assert side * (float(raw["foot_target"][0, 1]) - stance_y) == pytest.approx(0.1, abs=0.01)
-
-
-def test_forward_target_terms_add_to_eq_17_forward_target():
-    """forward_target_offset_m + forward_target_per_mps x forward COM speed, on Eq. 17's target."""
-    from dataclasses import replace
-
-    ctrl, obs, state = _single_support_obs(0.0)
-    v_forward = float((obs["com_vel"] + obs["torso_linvel"])[0, 0])
-    assert v_forward > 0.1 and float(state.heading[0]) == 0.0  # heading frame = world frame
-    plain = CoreController([1.8], replace(ctrl.params, forward_target_offset_m=0.0, forward_target_per_mps=0.0))
-    shifted = CoreController([1.8], replace(ctrl.params, forward_target_offset_m=0.03, forward_target_per_mps=0.05))
-    moved = float(shifted(obs, state)[2]["foot_target"][0, 0] - plain(obs, state)[2]["foot_target"][0, 0])
-    assert moved == pytest.approx(0.03 + 0.05 * v_forward, abs=1e-5)
 
 
 def test_lateral_swing_speedup_is_a_shorter_swing():
