@@ -136,6 +136,10 @@ class CoreParams:
     """Scale of the swing leg's inverse-dynamics feedforward (0: PD and gravity only)."""
     swing_reaction_compensation: bool = True
     """Stance hip also cancels the swing hip's reaction torque on the torso."""
+    offset_gravity_compensation: bool = True
+    """Correction (True: on): the stance hip also cancels the gravity moment of the upper
+    body's COM off the pendulum's axis (``_offset_gravity_torque``), which the double
+    pendulum does not model."""
     no_crossing: bool = False
     """Correction (False: off): Eq. 17's lateral target stays at least ``min_foot_separation_m``
     from the stance foot, on the swing leg's side. Eq. 17 clips relative to the COM only:
@@ -192,7 +196,8 @@ def load_params(controller: str = "core-clipped", path: str | Path | None = None
     return replace(params, clip=(controller == "core-clipped"))
 
 
-UNIFORM_FIELDS = ("clip", "friction_mu", "decay", "heading_hold", "swing_reaction_compensation", "no_crossing")
+UNIFORM_FIELDS = ("clip", "friction_mu", "decay", "heading_hold", "swing_reaction_compensation", "no_crossing",
+                  "offset_gravity_compensation")
 """CoreParams fields that must be the same for every env of one controller."""
 
 
@@ -489,7 +494,8 @@ class CoreController:
         reaction = -(swing_tau_est[:, :3, None] * swing_axes).sum(1)  # torque on torso from swing hip
         use_reaction = (single & torch.tensor(p.swing_reaction_compensation))[:, None]
         torso_torque = pend.torso_torque_world - torch.where(use_reaction, reaction, torch.zeros_like(reaction))
-        torso_torque = torso_torque + self._offset_gravity_torque(kin, R, pos, com, stance, torso_z)
+        if p.offset_gravity_compensation:
+            torso_torque = torso_torque + self._offset_gravity_torque(kin, R, pos, com, stance, torso_z)
         stance_axes = _leg(axes_w, stance)[:, :3]  # (B, 3 joints, 3)
         hip_tau = -torch.linalg.solve(stance_axes.transpose(1, 2), torso_torque)
 

@@ -108,6 +108,22 @@ def test_retired_experiments_load_only_at_their_neutral_values():
         CoreParams.from_dict({**d, "push_harder": 1.0})
 
 
+def test_offset_gravity_compensation_is_a_switch_of_the_stance_hip_torque():
+    from dataclasses import replace
+
+    env = ExoBipedEnv(EnvConfig(num_envs=2, init_forward_speed_mps=(0.2, 0.2)), seed=2)
+    on = CoreController(env.heights, load_params())
+    off = CoreController(env.heights, replace(load_params(), offset_gravity_compensation=False))
+    obs = env.reset()
+    state = on.initial_state(obs)
+    for _ in range(30):
+        action, state_next, raw_on = on(obs, state)
+        _, _, raw_off = off(obs, state)
+        obs, state = env.step(obs.update(action))["next"], state_next
+    diff = (raw_on["stance_hip_torque"] - raw_off["stance_hip_torque"]).abs().max()
+    assert 1.0 < float(diff) < 200.0  # N m: the upper body's off-axis weight, about 0.1 m x 600 N at most
+
+
 def test_unknown_controller_is_a_clear_error():
     with pytest.raises(ValueError, match="unknown controller 'pid'; choose one of core-clipped, raw-core"):
         load_params("pid")
