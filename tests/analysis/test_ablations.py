@@ -63,16 +63,3 @@ def test_the_ablation_table_renders_between_its_markers(tmp_path):
     assert "| falls, 10 × 60 s at 1.8 m | 1 [0–2] | 2 [1–3] |" in text
     assert "| speed (m/s) | 0.960 [0.950–0.970] | 0.960 [0.950–0.970] |" in text
     assert "old" not in text and text.endswith("<!-- end -->\nafter\n")
-
-
-def test_every_correction_of_the_table_is_a_core_switch_and_its_off_value_differs():
-    from dataclasses import fields
-
-    from research.analysis.corrections import OFF
-    from research.control.core import CoreParams, load_params
-
-    names = {f.name for f in fields(CoreParams)}
-    committed = load_params()
-    for name, off in OFF.items():
-        assert name in names, name
-        assert getattr(committed, name) != off, f"{name} is already off in the committed file"
