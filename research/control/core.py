@@ -61,9 +61,14 @@ class CoreParams:
     """Free parameters of the core controller beyond the paper's equations (SI units).
 
     The defaults are hand-set from short trials on the 1.8 m model and do not give a stable
-    gait on their own; ``params/core_1.8m.json`` (CMA-ES, ``tune.py``) overrides them. The
-    corrections to the paper's structure are switches or scales whose defaults (off, 0)
-    give the paper's structure; the parameter file says which ones the tuned gait uses.
+    gait on their own; ``params/core_1.8m.json`` (CMA-ES, ``analysis/tune.py``) overrides
+    them. The corrections to the paper's structure are switches or scales (the README's
+    corrections table, each measured off). Most default to off (``heading_hold``,
+    ``stance_knee_support``, ``swing_inertia_ff``, ``no_crossing``,
+    ``lateral_swing_speedup_s_per_mps``); four default to on, so the defaults are not the
+    paper's structure: ``ankle_level_kp``, ``swing_reaction_compensation``,
+    ``offset_gravity_compensation`` and ``foot_feedback_per_s`` (without the last every seed
+    falls). The committed file has every one of them on.
     """
 
     gait: gait.GaitParams = field(default_factory=gait.GaitParams)
