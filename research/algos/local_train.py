@@ -193,7 +193,7 @@ class LocalTrainer:
         step_net, stance_net = self.nets["step"], self.nets["stance"]
         gamma = step_net.cfg.gamma
         pend, slots, frames = self.pending, [], []
-        stats = {"falls": 0, "unstable": 0, "reward": [], "speed_err": [], "stance_reward": [], "travel": []}
+        stats = {"falls": 0, "unstable": 0, "reward": [], "speed_err": [], "stance_reward": []}
         obs, state = self.obs, self.state
         for _ in range(self.cfg.ppo.steps_per_env):
             xs, xt = self.layer.inputs(obs, state)
@@ -208,7 +208,7 @@ class LocalTrainer:
             self._episode_stats(nxt, stats, r_stance)
             if phase == "step":
                 lift, on = raw["liftoff"], pend["on"]
-                xs_next = step_input(nxt, new_state)
+                xs_next = step_input(nxt, new_state) if done.any() else xs  # read only where an episode ended
                 slots.append({"emit": lift & on, "x": pend["x"], "action": pend["action"], "logp": pend["logp"],
                               "reward": pend["reward"], "ticks": pend["ticks"], "next_x": xs,
                               "terminated": torch.zeros_like(lift), "truncated": torch.zeros_like(lift)})
@@ -219,7 +219,6 @@ class LocalTrainer:
                         "reward": torch.where(lift, 0.0, pend["reward"]),
                         "ticks": torch.where(lift, 0, pend["ticks"])}
                 travel = forward_travel(obs, nxt, state.heading)
-                stats["travel"].append(float(travel.mean()))
                 pend["reward"] = pend["reward"] + torch.where(pend["on"], gamma ** pend["ticks"].float() * travel, 0.0)
                 pend["ticks"] = pend["ticks"] + pend["on"].long()
                 slots.append({"emit": pend["on"] & done & ~unstable, "x": pend["x"], "action": pend["action"],

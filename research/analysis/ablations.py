@@ -72,15 +72,7 @@ def training_metrics(run_dir: Path, iteration: int | None) -> dict:
         rows = [r for r in rows if r["iteration"] <= iteration]
     if not rows:
         raise AblationError(f"{run_dir} has no progress rows")
-    tmp = run_dir / ".ablation_progress.csv"  # the milestone of the run cut at ``iteration``
-    with tmp.open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-    try:
-        m = reward_milestone(tmp)
-    finally:
-        tmp.unlink()
+    m = reward_milestone(run_dir / "progress.csv", until=iteration)
     last = rows[-1]
     out = {"iterations": last["iteration"], "env_steps": last["env_steps"], "wall_s": last["wall_s"],
            "milestone_iteration": m["iteration"], "milestone_env_steps": m["env_steps"],

@@ -9,12 +9,14 @@ import numpy as np
 from research.algos.train import read_progress
 
 
-def reward_milestone(path: str | Path, fraction: float = 0.9, key: str = "mean_step_reward") -> dict:
+def reward_milestone(path: str | Path, fraction: float = 0.9, key: str = "mean_step_reward",
+                     until: int | None = None) -> dict:
     """The first iteration whose reward reaches ``fraction`` of the final value, the final value
-    being the mean over the last 10% of iterations. The reward is measured from the first
-    iteration's value, ``first + fraction (final - first)``, so that a curve starting below
-    zero (the launch of every episode at iteration 1) has a meaningful 90% point."""
-    rows = read_progress(path)
+    being the mean over the last 10% of iterations (of those up to ``until``, if given). The
+    reward is measured from the first iteration's value, ``first + fraction (final - first)``,
+    so that a curve starting below zero (the launch of every episode at iteration 1) has a
+    meaningful 90% point."""
+    rows = [r for r in read_progress(path) if until is None or r["iteration"] <= until]
     if not rows:
         raise ValueError(f"{path} has no iterations")
     r = np.array([row[key] for row in rows])
