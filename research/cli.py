@@ -369,7 +369,8 @@ def cmd_tune_core(args: argparse.Namespace) -> int:
     result = tune(args.generations, args.popsize, args.seconds, args.seeds, budget_s=args.budget_s,
                   speeds=args.speeds, sigma=args.sigma, pushes=args.pushes, search=args.search,
                   placement_weight=args.placement_weight, fall_weight=args.fall_weight,
-                  torso_weight=args.torso_weight, confirm_seeds=args.confirm_seeds, **kwargs)
+                  torso_weight=args.torso_weight, confirm_seeds=args.confirm_seeds,
+                  landing_weight=args.landing_weight, **kwargs)
     print(json.dumps(result, indent=2))
     return 0
 
@@ -665,6 +666,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="cost per unit fraction of seeds that fell (default 0)")
     p.add_argument("--torso-weight", type=_nonnegative_float, default=0.0,
                    help="cost per rad of single-support torso angle above 0.15 rad (default 0)")
+    p.add_argument("--landing-weight", type=_nonnegative_float, default=0.0,
+                   help="cost per m of median touchdown distance from the commanded foot target (default 0)")
     p.add_argument("--search", type=_search_list, default=None,
                    help="comma-separated parameters to vary (default: the whole search space)")
     p.add_argument("--confirm-seeds", type=_nonnegative_int, default=0,

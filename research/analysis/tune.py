@@ -13,10 +13,12 @@ the commanded speed, launched at ``walking.LAUNCH_SPEED_MPS`` (or the command, i
            + placement_weight * (fraction of touchdowns with Eq. 17's forward target clamped)
            + fall_weight * (fraction of seeds that fell)
            + torso_weight * max(0, max torso angle in single support - 0.15 rad) / rad
+           + landing_weight * (median distance of the landed sole from the commanded target) / m
 
-(the three weights are 0 unless ``--placement-weight``, ``--fall-weight`` or
-``--torso-weight`` is given: the survival term alone barely tells a fall at 14 s of 15 from
-none, and the torso angle is one of the walking criteria)
+(the four weights are 0 unless ``--placement-weight``, ``--fall-weight``, ``--torso-weight``
+or ``--landing-weight`` is given: the survival term alone barely tells a fall at 14 s of 15 from
+none, and the torso angle is one of the walking criteria; the landing error,
+``walking.run_walk``'s ``touchdown_target_error_m``, says whether Eq. 17 places the foot)
 
 (the step terms keep the search away from the short, fast shuffle that a passive-ankle biped
 falls into; 0.45-0.85 m and at most 140 steps/min are a normal gait at 1 m/s).
@@ -127,8 +129,13 @@ def decode(x: np.ndarray, base: CoreParams, names=None) -> CoreParams:
     return replace(base, gait=replace(base.gait, **gait), **top)
 
 
+UNMEASURED_LANDING_ERROR_M = 0.3
+"""The landing error scored where no touchdown was measured (every seed fell), m."""
+
+
 def evaluate(params, seconds: float, seeds: int, speed: float = 1.0, seed0: int = 0, push: Push | None = None,
-             placement_weight: float = 0.0, fall_weight: float = 0.0, torso_weight: float = 0.0):
+             placement_weight: float = 0.0, fall_weight: float = 0.0, torso_weight: float = 0.0,
+             landing_weight: float = 0.0):
     """The objective of one candidate (see module docstring) and its trial's summary; for a
     list of candidates, a list of (cost, summary), all walked in one batch. With a ``push``,
     the cost is the fraction of pushed seeds that fell."""
@@ -136,13 +143,13 @@ def evaluate(params, seconds: float, seeds: int, speed: float = 1.0, seed0: int 
     res = run_walk("core-clipped", 1.8, speed, seconds, seeds, settle_s=SETTLE_S, seed0=seed0, progress=False,
                    params=list(params) if many else params, stop_when_all_fell=True, push=push)
     score = (lambda r: r["falls"] / seeds) if push is not None else (
-        lambda r: _cost(r, seconds, speed, placement_weight, fall_weight, torso_weight))
+        lambda r: _cost(r, seconds, speed, placement_weight, fall_weight, torso_weight, landing_weight))
     out = [(score(r), r) for r in (res if many else [res])]
     return out if many else out[0]
 
 
 def _cost(res: dict, seconds: float, speed: float, placement_weight: float = 0.0, fall_weight: float = 0.0,
-          torso_weight: float = 0.0) -> float:
+          torso_weight: float = 0.0, landing_weight: float = 0.0) -> float:
     survive = np.array([seconds if f is None else f for f in res["fell_at_s"]])
     speed_err = abs(res["mean_speed_mps"] - speed) if res.get("mean_speed_mps") is not None else 1.0
     step = res.get("step_length_m")
@@ -155,16 +162,18 @@ def _cost(res: dict, seconds: float, speed: float, placement_weight: float = 0.0
     fall_cost = fall_weight * float(np.mean([f is not None for f in res["fell_at_s"]]))
     torso = res.get("max_torso_angle_rad")
     torso_cost = torso_weight * (max(0.0, torso - MAX_TORSO_ANGLE_RAD) if torso is not None else 1.0)
+    landing_cost = landing_weight * res.get("touchdown_target_error_m", UNMEASURED_LANDING_ERROR_M)
     return float(-survive.mean() / seconds + 0.5 * speed_err + step_cost + cadence_cost + drift_cost + placement_cost
-                 + fall_cost + torso_cost)
+                 + fall_cost + torso_cost + landing_cost)
 
 
 def _candidate_costs(candidates, seconds, seeds, seed0, speeds, pushes, placement_weight, fall_weight,
-                     torso_weight):
+                     torso_weight, landing_weight=0.0):
     """Each candidate's cost (module docstring; averaged over ``speeds``, plus one fall
     fraction per push) and its first speed's trial summary with every trial's falls."""
     per_speed = [evaluate(candidates, seconds, seeds, speed=v, seed0=seed0, placement_weight=placement_weight,
-                          fall_weight=fall_weight, torso_weight=torso_weight) for v in speeds]
+                          fall_weight=fall_weight, torso_weight=torso_weight, landing_weight=landing_weight)
+                 for v in speeds]
     per_push = [evaluate(candidates, seconds, seeds, seed0=seed0, push=Push(f, d, start_s=PUSH_START_S))
                 for f, d in pushes]
     out = []
@@ -181,7 +190,7 @@ def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: 
          seed: int = 0, out_dir: Path = PARAMS_DIR, budget_s: float | None = None,
          speeds: tuple[float, ...] = (1.0,), pushes: tuple[tuple[float, float], ...] = (),
          search: tuple[str, ...] | None = None, placement_weight: float = 0.0, fall_weight: float = 0.0,
-         torso_weight: float = 0.0, confirm_seeds: int = 0) -> dict:
+         torso_weight: float = 0.0, confirm_seeds: int = 0, landing_weight: float = 0.0) -> dict:
     """Run CMA-ES from the current parameter file (or the defaults); return the best cost and parameters.
 
     A candidate's cost is the mean of its costs at the commanded ``speeds``, plus, for each
@@ -193,7 +202,9 @@ def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: 
     forward target was clamped at the COM (``walking.run_walk``'s
     ``placement_saturated_fraction``; 1 where nothing was measured). ``fall_weight`` and
     ``torso_weight`` weigh the fraction of fallen seeds and the torso angle in single support
-    above ``MAX_TORSO_ANGLE_RAD`` (1 rad where nothing was measured).
+    above ``MAX_TORSO_ANGLE_RAD`` (1 rad where nothing was measured); ``landing_weight`` the
+    median touchdown distance from the commanded target (``UNMEASURED_LANDING_ERROR_M`` where
+    nothing was measured).
 
     ``confirm_seeds`` > 0: the costs are noisy (a push trial over 6 seeds scores in steps of
     1/6), so the generation's lowest cost is often a lucky draw. Its candidate then walks the
@@ -213,7 +224,7 @@ def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: 
     new_log = not log_path.exists()
     t0 = time.time()
     trials = dict(seconds=seconds, speeds=speeds, pushes=pushes, placement_weight=placement_weight,
-                  fall_weight=fall_weight, torso_weight=torso_weight)
+                  fall_weight=fall_weight, torso_weight=torso_weight, landing_weight=landing_weight)
 
     def log(writer, gen, k, cost, res, params):
         surv = np.mean([seconds if v is None else v for v in res["fell_at_s"]])

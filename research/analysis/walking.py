@@ -27,7 +27,13 @@ the command. Metrics, all measured from the simulation:
   COM at the tick before touchdown, and ``placement_saturated_fraction``: the fraction of
   touchdowns at which that target was clamped at the COM (Eq. 16's radicand <= 0: the COM
   is slower than the desired orbital energy allows, and foot placement no longer regulates
-  speed).
+  speed);
+* ``touchdown_target_error_m``: the median distance, in the ground plane, between the sole at
+  touchdown and the target the controller commanded for that step (Eq. 17's, with any
+  residual: the swing-foot target relative to the COM at the tick before touchdown, against
+  the landed sole relative to the COM at the touchdown tick), with its signed forward and
+  lateral medians ``touchdown_error_forward_m`` / ``touchdown_error_lateral_m`` (sole minus
+  target, heading frame; lateral positive to the left).
 """
 
 from __future__ import annotations
@@ -136,6 +142,12 @@ def trial_loop(env, controller, obs, steps: int, on_step, desc: str = "trial", p
             break
 
 
+def _heading_frame(xy: np.ndarray, heading: np.ndarray) -> np.ndarray:
+    """World (..., 2) horizontal vectors as [forward, left] along ``heading`` (broadcast to (...,))."""
+    c, s = np.cos(heading), np.sin(heading)
+    return np.stack([c * xy[..., 0] + s * xy[..., 1], -s * xy[..., 0] + c * xy[..., 1]], axis=-1)
+
+
 class GaitRecorder:
     """Accumulates the gait metrics of the module docstring from a trial's steps (n envs)."""
 
@@ -153,6 +165,9 @@ class GaitRecorder:
         self.clearances = [[] for _ in range(n)]
         self.placements = [[] for _ in range(n)]
         self.prev_place = np.zeros(n)
+        self.landing_errors = [[] for _ in range(n)]
+        self.prev_target = np.zeros((n, 2))  # [forward, lateral] target of the last tick, heading frame
+        self.prev_sole_rel = np.zeros((n, 2, 2))  # both soles minus the COM at the last observation, heading frame
         self.rows = [] if log else None
 
     def alive(self) -> np.ndarray:
@@ -187,10 +202,12 @@ class GaitRecorder:
                 self.touch_x[i].append(soles[i, stance[i], 0])
                 self.clearances[i].append(self.peak[i])
                 self.placements[i].append(self.prev_place[i])
+                self.landing_errors[i].append(self.prev_sole_rel[i, stance[i]] - self.prev_target[i])
             self.peak[i] = 0.0
         heading = state.heading.numpy()
-        target = raw["foot_target"].numpy()
-        self.prev_place = np.cos(heading) * target[:, 0] + np.sin(heading) * target[:, 1]
+        self.prev_target = _heading_frame(raw["foot_target"].numpy()[:, :2], heading)
+        self.prev_place = self.prev_target[:, 0]
+        self.prev_sole_rel = _heading_frame(soles[..., :2] - com[:, None, :2], heading[:, None])
         self.com_xy.append(com[:, :2].copy())
         self.torso_y.append(pos[:, 1].copy())
         self.times.append(t)
@@ -206,7 +223,7 @@ class GaitRecorder:
         g = envs
         return _summary(info, self.settle_s, self.fell_at[g], times, com_xy[:, g], torso_y[:, g], self.start_xy[g],
                         self.max_angle[g], self.touch_x[g], self.clearances[g], self.placements[g],
-                        (self.max_yaw[g], self.yaw_sq[g], self.yaw_count[g]))
+                        self.landing_errors[g], (self.max_yaw[g], self.yaw_sq[g], self.yaw_count[g]))
 
 
 def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps: float = 1.0, seconds: float = 60.0,
@@ -267,7 +284,7 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
 
 
 def _summary(info, settle_s, fell_at, times, com_xy, torso_y, start_xy, max_angle, touch_x, clearances, placements,
-             yaw_stats):
+             landing_errors, yaw_stats):
     controller, height_m, speed_mps, seconds = info["controller"], info["height_m"], info["speed_cmd_mps"], info["seconds"]
     seeds, seed0, push = info["seeds"], info["seed0"], info["push"]
     alive = np.isnan(fell_at)
@@ -309,6 +326,11 @@ def _summary(info, settle_s, fell_at, times, com_xy, torso_y, start_xy, max_angl
         if place.size:
             res["placement_forward_m"] = round(float(place.mean()), 4)
             res["placement_saturated_fraction"] = round(float((np.abs(place) <= PLACEMENT_SATURATED_M).mean()), 4)
+        errors = np.array([e for i in np.nonzero(alive)[0] for e in landing_errors[i]]).reshape(-1, 2)
+        if errors.size:
+            res["touchdown_target_error_m"] = round(float(np.median(np.linalg.norm(errors, axis=-1))), 4)
+            res["touchdown_error_forward_m"] = round(float(np.median(errors[:, 0])), 4)
+            res["touchdown_error_lateral_m"] = round(float(np.median(errors[:, 1])), 4)
     return res
 
 

@@ -32,7 +32,7 @@ def test_a_generation_walks_in_one_batch_and_scores_each_candidate():
     """The first candidate of a batch scores what it scores alone (its envs start alike)."""
     from dataclasses import replace
 
-    from research.analysis.tune import _cost
+    from research.analysis.tune import UNMEASURED_LANDING_ERROR_M, _cost
 
     good = CoreParams()
     bad = replace(good, stance_knee_kp=100.0, stance_knee_rad=0.3)
@@ -49,6 +49,10 @@ def test_a_generation_walks_in_one_batch_and_scores_each_candidate():
            "max_torso_angle_rad": 0.25}
     assert _cost(two, 10.0, 1.0) == pytest.approx(-0.75)
     assert _cost(two, 10.0, 1.0, fall_weight=1.0, torso_weight=2.0) == pytest.approx(-0.75 + 0.5 + 0.2)
+    # the landing error, and the unmeasured one scored at its ceiling
+    landed = {**two, "touchdown_target_error_m": 0.05}
+    assert _cost(landed, 10.0, 1.0, landing_weight=4.0) == pytest.approx(-0.75 + 0.2)
+    assert _cost(two, 10.0, 1.0, landing_weight=4.0) == pytest.approx(-0.75 + 4.0 * UNMEASURED_LANDING_ERROR_M)
 
 
 def test_a_push_trial_scores_the_fraction_of_seeds_that_fell():

@@ -32,6 +32,24 @@ def test_placement_saturation_is_measured_at_touchdown():
     assert res_low["placement_forward_m"] > 0.0
 
 
+def test_touchdown_target_error_measures_how_far_the_sole_lands_from_the_target():
+    from dataclasses import replace
+
+    from research.control.core import load_params
+
+    base = load_params()
+    # The committed swing leg's PD lags its trajectory and overshoots the target forward; the
+    # full inverse-dynamics feedforward tracks it (measured, 20 s x 4 seeds: 9.3 cm and 1.8 cm).
+    exact = replace(base, swing_inertia_ff=1.0)
+    res_base, res_exact = run_walk("core-clipped", 1.8, 1.0, seconds=5.0, seeds=2, settle_s=2.0, progress=False,
+                                   params=[base, exact])
+    assert 0.04 < res_base["touchdown_error_forward_m"] < 0.2, res_base
+    assert res_exact["touchdown_target_error_m"] < 0.5 * res_base["touchdown_target_error_m"], res_exact
+    for res in (res_base, res_exact):  # the median distance bounds each signed median
+        assert res["touchdown_target_error_m"] >= abs(res["touchdown_error_forward_m"])
+        assert res["touchdown_target_error_m"] >= abs(res["touchdown_error_lateral_m"])
+
+
 def test_groups_of_statures_and_speeds_walk_in_one_batch():
     res = run_walk("core-clipped", [1.7, 1.9], [0.7, 1.0], seconds=3.0, seeds=2, settle_s=1.0, progress=False)
     assert [(r["height_m"], r["speed_cmd_mps"], r["seeds"]) for r in res] == [(1.7, 0.7, 2), (1.9, 1.0, 2)]
