@@ -9,8 +9,8 @@ joint velocities and the swing foot target, Sec. 5.2).
 
 Roles of the legs follow the gait phases (``gait.py``):
 
-* stance leg: hip x/y torques from the double-pendulum torso stabilizer (``stance.py``,
-  Eqs. 1-14), the hip yaw held (Sec. 4.1 locks hip-z), a soft, heavily damped knee;
+* stance leg: hip x/y torques from the double-pendulum torso stabilizer (``pendulum.py``,
+  ``stance.py``, Eqs. 1-14), the hip yaw held (Sec. 4.1 locks hip-z), a soft, heavily damped knee;
 * swing leg: the foot target of Eq. 17 (``foot_placement.py``), a swing trajectory with
   clearance, and joint velocities from Eq. 26 (``swing.py``), integrated to joint targets,
   with gravity compensation;
@@ -42,8 +42,10 @@ from tensordict import TensorDict
 
 from research.control import foot_placement as fp
 from research.control import gait
+from research.control import pendulum as pm
 from research.control import stance as st
 from research.control import swing as sw
+from research.control.pendulum_terms import single_threaded
 from research.envs.body import body_spec
 from research.envs.kinematics import Kinematics
 from research.envs.mjcf import ARMATURE_KG_M2, GRAVITY_M_S2 as GRAVITY, JOINTS
@@ -357,11 +359,17 @@ class CoreController:
         self.kin = Kinematics(heights, dtype=dtype)
         self._kin_pair = Kinematics(torch.cat([heights, heights]), dtype=dtype)
         """The same kinematics for 2B envs: the measured and the swing model's pose in one call."""
-        self.pendulum = st.pendulum_params(heights, dtype=dtype)
+        self.pendulum = pm.pendulum_params(heights, dtype=dtype)
         p = self.p
         self.torso_gains = st.StanceGains.from_poles(p.torso_freq_hz, p.torso_damping)
         to = dict(dtype=dtype)
         self.hip_lateral = torch.tensor([body_spec(float(h)).hip_offset_m[1] for h in heights], **to)
+        """(B,) d of Eq. 17 (m): the paper's lateral distance between the hip joint and the COM,
+        taken as the hip's lateral offset from the torso centre (0.09 m at 1.8 m), a constant.
+        The two differ by the COM's lateral offset from the torso centre, which in single
+        support at 1.0 m/s averages 2 mm towards the stance leg (measured, committed
+        parameters, one seed, 3-8 s), so the measured hip-to-COM distance would move Eq. 17's
+        lateral target by about 2 mm."""
         self.q_low = torch.tensor([j.range_rad[0] for j in JOINTS] * 2, **to)
         self.q_high = torch.tensor([j.range_rad[1] for j in JOINTS] * 2, **to)
         self.tau_limit = torch.tensor([j.torque_limit_nm for j in JOINTS] * 2, **to)
@@ -392,7 +400,7 @@ class CoreController:
         )
 
     # ---- the tick -----------------------------------------------------------------------------
-    @st.single_threaded
+    @single_threaded
     def __call__(self, obs: TensorDict, state: ControllerState, residual: Residual | None = None):
         """One tick: ``(action, new_state, raw)``; ``residual`` (optional) enters the core's own
         quantities (see ``Residual``). Without it, or with zeros, the core's actions are unchanged
@@ -478,7 +486,7 @@ class CoreController:
         leg_dir = leg_vec / leg_len
         leg_dir_rate = (hip_vel - (hip_vel * leg_dir).sum(-1, keepdim=True) * leg_dir) / leg_len
         torso_z = R[:, :, 2]
-        q_p, qd_p = st.pendulum_state(leg_dir, leg_dir_rate, torso_z, torch.linalg.cross(w_world, torso_z))
+        q_p, qd_p = pm.pendulum_state(leg_dir, leg_dir_rate, torso_z, torch.linalg.cross(w_world, torso_z))
         if self.compiled:
             pend = st._stance_torques(q_p, qd_p, self.pendulum, self.torso_gains, mu=p.friction_mu, clip=p.clip,
                                       decay=p.decay, max_iters=st.MAX_DECAY_ITERS, traced=True)
@@ -563,7 +571,7 @@ class CoreController:
         }
         raw = {"stance_pendulum_torque": pend.torque, "stance_hip_torque": hip_tau, "foot_target": xf_target,
                "swing_foot": xf_now, "swing_foot_traj": xf_traj, "swing_foot_model": xf_model,
-               "grf": pend.grf, "clip_iterations": pend.iterations, "torso_angle_P": st.torso_angle(q_p),
+               "grf": pend.grf, "clip_iterations": pend.iterations, "torso_angle_P": pm.torso_angle(q_p),
                "phase": g_state.phase, "stance": stance, "touchdown": g_state.touchdown, "liftoff": g_state.liftoff,
                "swing_s": swing_s}
         return action, new_state, raw
@@ -628,7 +636,7 @@ class CoreController:
         v_head = torch.stack([cy * com_vel[:, 0] + sy * com_vel[:, 1], -sy * com_vel[:, 0] + cy * com_vel[:, 1]], -1)
         com_height = com[:, 2]
         energy = fp.desired_energies(speed_cmd, p.midstance_speed_ratio, p.lateral_energy)
-        place = fp.foot_placement(v_head, com_height, st.torso_angle(q_p), energy, self.hip_lateral,
+        place = fp.foot_placement(v_head, com_height, pm.torso_angle(q_p), energy, self.hip_lateral,
                                   side == gait.LEFT)
         if p.no_crossing:
             stance_rel = sw.foot_position_rel_com(kin, R, com[:, 2], g_state.stance)

@@ -1,4 +1,5 @@
-"""Stance controller of Sec. 4.1 against an independent MuJoCo model of the same double pendulum.
+"""The double pendulum and stance controller of Sec. 4.1 (``pendulum.py``, ``pendulum_terms.py``,
+``stance.py``) against an independent MuJoCo model of the same double pendulum.
 
 The reference MJCF puts both ankle hinges (x, then y) in the leg body and both hip hinges in
 the upper body: MuJoCo composes a body's joints in order, each about its axis after the
@@ -14,27 +15,27 @@ import numpy as np
 import pytest
 import torch
 
-from research.control.stance import (
-    GRAVITY_M_S2,
-    THREADED_MIN_BATCH,
+from research.control.pendulum import (
     PendulumParams,
-    StanceGains,
-    StanceOutput,
     dynamics,
-    ground_reaction_force,
     pendulum_params,
     pendulum_state,
-    single_threaded,
-    stance_accelerations,
-    stance_torques,
     tilt_vector,
     tilt_x,
     tilt_y,
     torso_angle,
+)
+from research.control.pendulum_terms import THREADED_MIN_BATCH, single_threaded
+from research.control.stance import (
+    StanceGains,
+    StanceOutput,
+    ground_reaction_force,
+    stance_accelerations,
+    stance_torques,
     zero_torque_accelerations,
 )
 from research.envs.body import body_spec
-from research.envs.mjcf import LIGHT_LINK_MASS_KG, build_mjcf
+from research.envs.mjcf import GRAVITY_M_S2, LIGHT_LINK_MASS_KG, build_mjcf
 
 HEIGHTS = (1.3, 1.8, 2.3)
 TOL = 1e-9
@@ -247,7 +248,13 @@ def test_decay_loop_enters_the_friction_cone():
     qdd0 = zero_torque_accelerations(q, qd, params)
     grf0 = ground_reaction_force(q, qd, qdd0, params)
 
-    assert torch.equal(raw.qdd, qdd_raw) and torch.equal(raw.iterations, torch.zeros(3, dtype=torch.int64))
+    # raw-core is Eq. 10's solution as is: zero ankle torque and Q = D qdd + C qd + G by the
+    # full-matrix reference (``dynamics``, itself checked against MuJoCo).
+    D, C, G = dynamics(q, qd, params)
+    q_full = (D @ raw.qdd.unsqueeze(-1) + C @ qd.unsqueeze(-1)).squeeze(-1) + G
+    assert q_full[:, :2].abs().max() < 1e-9 and torch.allclose(raw.torque, q_full, atol=1e-9)
+    assert torch.allclose(raw.qdd, qdd_raw, atol=1e-12)
+    assert torch.equal(raw.iterations, torch.zeros(3, dtype=torch.int64))
     violation_raw, violation0 = _cone_violation(raw.grf, mu), _cone_violation(grf0, mu)
     assert violation_raw[0] < 0 and violation_raw[1] > 0 and violation0[1] < 0 and violation0[2] > 0
     n = clipped.iterations
@@ -257,6 +264,15 @@ def test_decay_loop_enters_the_friction_cone():
     assert torch.allclose(clipped.qdd, expected, atol=1e-9)
     assert _cone_violation(clipped.grf, mu)[:2].max() < 0
     assert _cone_violation(clipped.grf, mu)[2] < violation_raw[2]
+    # Eq. 14 as the paper writes it, a loop that recomputes the force after every step
+    # (stance_torques evaluates it in closed form): the same step counts and accelerations.
+    for i in range(3):
+        qdd_i, steps = qdd_raw[i : i + 1].clone(), 0
+        one = _select(params, [i])
+        while steps < max_iters and _cone_violation(ground_reaction_force(q[i : i + 1], qd[i : i + 1], qdd_i, one),
+                                                    mu)[0] >= 0:
+            qdd_i, steps = qdd_i - decay * (qdd_i - qdd0[i : i + 1]), steps + 1
+        assert steps == int(n[i]) and torch.allclose(qdd_i[0], clipped.qdd[i], atol=1e-9), i
     # n[1] is the first step inside the cone: one step fewer is still outside.
     fewer = stance_torques(q[1:2], qd[1:2], _select(params, [1]), gains, mu=mu, decay=decay, max_iters=int(n[1]) - 1)
     assert _cone_violation(fewer.grf, mu)[0] > 0
@@ -306,7 +322,7 @@ def test_pendulum_state_round_trip():
 
 
 def test_forward_jacobian_matches_autodiff():
-    from research.control.stance import _forward_directions, forward_jacobian
+    from research.control.pendulum import _forward_directions, forward_jacobian
 
     q = torch.tensor(np.random.default_rng(12).uniform(-1.4, 1.4, (16, 4)))
     reference = torch.func.vmap(torch.func.jacfwd(_forward_directions))(q)
