@@ -47,7 +47,7 @@ from research.control import stance as st
 from research.control import swing as sw
 from research.control.pendulum_terms import single_threaded
 from research.envs.body import body_spec
-from research.envs.kinematics import Kinematics
+from research.envs.kinematics import Kinematics, KinematicsOutput
 from research.envs.mjcf import ARMATURE_KG_M2, GRAVITY_M_S2 as GRAVITY, JOINTS
 
 PARAMS_DIR = Path(__file__).with_name("params")
@@ -325,6 +325,47 @@ _OBS_KEYS = ("torso_pos", "torso_quat", "torso_angvel", "torso_linvel", "joint_p
 _GAIT_FIELDS = tuple(f.name for f in fields(gait.GaitState))
 
 
+@dataclass(frozen=True)
+class _Frame:
+    """What one tick measures and derives before any leg's command (``CoreController._measure``
+    and ``_with_kinematics``), batch B, world frame unless said."""
+
+    pos: torch.Tensor
+    """(B, 3) torso centre, m."""
+    R: torch.Tensor
+    """(B, 3, 3) torso-to-world rotation."""
+    w_world: torch.Tensor
+    """(B, 3) torso angular velocity, rad/s."""
+    v_torso: torch.Tensor
+    """(B, 3) torso linear velocity, m/s."""
+    q: torch.Tensor
+    """(B, 12) joint angles, rad."""
+    qd: torch.Tensor
+    """(B, 12) joint velocities, rad/s."""
+    contact: torch.Tensor
+    """(B, 2) bool, left and right sole in contact."""
+    com_vel: torch.Tensor
+    """(B, 3) COM velocity, m/s."""
+    speed_cmd: torch.Tensor
+    """(B,) commanded forward speed, m/s."""
+    yaw: torch.Tensor
+    """(B,) torso yaw, rad."""
+    cy: torch.Tensor
+    sy: torch.Tensor
+    """(B,) cosine and sine of the yaw of Eq. 17's heading frame (the walking heading with
+    ``heading_hold``, else the torso's yaw)."""
+    kin: KinematicsOutput | None = None
+    """Kinematics at the measured pose (torso frame)."""
+    kin_des: KinematicsOutput | None = None
+    """Kinematics at the swing model's pose: stance leg measured, swing leg at its target."""
+    q_prev: torch.Tensor | None = None
+    """(B, 6) the swing leg's integrated target of the last tick (measured at lift-off), rad."""
+    com: torch.Tensor | None = None
+    """(B, 3) COM position, m."""
+    axes_w: torch.Tensor | None = None
+    """(B, 12, 3) joint axes in the world."""
+
+
 class CoreController:
     """The paper's core controller for a batch of exo-bipeds (statures may differ).
 
@@ -428,31 +469,74 @@ class CoreController:
         with ``heading_hold``), the state's fields and the residual's (None: none); returns the
         action's, the new state's (``gait`` a dict of the GaitState's fields) and the raw
         outputs, as dicts. Pure tensor code without data-dependent Python branches, so that
-        ``torch.compile`` takes it whole."""
+        ``torch.compile`` takes it whole.
+
+        The paper's steps, in order: measure (``_measure``); advance the gait phases
+        (``_phase``); the kinematics at the measured and the swing model's pose
+        (``_with_kinematics``); the stance pendulum's torques (Eqs. 1-14, ``_pendulum``); the
+        swing leg (Eqs. 15-26, ``_swing``); the stance leg's joints, which also cancel the swing
+        hip's reaction (``_stance_leg``); the trailing leg's hold in double support
+        (``_trailing_hold``); the legs' commands assembled by role."""
         state = ControllerState(gait=gait.GaitState(**gait_state), q_des=q_des, liftoff_xf=liftoff_xf,
                                 heading=heading, step=held_step)
-        p, dt, dtype = self.p, self.dt, self.dtype
-        B = self.batch
-        get = lambda k: obs[k].to(dtype)  # noqa: E731
-        pos, R = get("torso_pos"), quat_to_mat(get("torso_quat"))
-        w_body, v_torso = get("torso_angvel"), get("torso_linvel")
-        w_world = (R @ w_body[..., None])[..., 0]
-        q, qd = get("joint_pos"), get("joint_vel")
-        contact = obs["contact"] > 0.5
-        com_vel = get("com_vel") + v_torso
-        speed = com_vel[:, :2].norm(dim=-1)
-        speed_cmd = get("target_speed")[:, 0]
-        # The heading frame of Eq. 17 and of the lateral swing speedup.
-        yaw = torch.atan2(R[:, 1, 0], R[:, 0, 0])
-        frame_yaw = state.heading if p.heading_hold else yaw
-        cy, sy = torch.cos(frame_yaw), torch.sin(frame_yaw)
+        f = self._measure(obs, state)
+        g_state, swing_s, held_step = self._phase(f, state, swing_s_residual, held_step, step)
+        f = self._with_kinematics(f, state, g_state)
+        stance, swing_side, single = g_state.stance, g_state.swing, g_state.swinging()
+        q_p, pend = self._pendulum(f, stance)
+        # Swing leg command first: its hip reaction on the torso is cancelled by the stance hip.
+        swing_cmd, xf_target, q_des_swing, xf_now, xf_traj, xf_model = self._swing(
+            f, state, g_state, q_p, swing_s, foot_residual, held_step if step is not None else None)
+        stance_cmd, hip_tau = self._stance_leg(f, state, g_state, pend, swing_cmd, stance_qd_residual, stance_ankle,
+                                               obs)
+        hold = self._trailing_hold(f, state, swing_side)
+        other = {k: torch.where(single[:, None], swing_cmd[k], hold[k]) for k in hold}
+        cmd = {k: _assemble(stance_cmd[k], other[k], stance) for k in stance_cmd}
 
-        # Swing duration per env.
+        # Integrated targets: swing leg from Eq. 26; the other leg follows its measurement.
+        q_st = _leg(f.q[..., None], stance)[..., 0]
+        tr_q = _leg(state.q_des[..., None], swing_side)[..., 0]
+        q_des = _assemble(q_st, torch.where(single[:, None], q_des_swing, tr_q), stance)
+        q_des = torch.where(g_state.touchdown[:, None], f.q, q_des)  # freeze the landing pose for DS
+        new_state = dict(gait={name: getattr(g_state, name) for name in _GAIT_FIELDS}, q_des=q_des,
+                         liftoff_xf=torch.where(g_state.liftoff[:, None], xf_now, state.liftoff_xf),
+                         heading=state.heading, step=held_step)
+        f32 = torch.float32
+        action = {
+            "q_target": cmd["q"].clamp(self.q_low, self.q_high).to(f32),
+            "qd_target": cmd["qd"].clamp(-20, 20).to(f32),
+            "tau_ff": cmd["tau"].clamp(-self.tau_limit, self.tau_limit).to(f32),
+            "kp": cmd["kp"].to(f32), "kd": cmd["kd"].to(f32),
+        }
+        raw = {"stance_pendulum_torque": pend.torque, "stance_hip_torque": hip_tau, "foot_target": xf_target,
+               "swing_foot": xf_now, "swing_foot_traj": xf_traj, "swing_foot_model": xf_model,
+               "grf": pend.grf, "clip_iterations": pend.iterations, "torso_angle_P": pm.torso_angle(q_p),
+               "phase": g_state.phase, "stance": stance, "touchdown": g_state.touchdown, "liftoff": g_state.liftoff,
+               "swing_s": swing_s}
+        return action, new_state, raw
+
+    # ---- the tick's steps -------------------------------------------------------------------------
+    def _measure(self, obs, state) -> "_Frame":
+        """The tick's measurements and the heading frame of Eq. 17 (``_Frame``, no kinematics yet)."""
+        get = lambda k: obs[k].to(self.dtype)  # noqa: E731
+        R = quat_to_mat(get("torso_quat"))
+        v_torso = get("torso_linvel")
+        yaw = torch.atan2(R[:, 1, 0], R[:, 0, 0])
+        frame_yaw = state.heading if self.p.heading_hold else yaw
+        return _Frame(pos=get("torso_pos"), R=R, w_world=(R @ get("torso_angvel")[..., None])[..., 0],
+                      v_torso=v_torso, q=get("joint_pos"), qd=get("joint_vel"), contact=obs["contact"] > 0.5,
+                      com_vel=get("com_vel") + v_torso, speed_cmd=get("target_speed")[:, 0], yaw=yaw,
+                      cy=torch.cos(frame_yaw), sy=torch.sin(frame_yaw))
+
+    def _phase(self, f: "_Frame", state, swing_s_residual, held_step, step):
+        """Sec. 5.1: the swing duration of each env and the gait phases advanced one tick;
+        returns the new GaitState, the swing duration (s, (B,)) and the held step decision."""
+        p = self.p
         swing_s = p.gait.swing_s
         if self._lateral_speedup:  # per env; skipped where all are off
             # Quicker swings while the COM moves sideways towards the swing leg faster than in
             # normal walking (after a lateral push): the foot lands before the body outruns it.
-            v_lat = -sy * com_vel[:, 0] + cy * com_vel[:, 1]
+            v_lat = -f.sy * f.com_vel[:, 0] + f.cy * f.com_vel[:, 1]
             toward_swing = torch.where(state.gait.swing == gait.LEFT, v_lat, -v_lat)
             swing_s = swing_s - p.lateral_swing_speedup_s_per_mps * (toward_swing - p.lateral_swing_speed_mps).clamp(min=0)
         if swing_s_residual is not None:
@@ -461,28 +545,36 @@ class CoreController:
         if step is not None:  # the held decision's duration (the new one is latched below)
             swing_s = swing_s + held_step[:, 1]
         gait_params = replace(p.gait, swing_s=swing_s.clamp(min=MIN_SWING_S))
-        g_state = gait.advance(state.gait, gait_params, contact, speed, dt)
+        speed = f.com_vel[:, :2].norm(dim=-1)
+        g_state = gait.advance(state.gait, gait_params, f.contact, speed, self.dt)
         if step is not None:  # a new decision at lift-off, held to touchdown
             held_step = torch.where(g_state.liftoff[:, None], step, held_step)
             swing_s = base_swing_s + held_step[:, 1]
-        swing_s = swing_s.clamp(min=MIN_SWING_S)
-        stance, swing_side = g_state.stance, g_state.swing
-        single = g_state.swinging()
+        return g_state, swing_s.clamp(min=MIN_SWING_S), held_step
 
-        # Kinematics at the measured pose and at the swing model's pose (stance leg measured,
-        # swing leg at its integrated target, where Eq. 26's Jacobians are evaluated), in one call.
-        q_prev = torch.where(g_state.liftoff[:, None], _leg(q[..., None], swing_side)[..., 0],
+    def _with_kinematics(self, f: "_Frame", state, g_state) -> "_Frame":
+        """``f`` with the kinematics at the measured pose and at the swing model's pose (stance
+        leg measured, swing leg at its integrated target, where Eq. 26's Jacobians are
+        evaluated), from one call, and the COM."""
+        swing_side, stance = g_state.swing, g_state.stance
+        q_prev = torch.where(g_state.liftoff[:, None], _leg(f.q[..., None], swing_side)[..., 0],
                              _leg(state.q_des[..., None], swing_side)[..., 0])
-        q_model = _assemble(_leg(q[..., None], stance)[..., 0], q_prev, stance)
-        kin, kin_des = self._kinematics(q, q_model)
-        com = pos + (R @ kin.com[..., None])[..., 0]
+        q_model = _assemble(_leg(f.q[..., None], stance)[..., 0], q_prev, stance)
+        kin, kin_des = self._kinematics(f.q, q_model)
+        com = f.pos + (f.R @ kin.com[..., None])[..., 0]
+        axes_w = (f.R[:, None] @ kin.joint_axis[..., None])[..., 0]  # (B, 12, 3) world joint axes
+        return replace(f, kin=kin, kin_des=kin_des, q_prev=q_prev, com=com, axes_w=axes_w)
 
-        # ---- stance leg: torso stabilization (Eqs. 1-14) ----
+    def _pendulum(self, f: "_Frame", stance):
+        """Eqs. 1-14 on the stance pendulum: its state from the measured leg and torso
+        directions, and its torques (``stance.StanceOutput``); returns (q_p, output)."""
+        p = self.p
+        R, kin, w_world = f.R, f.kin, f.w_world
         ankle_t = _leg(kin.joint_pos, stance)[:, ANKLE_Y]
         hip_t = _leg(kin.joint_pos, stance)[:, HIP_Z]
         leg_vec = (R @ (hip_t - ankle_t)[..., None])[..., 0]
         leg_len = leg_vec.norm(dim=-1, keepdim=True)
-        hip_vel = v_torso + torch.linalg.cross(w_world, (R @ hip_t[..., None])[..., 0])
+        hip_vel = f.v_torso + torch.linalg.cross(w_world, (R @ hip_t[..., None])[..., 0])
         leg_dir = leg_vec / leg_len
         leg_dir_rate = (hip_vel - (hip_vel * leg_dir).sum(-1, keepdim=True) * leg_dir) / leg_len
         torso_z = R[:, :, 2]
@@ -493,13 +585,16 @@ class CoreController:
         else:
             pend = st.stance_torques(q_p, qd_p, self.pendulum, self.torso_gains, mu=p.friction_mu, clip=p.clip,
                                      decay=p.decay)
-        axes_w = R[:, None] @ kin.joint_axis[..., None]  # (B, 12, 3, 1) world axes
-        axes_w = axes_w[..., 0]
+        return q_p, pend
 
-        # Swing leg command first: its hip reaction on the torso is cancelled by the stance hip.
-        swing_cmd, xf_target, q_des_swing, xf_now, xf_traj, xf_model = self._swing(
-            state, g_state, kin, kin_des, q_prev, R, w_world, com, com_vel, qd, cy, sy, q_p, swing_s, speed_cmd,
-            foot_residual, held_step if step is not None else None)
+    def _stance_leg(self, f: "_Frame", state, g_state, pend, swing_cmd, stance_qd_residual, stance_ankle, obs):
+        """The stance leg's command (dict of (B, 6) q, qd, tau, kp, kd) and its hip torques
+        (B, 3): the pendulum's torso torque (less the swing hip's reaction and plus the
+        offset-gravity moment, where switched on) mapped to the hip joints, the hip yaw, the
+        soft knee, the level-keeping ankle, and the residual's stance terms."""
+        p, B, dtype = self.p, self.batch, self.dtype
+        R, kin, q, qd, axes_w = f.R, f.kin, f.q, f.qd, f.axes_w
+        stance, swing_side, single = g_state.stance, g_state.swing, g_state.swinging()
         swing_tau_est = (swing_cmd["kp"] * (swing_cmd["q"] - _leg(q[..., None], swing_side)[..., 0])
                          + swing_cmd["kd"] * (swing_cmd["qd"] - _leg(qd[..., None], swing_side)[..., 0])
                          + swing_cmd["tau"])
@@ -508,7 +603,7 @@ class CoreController:
         use_reaction = (single & torch.tensor(p.swing_reaction_compensation))[:, None]
         torso_torque = pend.torso_torque_world - torch.where(use_reaction, reaction, torch.zeros_like(reaction))
         if p.offset_gravity_compensation:
-            torso_torque = torso_torque + self._offset_gravity_torque(kin, R, pos, com, stance, torso_z)
+            torso_torque = torso_torque + self._offset_gravity_torque(kin, R, f.pos, f.com, stance, R[:, :, 2])
         stance_axes = _leg(axes_w, stance)[:, :3]  # (B, 3 joints, 3)
         hip_tau = -torch.linalg.solve(stance_axes.transpose(1, 2), torso_torque)
 
@@ -526,7 +621,7 @@ class CoreController:
             # part. The torque is applied at the control rate and clipped to what the sole's
             # friction can resist about the vertical (a torsional friction cone, alongside
             # Eq. 11's): past it the stance foot spins (a loaded foot slips at 60-80 N m, 900 N).
-            yaw_err = torch.remainder(yaw - state.heading + torch.pi, 2 * torch.pi) - torch.pi
+            yaw_err = torch.remainder(f.yaw - state.heading + torch.pi, 2 * torch.pi) - torch.pi
             a_z = _leg(kin.joint_axis, stance)[:, HIP_Z, 2]
             hip_z_err = (yaw_err / a_z).clamp(-p.max_yaw_step_rad, p.max_yaw_step_rad)
             qd_st = _leg(qd[..., None], stance)[..., 0]
@@ -544,37 +639,18 @@ class CoreController:
         st_kd[:, ANKLE_Y:] = p.ankle_level_kd[:, None]
         if stance_ankle is not None:
             st_tau[:, ANKLE_Y] = st_tau[:, ANKLE_Y] + stance_ankle
+        return {"q": st_q, "qd": st_qd, "tau": st_tau, "kp": st_kp, "kd": st_kd}, hip_tau
 
-        # ---- double support: the trailing leg holds where it landed ----
-        tr_q = _leg(state.q_des[..., None], swing_side)[..., 0]
-        hold = {"q": tr_q, "qd": zeros6, "tau": zeros6.clone(), "kp": p.trailing_kp[:, None].expand(B, 6).clone(),
-                "kd": p.trailing_kd[:, None].expand(B, 6).clone()}
-        trail_level = self._ankle_level_torque(kin, R, swing_side, axes_w)
-        hold["tau"][:, ANKLE_Y:] = p.ankle_level_kp[:, None] * trail_level
+    def _trailing_hold(self, f: "_Frame", state, side):
+        """Double support: the trailing leg ``side`` holds where it landed (its integrated
+        target), the ankle keeping the foot level."""
+        p, B = self.p, self.batch
+        zeros6 = torch.zeros(B, 6, dtype=self.dtype)
+        hold = {"q": _leg(state.q_des[..., None], side)[..., 0], "qd": zeros6, "tau": zeros6.clone(),
+                "kp": p.trailing_kp[:, None].expand(B, 6).clone(), "kd": p.trailing_kd[:, None].expand(B, 6).clone()}
+        hold["tau"][:, ANKLE_Y:] = p.ankle_level_kp[:, None] * self._ankle_level_torque(f.kin, f.R, side, f.axes_w)
         hold["kp"][:, ANKLE_Y:] = 0.0
-        other = {k: torch.where(single[:, None], swing_cmd[k], hold[k]) for k in hold}
-        stance_cmd = {"q": st_q, "qd": st_qd, "tau": st_tau, "kp": st_kp, "kd": st_kd}
-        cmd = {k: _assemble(stance_cmd[k], other[k], stance) for k in stance_cmd}
-
-        # Integrated targets: swing leg from Eq. 26; the other leg follows its measurement.
-        q_des = _assemble(q_st, torch.where(single[:, None], q_des_swing, tr_q), stance)
-        q_des = torch.where(g_state.touchdown[:, None], q, q_des)  # freeze the landing pose for DS
-        new_state = dict(gait={f: getattr(g_state, f) for f in _GAIT_FIELDS}, q_des=q_des,
-                         liftoff_xf=torch.where(g_state.liftoff[:, None], xf_now, state.liftoff_xf),
-                         heading=state.heading, step=held_step)
-        f32 = torch.float32
-        action = {
-            "q_target": cmd["q"].clamp(self.q_low, self.q_high).to(f32),
-            "qd_target": cmd["qd"].clamp(-20, 20).to(f32),
-            "tau_ff": cmd["tau"].clamp(-self.tau_limit, self.tau_limit).to(f32),
-            "kp": cmd["kp"].to(f32), "kd": cmd["kd"].to(f32),
-        }
-        raw = {"stance_pendulum_torque": pend.torque, "stance_hip_torque": hip_tau, "foot_target": xf_target,
-               "swing_foot": xf_now, "swing_foot_traj": xf_traj, "swing_foot_model": xf_model,
-               "grf": pend.grf, "clip_iterations": pend.iterations, "torso_angle_P": pm.torso_angle(q_p),
-               "phase": g_state.phase, "stance": stance, "touchdown": g_state.touchdown, "liftoff": g_state.liftoff,
-               "swing_s": swing_s}
-        return action, new_state, raw
+        return hold
 
     # ---- pieces ---------------------------------------------------------------------------------
     def _offset_gravity_torque(self, kin, R, pos, com, stance, torso_z):
@@ -623,12 +699,13 @@ class CoreController:
         halves = [{f.name: getattr(both, f.name)[k * B:(k + 1) * B] for f in fields(both)} for k in (0, 1)]
         return type(both)(**halves[0]), type(both)(**halves[1])
 
-    def _swing(self, state, g_state, kin, kin_des, q_prev, R, w_world, com, com_vel, qd, cy, sy, q_p, swing_s,
-               speed_cmd, foot_residual=None, step=None):
+    def _swing(self, f: "_Frame", state, g_state, q_p, swing_s, foot_residual=None, step=None):
         """Swing-leg command: Eq. 17 target (plus the foot residual, heading frame, and the held
         step decision's angle and clearance timing, ``Residual.step``), a clearance trajectory
         in X_f, Eq. 26 velocities."""
         p, dt = self.p, self.dt
+        kin, kin_des, q_prev, R, w_world = f.kin, f.kin_des, f.q_prev, f.R, f.w_world
+        com, com_vel, qd, cy, sy, speed_cmd = f.com, f.com_vel, f.qd, f.cy, f.sy, f.speed_cmd
         B, dtype = self.batch, self.dtype
         side = g_state.swing
         xf_now = sw.foot_position_rel_com(kin, R, com[:, 2], side)
