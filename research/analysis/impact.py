@@ -37,7 +37,12 @@ STATURE_DIRECTIONS = {"forward": math.pi / 2, "rearward": -math.pi / 2, "lateral
 """Fig. 8's three directions (rad, Fig. 7 convention; lateral: towards the left)."""
 OUTCOMES = ("fell", "not_recovered", "cap", "fell_unpushed", "unstable")
 IMPACT_COLUMNS = ("controller", "height_m", "direction_rad", "direction", "repeat", "max_force_survived_n",
-                  "ended_at_force_n", "outcome", "walked_unpushed", "impacts_survived", "end_s")
+                  "ended_at_force_n", "outcome", "walked_unpushed", "impacts_survived", "end_s",
+                  "eq14_engaged_fraction")
+"""``eq14_engaged_fraction``: the fraction of the trial's control ticks on which Eq. 10's
+stance solution asked for a ground reaction force outside Eq. 11's friction cone (core-clipped:
+its decay loop, Eq. 14, engaged; raw-core: it would have), over the whole trial from launch
+to its end, pushes and recoveries included."""
 
 
 @dataclass(frozen=True)
@@ -107,6 +112,7 @@ class _Escalator:
         self.outcome = np.array([""] * n, dtype=object)
         self.end_s = np.full(n, np.nan)
         self.walked_unpushed = np.ones(n, dtype=bool)
+        self.cone_ticks, self.ticks = np.zeros(n), np.zeros(n)  # Eq. 14's engagement while the trial runs
         env.perturbations.add(np.arange(n), self.force, self.directions, self.impact_start, esc.duration_s)
 
     def _end(self, ids, outcome, t):
@@ -116,6 +122,9 @@ class _Escalator:
 
     def __call__(self, k, obs, state, raw) -> None:
         esc, t = self.esc, (k + 1) * CONTROL_DT
+        if "left_cone" in raw:  # a core controller, or a policy on one
+            self.ticks += ~self.done
+            self.cone_ticks += raw["left_cone"].numpy() & ~self.done
         pos = obs["torso_pos"].numpy()
         com_xy = pos[:, :2] + obs["com_pos"].numpy()[:, :2]
         self.xy[k % (self.window + 1)] = com_xy
@@ -177,7 +186,8 @@ def run_escalation(controller: str, heights, directions, repeats_idx, esc: Escal
     s = esc_state
     return {"max_force_survived_n": s.survived, "ended_at_force_n": np.where(s.walked_unpushed, s.force, 0.0),
             "outcome": s.outcome, "walked_unpushed": s.walked_unpushed, "impacts_survived": s.impacts,
-            "end_s": s.end_s}
+            "end_s": s.end_s,
+            "eq14_engaged_fraction": np.divide(s.cone_ticks, s.ticks, out=np.full(n, np.nan), where=s.ticks > 0)}
 
 
 def _rows(controller, heights, directions, names, repeats_idx, res) -> list[dict]:
@@ -186,7 +196,8 @@ def _rows(controller, heights, directions, names, repeats_idx, res) -> list[dict
              "max_force_survived_n": float(res["max_force_survived_n"][i]),
              "ended_at_force_n": float(res["ended_at_force_n"][i]), "outcome": res["outcome"][i],
              "walked_unpushed": bool(res["walked_unpushed"][i]), "impacts_survived": int(res["impacts_survived"][i]),
-             "end_s": round(float(res["end_s"][i]), 2)} for i in range(len(heights))]
+             "end_s": round(float(res["end_s"][i]), 2),
+             "eq14_engaged_fraction": round(float(res["eq14_engaged_fraction"][i]), 5)} for i in range(len(heights))]
 
 
 def _stats(values) -> dict:
@@ -213,7 +224,9 @@ def impact_scan(controller: str = "core-clipped", height_m: float = 1.8, directi
     per_dir = []
     for j, d in enumerate(directions):
         sel = res["max_force_survived_n"][j * repeats:(j + 1) * repeats]
-        per_dir.append({"direction_rad": round(float(d), 4), **_stats(sel)})
+        engaged = res["eq14_engaged_fraction"][j * repeats:(j + 1) * repeats]
+        per_dir.append({"direction_rad": round(float(d), 4), **_stats(sel),
+                        "eq14_engaged_fraction": None if np.isnan(engaged).all() else round(float(np.nanmean(engaged)), 5)})
     means = [p["mean_n"] for p in per_dir]
     return {"controller": controller, "height_m": height_m, "speed_cmd_mps": speed_mps, "repeats": repeats,
             "seed0": seed0, "escalation": asdict(esc), "directions": per_dir,

@@ -510,7 +510,8 @@ class CoreController:
         }
         raw = {"stance_pendulum_torque": pend.torque, "stance_hip_torque": hip_tau, "foot_target": xf_target,
                "swing_foot": xf_now, "swing_foot_traj": xf_traj, "swing_foot_model": xf_model,
-               "grf": pend.grf, "clip_iterations": pend.iterations, "torso_angle_P": pm.torso_angle(q_p),
+               "grf": pend.grf, "clip_iterations": pend.iterations, "left_cone": pend.left_cone,
+               "torso_angle_P": pm.torso_angle(q_p),
                "phase": g_state.phase, "stance": stance, "touchdown": g_state.touchdown, "liftoff": g_state.liftoff,
                "swing_s": swing_s}
         return action, new_state, raw

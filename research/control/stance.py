@@ -132,6 +132,9 @@ class StanceOutput:
     max_iters where the bound was reached first."""
     torso_torque_world: torch.Tensor
     """(B, 3) torque the leg applies to the upper body at the hip (N m, world), without yaw."""
+    left_cone: torch.Tensor
+    """(B,) bool: Eq. 10's solution asked for a ground reaction force outside Eq. 11's cone, so
+    that core-clipped's decay loop engaged (raw-core: would have engaged)."""
 
 
 def _torso_torque_world(q: torch.Tensor, hip_torque: torch.Tensor) -> torch.Tensor:
@@ -198,7 +201,8 @@ def _stance_torques(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams, g
     total_mass = params.leg_mass + params.upper_mass
     grf = _grf(terms, qdd, total_mass)
     iterations = torch.zeros(q.shape[0], dtype=torch.int64, device=q.device)
-    if clip and (traced or not bool(_in_friction_cone(grf, mu).all())):
+    left_cone = ~_in_friction_cone(grf, mu)
+    if clip and (traced or bool(left_cone.any())):
         qdd0 = torch.linalg.solve(terms.D, -terms.bias_force)
         shrink = 1 - (1 - decay) ** torch.arange(max_iters + 1, dtype=q.dtype, device=q.device)  # after n steps
         grf_steps = grf - shrink[:, None, None] * (grf - _grf(terms, qdd0, total_mass))  # (max_iters + 1, B, 3)
@@ -208,4 +212,4 @@ def _stance_torques(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams, g
         grf = _grf(terms, qdd, total_mass)
     torque = (terms.D @ qdd.unsqueeze(-1)).squeeze(-1) + terms.bias_force
     return StanceOutput(torque=torque, qdd=qdd, grf=grf, iterations=iterations,
-                        torso_torque_world=_torso_torque_world(q, torque[:, 2:]))
+                        torso_torque_world=_torso_torque_world(q, torque[:, 2:]), left_cone=left_cone)

@@ -18,6 +18,9 @@ def test_an_escalation_stops_at_the_first_fall():
     assert res["outcome"].tolist() == ["fell"]
     assert res["max_force_survived_n"][0] == 0.0 and res["impacts_survived"][0] == 0
     assert res["ended_at_force_n"][0] == 1500.0 and res["end_s"][0] < 2.0 + 3.0
+    # The push drives Eq. 10's ground reaction force out of the friction cone: Eq. 14 engages
+    # (in unpushed walking it did on no tick: 6 seeds x 5 s, committed parameters).
+    assert 0.0 < res["eq14_engaged_fraction"][0] < 1.0
 
 
 def test_an_escalation_steps_the_force_and_ends_at_its_cap():
@@ -37,7 +40,8 @@ def test_impact_scan_writes_one_row_per_trial(tmp_path):
                                         "max_force_survived_n"]
     assert len(lines) == 1 + 4
     assert [d["direction_rad"] for d in r["directions"]] == [0.0, 1.0]
-    assert {"mean_n", "min_n", "max_n"} <= set(r["directions"][0])
+    assert {"mean_n", "min_n", "max_n", "eq14_engaged_fraction"} <= set(r["directions"][0])
+    assert lines[0].split(",")[-1] == "eq14_engaged_fraction"
 
 
 def test_direction_range_of_fig_7_and_bad_ranges():
