@@ -22,8 +22,11 @@ OFF = {
     "heading_hold": False, "stance_knee_support": 0.0, "foot_feedback_per_s": 0.0,
     "offset_gravity_compensation": False, "swing_inertia_ff": 0.0, "swing_reaction_compensation": False,
     "no_crossing": False, "lateral_swing_speedup_s_per_mps": 0.0, "ankle_level_kp": 0.0,
+    "ds_torso_speed": True, "reflex_knee_free": True,
 }
-"""Each correction's switch and its off value."""
+"""Each correction's switch and its off value (the last two: the paper's double support from the
+torso's speed and its reflex without knee damping, where the committed file keeps the COM's
+speed and the damping)."""
 
 
 def measure(walk_seeds: int = 10, walk_s: float = 20.0, push_seeds: int = 6, progress: bool = False) -> list[dict]:

@@ -70,7 +70,9 @@ class CoreParams:
     ``lateral_swing_speedup_s_per_mps``); four default to on, so the defaults are not the
     paper's structure: ``ankle_level_kp``, ``swing_reaction_compensation``,
     ``offset_gravity_compensation`` and ``foot_feedback_per_s`` (without the last every seed
-    falls). The committed file has every one of them on.
+    falls). The committed file has every one of them on. Two switches give the paper's own
+    structure by default, ``ds_torso_speed`` and ``reflex_knee_free``; the committed file
+    sets both False (tuned without them; measured in the README's corrections table).
     """
 
     gait: gait.GaitParams = field(default_factory=gait.GaitParams)
@@ -161,6 +163,14 @@ class CoreParams:
     towards the swing leg above ``lateral_swing_speed_mps`` (s per m/s)."""
     lateral_swing_speed_mps: float = 0.25
     """Lateral COM speed towards the swing leg that normal walking reaches (m/s)."""
+    ds_torso_speed: bool = True
+    """True (the paper): the double-support duration is linear in the torso's horizontal
+    speed; False: in the COM's (the committed file, which the committed policies were trained
+    on; the two differ by a tick at some touchdowns, see the README's corrections table)."""
+    reflex_knee_free: bool = True
+    """True (the paper): during the reflexive knee flexion after a premature contact the
+    knee's target controller is off, kp and kd 0, and the reflex torque acts alone; False:
+    kp 0 only, the damping still tracking Eq. 26's knee rate (the committed file)."""
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), indent=2)
@@ -204,7 +214,7 @@ def load_params(controller: str = "core-clipped", path: str | Path | None = None
 
 
 UNIFORM_FIELDS = ("clip", "friction_mu", "decay", "heading_hold", "swing_reaction_compensation", "no_crossing",
-                  "offset_gravity_compensation")
+                  "offset_gravity_compensation", "ds_torso_speed", "reflex_knee_free")
 """CoreParams fields that must be the same for every env of one controller."""
 
 
@@ -546,7 +556,7 @@ class CoreController:
         if step is not None:  # the held decision's duration (the new one is latched below)
             swing_s = swing_s + held_step[:, 1]
         gait_params = replace(p.gait, swing_s=swing_s.clamp(min=MIN_SWING_S))
-        speed = f.com_vel[:, :2].norm(dim=-1)
+        speed = (f.v_torso if p.ds_torso_speed else f.com_vel)[:, :2].norm(dim=-1)  # sets the double support
         g_state = gait.advance(state.gait, gait_params, f.contact, speed, self.dt)
         if step is not None:  # a new decision at lift-off, held to touchdown
             held_step = torch.where(g_state.liftoff[:, None], step, held_step)
@@ -798,6 +808,8 @@ class CoreController:
         tau = tau_g + p.swing_inertia_ff[:, None] * tau_inertia
         reflex = g_state.reflex_t > 0
         kp[:, KNEE] = torch.where(reflex, torch.zeros_like(kp[:, KNEE]), kp[:, KNEE])
+        if p.reflex_knee_free:  # the knee's target controller off altogether
+            kd[:, KNEE] = torch.where(reflex, torch.zeros_like(kd[:, KNEE]), kd[:, KNEE])
         tau[:, KNEE] = torch.where(reflex, tau[:, KNEE] + p.reflex_knee_nm, tau[:, KNEE])
         cmd = {"q": q_des, "qd": qd_sw, "tau": tau, "kp": kp, "kd": kd}
         return cmd, target, q_des, xf_now, traj, xf_model

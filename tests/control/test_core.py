@@ -315,3 +315,47 @@ def test_compiled_tick_equals_the_eager_one():
         assert torch.equal(r_c["clip_iterations"], raw["clip_iterations"])
         state = next_state
         obs = env.step(obs.update(action))["next"]
+
+
+def test_double_support_lasts_linear_in_the_torso_speed_or_the_coms():
+    """``ds_torso_speed``: the double support ends after ds_base + ds_per_speed x the torso's
+    horizontal speed (the paper), else the COM's. A torso moving at 1.5 m/s over a COM at rest
+    ends it at the COM's duration but not at the torso's."""
+    from dataclasses import replace
+
+    env = ExoBipedEnv(EnvConfig(num_envs=1, init_forward_speed_mps=(0.0, 0.0)), seed=2)
+    obs = env.reset().clone()
+    obs["torso_linvel"][0] = torch.tensor([1.5, 0.0, 0.0])
+    obs["com_vel"][0] = torch.tensor([-1.5, 0.0, 0.0])  # relative to the torso: the COM at rest
+    base = load_params()
+    g = base.gait
+    for torso, ends in ((False, True), (True, False)):
+        ctrl = CoreController([1.8], replace(base, ds_torso_speed=torso))
+        state = ctrl.initial_state(obs)
+        t = g.ds_base_s + 0.5 * g.ds_per_speed_s * 1.5 - ctrl.dt  # between the two durations after one tick
+        state = replace(state, gait=replace(state.gait, t_phase=torch.tensor([t])))
+        _, new, _ = ctrl(obs, state)
+        assert bool(new.gait.liftoff[0]) is ends, torso
+
+
+def test_the_reflex_turns_the_knees_target_controller_off():
+    """After a premature contact the swing knee gets the reflex torque with kp 0, and with
+    ``reflex_knee_free`` (the paper) kd 0 too; without the reflex both gains act."""
+    from dataclasses import replace
+
+    from research.control.core import KNEE
+
+    ctrl, obs, state = _single_support_obs(0.0)
+    knee = int(state.gait.swing[0]) * 6 + KNEE
+    reflexing = replace(state, gait=replace(state.gait, reflex_t=torch.tensor([0.1])))
+    p = ctrl.params
+    for free in (False, True):
+        c = CoreController([1.8], replace(p, reflex_knee_free=free))
+        action, _, _ = c(obs, reflexing)
+        assert float(action["kp"][0, knee]) == 0.0
+        assert float(action["kd"][0, knee]) == (0.0 if free else pytest.approx(p.swing_kd))
+        plain, _, _ = c(obs, state)
+        assert float(plain["kp"][0, knee]) == pytest.approx(p.swing_kp)
+        assert float(plain["kd"][0, knee]) == pytest.approx(p.swing_kd)
+        assert float(action["tau_ff"][0, knee]) == pytest.approx(float(plain["tau_ff"][0, knee]) + p.reflex_knee_nm,
+                                                                 abs=1e-3)
