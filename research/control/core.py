@@ -522,7 +522,8 @@ class CoreController:
                "swing_foot": xf_now, "swing_foot_traj": xf_traj, "swing_foot_model": xf_model,
                "grf": pend.grf, "clip_iterations": pend.iterations, "left_cone": pend.left_cone,
                "torso_angle_P": pm.torso_angle(q_p),
-               "phase": g_state.phase, "stance": stance, "touchdown": g_state.touchdown, "liftoff": g_state.liftoff,
+               "phase": g_state.phase, "toe_off": g_state.toe_off(self.p.gait), "stance": stance,
+               "touchdown": g_state.touchdown, "liftoff": g_state.liftoff,
                "swing_s": swing_s}
         return action, new_state, raw
 

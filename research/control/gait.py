@@ -89,6 +89,13 @@ class GaitState:
         """(B,) bool: single support (a leg is in the air)."""
         return self.phase == SINGLE
 
+    def toe_off(self, params: "GaitParams") -> torch.Tensor:
+        """(B,) bool: the toe-off phase, the first ``toe_off_s`` of single support. The trailing
+        foot leaves the ground along the swing's IK trajectory (its clearance arch starts at
+        lift-off), and a contact of that foot then is the toe-off itself, not a premature one;
+        a contact after it, before ``min_swing_fraction`` of the swing, starts the reflex."""
+        return self.swinging() & (self.t_phase <= params.toe_off_s)
+
 
 def double_support_duration(params: GaitParams, speed: torch.Tensor) -> torch.Tensor:
     """(B,) double-support time, linear in torso speed (m/s), s."""

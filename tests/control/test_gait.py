@@ -47,6 +47,25 @@ def test_premature_contact_triggers_the_reflex_and_keeps_swinging():
     assert abs(s.reflex_t.item() - (P.reflex_s - DT)) < 1e-6
 
 
+def test_a_contact_in_toe_off_is_the_toe_off_not_a_premature_contact():
+    """The first toe_off_s of the swing is the toe-off phase: the trailing foot may still touch
+    the ground; the same contact just after it starts the reflex."""
+    s = GaitState.initial(1, stance=torch.tensor([RIGHT]))
+    while s.phase.item() == DOUBLE:
+        s = advance(s, P, _contacts(True, True), torch.tensor([0.0]), DT)
+    assert not bool(GaitState.initial(1).toe_off(P)[0])  # double support is not toe-off
+    in_toe_off = 0
+    for _ in range(10):
+        s = advance(s, P, _contacts(True, True), torch.tensor([1.0]), DT)  # the left (swing) foot still down
+        assert s.phase.item() == SINGLE
+        if not bool(s.toe_off(P)[0]):
+            break
+        assert s.reflex_t.item() == 0.0
+        in_toe_off += 1
+    assert abs(in_toe_off * DT - P.toe_off_s) <= DT + 1e-9
+    assert abs(s.reflex_t.item() - P.reflex_s) < 1e-6  # the first contact after toe-off
+
+
 def test_batch_transitions_are_independent():
     s = GaitState(phase=torch.tensor([SINGLE, SINGLE, DOUBLE]), stance=torch.tensor([RIGHT, LEFT, RIGHT]),
                   t_phase=torch.tensor([0.3, 0.3, 0.5]), reflex_t=torch.zeros(3),
