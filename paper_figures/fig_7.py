@@ -3,7 +3,9 @@
 Reads ``paper_figures/data/fig_7_impact_scan.csv`` (one row per trial; written by
 ``research impact-scan --controller C --out ...`` per controller, or by ``reproduce.py
 --recompute``). Lines are the mean over the repeats, shaded between the smallest and the
-largest, as in the paper.
+largest, as in the paper. Below them (from CSVs with the ``eq14_engaged_fraction`` column):
+the share of each trial's ticks on which Eq. 10's stance force left Eq. 11's friction cone,
+where core-clipped's decay loop (Eq. 14) engages and raw-core's would have.
 """
 
 from __future__ import annotations
@@ -29,20 +31,37 @@ def load(path: Path = DATA) -> dict[str, dict[str, np.ndarray]]:
         forces = [[float(r["max_force_survived_n"]) for r in mine if float(r["direction_rad"]) == d] for d in dirs]
         k = min(len(f) for f in forces)
         out[c] = {"direction": np.array(dirs), "force": np.array([f[:k] for f in forces])}
+        if mine[0].get("eq14_engaged_fraction") not in (None, ""):  # CSVs written since the column exists
+            engaged = [[float(r["eq14_engaged_fraction"]) for r in mine if float(r["direction_rad"]) == d]
+                       for d in dirs]
+            out[c]["engaged"] = np.array([e[:k] for e in engaged])
     return out
 
 
 def draw(out: Path, path: Path = DATA) -> Path:
+    """The forces survived; below them, where the CSV has it, the share of each trial's ticks on
+    which Eq. 10's stance force left Eq. 11's friction cone (core-clipped's Eq. 14 engaged)."""
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(6.4, 3.8))
-    for c, d in load(path).items():
+    data = load(path)
+    cone = {c: d for c, d in data.items() if "engaged" in d}
+    if cone:
+        fig, (ax, bx) = plt.subplots(2, 1, figsize=(6.4, 5.4), sharex=True, gridspec_kw={"height_ratios": (3, 1.2)})
+    else:
+        fig, ax = plt.subplots(figsize=(6.4, 3.8))
+    for c, d in data.items():
         f = d["force"]
         ax.plot(d["direction"], f.mean(1), color=color(c), label=f"{label(c)} ({f.shape[1]} repeats)")
         ax.fill_between(d["direction"], f.min(1), f.max(1), color=color(c), alpha=0.2, lw=0)
     ax.axhline(300, color="k", lw=0.8, ls=":", label="300 N")
-    ax.set(xlabel="impact direction (rad): -pi/2 rearward, 0 lateral, pi/2 forward",
-           ylabel="largest impact survived (N, 0.1 s)", title="Impact scan, 1.8 m (Fig. 7)", xlim=(-1.6, 1.6))
+    xlabel = "impact direction (rad): -pi/2 rearward, 0 lateral, pi/2 forward"
+    ax.set(ylabel="largest impact survived (N, 0.1 s)", title="Impact scan, 1.8 m (Fig. 7)", xlim=(-1.6, 1.6))
     ax.legend(loc="upper center", ncol=2)
+    if cone:
+        for c, d in cone.items():
+            bx.plot(d["direction"], 100 * d["engaged"].mean(1), color=color(c), label=label(c))
+        bx.set(xlabel=xlabel, ylabel="force outside\nthe cone (% ticks)")
+    else:
+        ax.set(xlabel=xlabel)
     return save(fig, out)
 
 

@@ -1,6 +1,6 @@
 <mujoco model="exo_biped_1.800m">
   <compiler angle="radian" inertiafromgeom="true" autolimits="true"/>
-  <option timestep="0.002" integrator="implicitfast"/>
+  <option timestep="0.002" gravity="0 0 -9.81" integrator="implicitfast"/>
   <default>
     <joint armature="0.05" damping="1.0"/>
   </default>

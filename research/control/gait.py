@@ -7,8 +7,9 @@ Each env is in one of two support phases, and its legs take the roles::
              phase: the trailing foot is lifted along the IK trajectory, or, after a premature
              contact, by a reflexive knee-flexion torque.
     DOUBLE   both feet down after touchdown; ``stance`` is already the leading leg. Lasts
-             ``ds_base_s + ds_per_speed_s * |v|`` (linear in torso speed, as in the paper),
-             then the trailing leg becomes the swing leg.
+             ``ds_base_s + ds_per_speed_s * |v|``, linear in the horizontal speed ``v`` that
+             the controller passes (the torso's, as in the paper, or the COM's:
+             ``core.CoreParams.ds_torso_speed``), then the trailing leg becomes the swing leg.
 
 Switching comes from the foot contact sensors and the phase clocks (the controllers'
 outputs): a swing foot that touches down after ``min_swing_fraction`` of the nominal swing
@@ -98,7 +99,7 @@ class GaitState:
 
 
 def double_support_duration(params: GaitParams, speed: torch.Tensor) -> torch.Tensor:
-    """(B,) double-support time, linear in torso speed (m/s), s."""
+    """(B,) double-support time (s), linear in the horizontal speed (m/s) the controller passes."""
     return params.ds_base_s + params.ds_per_speed_s * speed.abs()
 
 
@@ -107,7 +108,7 @@ def advance(state: GaitState, params: GaitParams, contact: torch.Tensor, speed: 
 
     Args:
         contact: (B, 2) bool, left and right sole in contact.
-        speed: (B,) horizontal torso speed, m/s.
+        speed: (B,) horizontal speed that sets the double support (torso or COM), m/s.
         dt: control period, s.
     """
     t = state.t_phase + dt
