@@ -132,7 +132,7 @@ def _bench_controller(env, td, seconds: float, compile: bool = False) -> dict:
 
 
 def bench_train(num_envs: int = 256, iterations: int = 4, compile_controller: bool = False,
-                collector: bool = True) -> dict:
+                collector: bool = True, bf16_update: bool = False) -> dict:
     """Training throughput (collect + learn, the ``paper`` preset) against env + core stepping
     alone, in the same process, on the same batch, measured back to back.
 
@@ -147,7 +147,8 @@ def bench_train(num_envs: int = 256, iterations: int = 4, compile_controller: bo
 
     from research.algos.train import Trainer, resolve
 
-    cfg = resolve("global", num_envs=num_envs, iterations=iterations + 1, compile=compile_controller)
+    cfg = resolve("global", num_envs=num_envs, iterations=iterations + 1, compile=compile_controller,
+                  bf16_update=bf16_update)
     with tempfile.TemporaryDirectory() as tmp:
         trainer = Trainer(cfg, tmp, progress=False)
         trainer.iterate()  # warm-up (and compilation)
@@ -166,7 +167,7 @@ def bench_train(num_envs: int = 256, iterations: int = 4, compile_controller: bo
     env_rate = steps / env_s
     return {
         "num_envs": num_envs, "preset": cfg.preset, "frames_per_iteration": cfg.ppo.frames_per_iteration,
-        "iterations_timed": iterations, "controller_compiled": compile_controller,
+        "iterations_timed": iterations, "controller_compiled": compile_controller, "bf16_update": bf16_update,
         "collect_s_per_iteration": round(sum(r["collect_s"] for r in rows) / iterations, 3),
         "update_s_per_iteration": round(sum(r["update_s"] for r in rows) / iterations, 3),
         "train_steps_per_s": round(train_rate, 1), "env_core_steps_per_s": round(env_rate, 1),

@@ -96,7 +96,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.train:
         from research.bench import bench_train
 
-        result = bench_train(args.num_envs, args.iterations, compile_controller=args.compile_controller)
+        result = bench_train(args.num_envs, args.iterations, compile_controller=args.compile_controller,
+                             bf16_update=args.bf16_update)
         print(json.dumps(result, indent=2) if args.json else result)
         return 0
     result = {} if args.kinematics_only else bench_env(args.num_envs, args.seconds, threads=args.threads,
@@ -395,7 +396,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             cfg = resolve(args.method, args.env, args.preset, num_envs=args.num_envs, seed=args.seed,
                           heights_m=args.height, reward=args.reward, compile=args.compile or None, threads=args.threads,
                           init_from=args.init_from, steer=args.steer, iterations=1, action_space=args.action_space,
-                          schedule_block=args.schedule_block,
+                          schedule_block=args.schedule_block, bf16_update=args.bf16_update or None,
                           random_pushes_per_s=args.pushes[0] if args.pushes else None,
                           random_push_range_n=args.pushes[1:] if args.pushes else None)
             iterations = args.iterations or -(-args.steps // cfg.ppo.frames_per_iteration)
@@ -502,6 +503,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--train", action="store_true",
                    help="time PPO training (collect + learn, paper preset) against env + core stepping alone")
     p.add_argument("--iterations", type=_positive_int, default=4, help="timed training iterations (--train)")
+    p.add_argument("--bf16-update", action="store_true",
+                   help="with --train: the PPO update's matrix products in bfloat16 (PPOConfig.bf16_update)")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_bench)
 
@@ -627,6 +630,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=None, help="training seed (default 0)")
     p.add_argument("--reward", type=_reward, default=None, help="exo env reward preset (default eq28_tracking)")
     p.add_argument("--compile", action="store_true", help="compile the core controller's tick (about a minute)")
+    p.add_argument("--bf16-update", action="store_true",
+                   help="the PPO update's forward and backward passes in bfloat16 autocast, weights and Adam in "
+                        "float32 (PPOConfig.bf16_update; off in every preset)")
     p.add_argument("--threads", type=_positive_int, default=None, help="CPU threads of physics and torch (default 2)")
     # const: steering.MAX_TURN_RATE_RAD_S, written out so that building the parser imports no torch
     p.add_argument("--steer", type=_positive_float, nargs="?", const=0.5, default=None, metavar="RATE",

@@ -56,11 +56,20 @@ class ObsNorm(nn.Module):
         return z.clamp(-OBS_CLIP, OBS_CLIP).to(x.dtype)
 
 
+def _float32_output(module, args, out):
+    """Forward hook: the MLP's output in float32, so that under the update's bfloat16 autocast
+    (``ppo.PPOConfig.bf16_update``) only the matrix products run in bfloat16 and the
+    distribution, log-probabilities and losses stay float32 (a no-op on a float32 output)."""
+    return out.float()
+
+
 def _mlp(in_size: int, out_size: int, hidden: tuple[int, ...], activation: str) -> MLP:
     if activation not in ACTIVATIONS:
         raise ValueError(f"unknown activation {activation!r}; choose one of {', '.join(ACTIVATIONS)}")
-    return MLP(in_features=in_size, out_features=out_size, num_cells=list(hidden),
-               activation_class=ACTIVATIONS[activation])
+    mlp = MLP(in_features=in_size, out_features=out_size, num_cells=list(hidden),
+              activation_class=ACTIVATIONS[activation])
+    mlp.register_forward_hook(_float32_output)
+    return mlp
 
 
 def make_actor(obs_size: int, action_size: int, hidden=(400, 400, 400), activation="leaky_relu",

@@ -25,6 +25,8 @@ max episode 32,000     EnvConfig 32,000        truncation, bootstrapped
 (advantages)           normalised per minibatch
 (gradient clipping)    1.0 per network         not in the paper; a common safeguard
 (initial std)          0.1 (action units)      small, so iteration 0 walks as the core does
+(precision)            float32                 ``bf16_update`` (opt-in): the update's matrix
+                                               products in bfloat16 autocast
 =====================  ======================  =============================================
 
 Preset ``paper_fast_actor``: ``paper`` with the actor's learning rate raised to the critic's,
@@ -72,6 +74,12 @@ class PPOConfig:
     activation: str = "leaky_relu"
     init_std: float = 0.1
     """Initial standard deviation of the Gaussian actor (action units)."""
+    bf16_update: bool = False
+    """Run the update's forward and backward passes of both networks under CPU autocast to
+    bfloat16 (the matrix products on the CPU's AMX units where it has them); the weights, the
+    gradients' accumulation, Adam and the losses stay float32 (``networks._float32_output``).
+    Collection and GAE are float32 either way. Off in every preset (the committed policies
+    were trained without it); ``research train --bf16-update``."""
 
     @property
     def frames_per_iteration(self) -> int:
@@ -143,7 +151,8 @@ def update(loss_module: ClipPPOLoss, optimizer, data: TensorDictBase, cfg: PPOCo
             perm, cursor = torch.randperm(n, generator=generator), 0
         mb = data[perm[cursor:cursor + size]]
         cursor += size
-        out = loss_module(mb)
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16_update):
+            out = loss_module(mb)
         total = out["loss_objective"] + out["loss_critic"]
         if "loss_entropy" in out.keys():
             total = total + out["loss_entropy"]

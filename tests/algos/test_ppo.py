@@ -99,3 +99,39 @@ def test_obs_norm_matches_batch_statistics():
     assert torch.allclose(norm.var.float(), x.var(0, unbiased=False), rtol=1e-4)
     z = norm(x)
     assert torch.allclose(z.mean(0), torch.zeros(3), atol=1e-4)
+
+
+def test_the_bf16_update_computes_the_losses_in_float32_and_moves_like_the_float32_one():
+    """``bf16_update``: the networks' products in bfloat16 under autocast, their outputs, the
+    losses, the weights and Adam in float32; one update lands near the float32 one."""
+    torch.manual_seed(0)
+    obs = torch.randn(64, 8)
+
+    def one_update(bf16):
+        torch.manual_seed(1)
+        actor, critic = make_actor(8, 2, (32, 32)), make_critic(8, (32, 32))
+        cfg = ppo.preset("paper", minibatch_size=64, minibatches_per_iteration=1, bf16_update=bf16,
+                         actor_lr=1e-3, critic_lr=1e-3)
+        loss, _ = ppo.make_loss(actor, critic, cfg)
+        td = TensorDict({"obs_norm": obs}, [64])
+        with torch.no_grad():
+            actor(td)
+        td["advantage"] = torch.linspace(-1, 1, 64)[:, None]
+        td["value_target"] = torch.linspace(0, 2, 64)[:, None]
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            out = critic(actor(td.clone()))
+        assert out["loc"].dtype == torch.float32 and out["state_value"].dtype == torch.float32
+        weights = lambda: torch.cat([p.detach().reshape(-1).clone()  # noqa: E731
+                                     for p in [*actor.parameters(), *critic.parameters()]])
+        before = weights()
+        logs = ppo.update(loss, ppo.make_optimizer(actor, critic, cfg), td, cfg, torch.Generator().manual_seed(0))
+        assert all(p.dtype == torch.float32 for p in [*actor.parameters(), *critic.parameters()])
+        return logs, weights() - before
+
+    (logs32, step32), (logs16, step16) = one_update(False), one_update(True)
+    assert logs16["loss_critic"] == pytest.approx(logs32["loss_critic"], rel=0.02)
+    assert abs(logs16["loss_objective"] - logs32["loss_objective"]) < 0.02
+    # Adam's first step is lr x sign(gradient) per weight: the two agree where the gradient is not ~0
+    moved = step32.abs() > 0.5e-3
+    assert moved.float().mean() > 0.5
+    assert (torch.sign(step16[moved]) == torch.sign(step32[moved])).float().mean() > 0.95
