@@ -42,11 +42,12 @@ def label(controller: str) -> str:
 
 
 def save(fig, out: Path) -> Path:
-    """Write ``out`` (PNG) and the same figure as PDF beside it."""
+    """Write ``out`` (PNG) and the same figure as PDF beside it, without a creation date, so
+    that redrawing from the same data rewrites the same bytes."""
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
     fig.savefig(out, dpi=130)
-    fig.savefig(out.with_suffix(".pdf"))
+    fig.savefig(out.with_suffix(".pdf"), metadata={"CreationDate": None})
     fig.clf()
     return out
