@@ -104,11 +104,7 @@ def draw(out: Path, path: Path = DATA) -> Path:
         ax.grid(alpha=0.3)
         if ax.lines:
             ax.legend(loc="upper right" if ax is ax3 else "lower right", fontsize=7)
-    fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=130)
-    fig.savefig(out.with_suffix(".pdf"))
+    out = style.save(fig, out)
     plt.close(fig)
     return out
 
