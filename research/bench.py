@@ -52,7 +52,7 @@ def bench_env(num_envs: int = 64, seconds: float = 20.0, threads: int = 2, heigh
     """
     import mujoco
 
-    from research.envs.exo_env import EnvConfig, ExoBipedEnv
+    from research.envs.exo_env import EnvConfig, ExoBipedEnv, fall_height
     from research.envs.physics import CONTROL_SPEC
 
     # Joints start exactly at zero so that the held pose stands for the whole measurement.
@@ -93,8 +93,9 @@ def bench_env(num_envs: int = 64, seconds: float = 20.0, threads: int = 2, heigh
             env_time += time.perf_counter() - t0
     physics_steps_per_s = raw_steps / raw_time
     env_steps_per_s = env_steps / env_time
-    fell = int((ph.qpos[:, 2] < 0.6 * env.scale).sum())
-    raw_fell = int((raw_state[:, ph._qpos0 + 2] < 0.6 * env.scale).sum())
+    fall_h = fall_height(env.heights)
+    fell = int((ph.qpos[:, 2] < fall_h).sum())
+    raw_fell = int((raw_state[:, ph._qpos0 + 2] < fall_h).sum())
     controller = _bench_controller(env, td, seconds=min(5.0, seconds / 4), compile=compile_controller)
     env.close()
     return {

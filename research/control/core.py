@@ -47,6 +47,7 @@ from research.control import stance as st
 from research.control import swing as sw
 from research.control.pendulum_terms import single_threaded
 from research.envs.body import body_spec
+from research.envs.exo_env import CONTROL_DT
 from research.envs.kinematics import Kinematics, KinematicsOutput
 from research.envs.mjcf import ARMATURE_KG_M2, GRAVITY_M_S2 as GRAVITY, JOINTS
 
@@ -383,7 +384,7 @@ class CoreController:
         heights_m: (B,) statures; the nominal parameters are used for every stature (the paper
             re-tunes nothing; it reports the core controller as brittle off-nominal).
         params: CoreParams (``load_params`` gives the committed ones).
-        dt: control period (s).
+        dt: control period (s): the env's (``exo_env.CONTROL_DT``, the paper's 50 Hz).
         dtype: of the controller's arithmetic. float32 by default: a tick costs about 30% less
             than in float64 at 1024 envs, and walking, pushes and statures gave the same
             outcomes in the acceptance runs (10 seeds x 60 s; see paper_figures/results.md).
@@ -395,7 +396,7 @@ class CoreController:
             float round-off.
     """
 
-    def __init__(self, heights_m, params: CoreParams | Sequence[CoreParams] | None = None, dt: float = 0.02,
+    def __init__(self, heights_m, params: CoreParams | Sequence[CoreParams] | None = None, dt: float = CONTROL_DT,
                  dtype=torch.float32, compile: bool = False):
         self.dt, self.dtype = dt, dtype
         heights = torch.as_tensor(heights_m, dtype=torch.float64).reshape(-1)
