@@ -168,6 +168,11 @@ class CoreParams:
     """True (the paper): the double-support duration is linear in the torso's horizontal
     speed; False: in the COM's (the committed file, which the committed policies were trained
     on; the two differ by a tick at some touchdowns, see the README's corrections table)."""
+    cone_on_measured_force: bool = False
+    """Eq. 11's cone tested on the ground's measured force on the stance foot in single support
+    (the env's ``sole_grf``) plus the change each decay step makes to the model's force,
+    instead of on the model's force alone (``stance.stance_torques``' ``measured_grf``); in
+    double support the model's."""
     reflex_knee_free: bool = True
     """True (the paper): during the reflexive knee flexion after a premature contact the
     knee's target controller is off, kp and kd 0, and the reflex torque acts alone; False:
@@ -215,7 +220,7 @@ def load_params(controller: str = "core-clipped", path: str | Path | None = None
 
 
 UNIFORM_FIELDS = ("clip", "friction_mu", "decay", "heading_hold", "swing_reaction_compensation", "no_crossing",
-                  "offset_gravity_compensation", "ds_torso_speed", "reflex_knee_free")
+                  "offset_gravity_compensation", "ds_torso_speed", "reflex_knee_free", "cone_on_measured_force")
 """CoreParams fields that must be the same for every env of one controller."""
 
 
@@ -460,6 +465,8 @@ class CoreController:
         inputs = {k: obs[k] for k in _OBS_KEYS}
         if self.p.heading_hold:
             inputs["contact_force"] = obs["contact_force"]
+        if self.p.cone_on_measured_force:
+            inputs["sole_grf"] = obs["sole_grf"]
         gait_state = {f: getattr(state.gait, f) for f in _GAIT_FIELDS}
         r = {}
         if residual is not None:  # the given fields, by the tick's argument names
@@ -494,7 +501,11 @@ class CoreController:
         g_state, swing_s, held_step = self._phase(f, state, swing_s_residual, held_step, step)
         f = self._with_kinematics(f, state, g_state)
         stance, swing_side, single = g_state.stance, g_state.swing, g_state.swinging()
-        q_p, pend = self._pendulum(f, stance)
+        measured = None
+        if self.p.cone_on_measured_force:  # the stance foot's measured force, in single support only
+            measured = obs["sole_grf"].to(self.dtype).unflatten(-1, (2, 3))[torch.arange(self.batch), stance]
+            measured = torch.where(single[:, None], measured, torch.full_like(measured, float("nan")))
+        q_p, pend = self._pendulum(f, stance, measured)
         # Swing leg command first: its hip reaction on the torso is cancelled by the stance hip.
         swing_cmd, xf_target, q_des_swing, xf_now, xf_traj, xf_model = self._swing(
             f, state, g_state, q_p, swing_s, foot_residual, held_step if step is not None else None)
@@ -578,9 +589,10 @@ class CoreController:
         axes_w = (f.R[:, None] @ kin.joint_axis[..., None])[..., 0]  # (B, 12, 3) world joint axes
         return replace(f, kin=kin, kin_des=kin_des, q_prev=q_prev, com=com, axes_w=axes_w)
 
-    def _pendulum(self, f: "_Frame", stance):
+    def _pendulum(self, f: "_Frame", stance, measured_grf=None):
         """Eqs. 1-14 on the stance pendulum: its state from the measured leg and torso
-        directions, and its torques (``stance.StanceOutput``); returns (q_p, output)."""
+        directions, and its torques (``stance.StanceOutput``); returns (q_p, output).
+        ``measured_grf``: the stance foot's measured force for Eq. 11 (NaN: the model's)."""
         p = self.p
         R, kin, w_world = f.R, f.kin, f.w_world
         ankle_t = _leg(kin.joint_pos, stance)[:, ANKLE_Y]
@@ -594,10 +606,11 @@ class CoreController:
         q_p, qd_p = pm.pendulum_state(leg_dir, leg_dir_rate, torso_z, torch.linalg.cross(w_world, torso_z))
         if self.compiled:
             pend = st._stance_torques(q_p, qd_p, self.pendulum, self.torso_gains, mu=p.friction_mu, clip=p.clip,
-                                      decay=p.decay, max_iters=st.MAX_DECAY_ITERS, traced=True)
+                                      decay=p.decay, max_iters=st.MAX_DECAY_ITERS, traced=True,
+                                      measured_grf=measured_grf)
         else:
             pend = st.stance_torques(q_p, qd_p, self.pendulum, self.torso_gains, mu=p.friction_mu, clip=p.clip,
-                                     decay=p.decay)
+                                     decay=p.decay, measured_grf=measured_grf)
         return q_p, pend
 
     def _stance_leg(self, f: "_Frame", state, g_state, pend, swing_cmd, stance_qd_residual, stance_ankle, obs):

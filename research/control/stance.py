@@ -160,7 +160,7 @@ MAX_DECAY_ITERS = 20
 @torch.no_grad()
 def stance_torques(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams, gains: StanceGains,
                    mu: float = 0.8, clip: bool = True, decay: float = 0.5,
-                   max_iters: int = MAX_DECAY_ITERS) -> StanceOutput:
+                   max_iters: int = MAX_DECAY_ITERS, measured_grf: torch.Tensor | None = None) -> StanceOutput:
     """The stance-leg core controller: Eq. 10 for qdd, Eq. 2 for the torques, Eq. 11/14 for
     the friction cone. Runs with or without grad enabled; the outputs carry no graph.
 
@@ -186,27 +186,37 @@ def stance_torques(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams, ga
         clip: run the decay loop.
         decay: lambda of Eq. 14, in (0, 1).
         max_iters: bound on the decay steps.
+        measured_grf: (B, 3) the ground's measured force on the stance foot (N, world), NaN
+            where none is to be used; None: Eq. 11 on the model's force alone. Given, the cone
+            is tested on ``measured + (F(qdd_n) - F(qdd))``: the measured force, with the
+            change of the model's force that n decay steps make.
     """
-    return _stance_torques(q, qd, params, gains, mu, clip, decay, max_iters)
+    return _stance_torques(q, qd, params, gains, mu, clip, decay, max_iters, measured_grf=measured_grf)
 
 
 def _stance_torques(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams, gains: StanceGains, mu: float,
-                    clip: bool, decay: float, max_iters: int, traced: bool = False) -> StanceOutput:
+                    clip: bool, decay: float, max_iters: int, traced: bool = False,
+                    measured_grf: torch.Tensor | None = None) -> StanceOutput:
     """``stance_torques`` without its thread and grad settings. ``traced=True`` is the form
     ``torch.compile`` takes whole: the terms by ``_stance_terms_func`` and the decay loop run
     on every call, without the data-dependent check of whether any env left the cone (the
-    outputs are the same: an env inside the cone keeps n = 0 and its qdd)."""
+    outputs are the same: an env inside the cone keeps n = 0 and its qdd).
+
+    ``measured_grf`` (B, 3), NaN where there is none: Eq. 11 is tested on the measured force
+    plus the change that each decay step makes to the model's (the model's own force where
+    NaN), so that the loop acts on the real contact (``stance_torques``)."""
     terms = (_stance_terms_func if traced else _stance_terms)(q, qd, params)
     qdd = _constrained_accelerations(qd, terms, gains)
     total_mass = params.leg_mass + params.upper_mass
     grf = _grf(terms, qdd, total_mass)
     iterations = torch.zeros(q.shape[0], dtype=torch.int64, device=q.device)
-    left_cone = ~_in_friction_cone(grf, mu)
+    offset = 0.0 if measured_grf is None else torch.nan_to_num(measured_grf - grf)  # unmodelled force, or 0
+    left_cone = ~_in_friction_cone(grf + offset, mu)
     if clip and (traced or bool(left_cone.any())):
         qdd0 = torch.linalg.solve(terms.D, -terms.bias_force)
         shrink = 1 - (1 - decay) ** torch.arange(max_iters + 1, dtype=q.dtype, device=q.device)  # after n steps
         grf_steps = grf - shrink[:, None, None] * (grf - _grf(terms, qdd0, total_mass))  # (max_iters + 1, B, 3)
-        inside = _in_friction_cone(grf_steps, mu)  # (max_iters + 1, B)
+        inside = _in_friction_cone(grf_steps + offset, mu)  # (max_iters + 1, B)
         iterations = torch.where(inside.any(0), inside.long().argmax(0), max_iters)
         qdd = qdd - shrink[iterations].unsqueeze(-1) * (qdd - qdd0)
         grf = _grf(terms, qdd, total_mass)

@@ -25,6 +25,8 @@ Observations (all float32, world frame unless noted; +x forward, +y left, +z up)
     target_xy      (N, 2)  target coordinate, m
     target_speed   (N, 1)  m/s
     time           (N, 1)  s since reset
+    sole_grf       (N, 6)  the ground's force on the left then the right foot, world frame, N
+                           (MuJoCo's contact sensor, at the end of the control period)
     unstable       (N, 1)  bool: a numerical blow-up ended this step (keep out of training)
     reward_terms/* (N, 1)  every reward term of rewards.py, whatever the preset
 
@@ -63,7 +65,7 @@ CONTACT_THRESHOLD_N = 1.0
 OBS_SIZES = {
     "torso_pos": 3, "torso_quat": 4, "torso_angle": 1, "torso_linvel": 3, "torso_angvel": 3,
     "com_pos": 3, "com_vel": 3, "joint_pos": 12, "joint_vel": 12, "contact": 2,
-    "contact_force": 2, "sole_pos": 6, "target_xy": 2, "target_speed": 1, "time": 1,
+    "contact_force": 2, "sole_pos": 6, "target_xy": 2, "target_speed": 1, "time": 1, "sole_grf": 6,
 }
 REWARD_TERMS = ("height", "target", "target_leg", "speed", "speed_abs", "speed_tracking", "forward_travel", "torso_stability")
 
@@ -338,6 +340,7 @@ class ExoBipedEnv(EnvBase):
             "joint_pos": range(q + 7, q + ph.nq), "joint_vel": range(v + 6, v + ph.nv),
             "contact_force": sens("left_touch") + sens("right_touch"),
             "sole_pos": sens("left_sole_pos") + sens("right_sole_pos"), "time": [0],
+            "sole_grf": sens("left_grf") + sens("right_grf"),
         }
         offsets = np.cumsum([0, *OBS_SIZES.values()])
         self._cols = {k: slice(offsets[i], offsets[i + 1]) for i, k in enumerate(OBS_SIZES)}

@@ -239,9 +239,13 @@ def default_gains():
 def _sensors() -> str:
     touch = "\n    ".join(f'<touch name="{side}_touch" site="{side}_sole_pad"/>' for side in SIDES)
     soles = "\n    ".join(f'<framepos name="{side}_sole_pos" objtype="site" objname="{side}_sole"/>' for side in SIDES)
+    # The ground's whole force on each foot (world frame, N): MuJoCo's contact sensor, floor first.
+    grf = "\n    ".join(f'<contact name="{side}_grf" geom1="floor" geom2="{side}_foot" data="force" '
+                        f'reduce="netforce" num="1"/>' for side in SIDES)
     return f"""
     {touch}
     {soles}
+    {grf}
     <framequat name="torso_quat" objtype="site" objname="imu"/>
     <gyro name="torso_gyro" site="imu"/>
     <velocimeter name="torso_linvel" site="imu"/>

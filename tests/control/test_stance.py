@@ -27,6 +27,7 @@ from research.control.pendulum import (
 )
 from research.control.pendulum_terms import THREADED_MIN_BATCH, single_threaded
 from research.control.stance import (
+    MAX_DECAY_ITERS,
     StanceGains,
     StanceOutput,
     ground_reaction_force,
@@ -475,3 +476,34 @@ def test_single_threaded_only_below_the_threaded_batch():
         assert torch.get_num_threads() == 2
     finally:
         torch.set_num_threads(before)
+
+
+def test_the_cone_on_a_measured_force_adds_the_models_change_to_the_measurement():
+    """``measured_grf``: NaN gives the model's loop exactly; a measured force outside the cone
+    (a push the model does not see) engages the loop where the model's force is inside, and
+    it stops at the first step whose measured force, shifted by the model's change, is inside."""
+    mu, decay = 0.8, 0.5
+    q = torch.tensor([[0.02, -0.03, 0.05, 0.04], [0.0, 0.05, 0.0, 0.6]], dtype=torch.float64)
+    qd = torch.tensor([[0.1, 0.0, -0.1, 0.1], [0.0, 0.0, 0.0, 3.0]], dtype=torch.float64)
+    params, gains = pendulum_params([1.8] * 2), StanceGains()
+    model = stance_torques(q, qd, params, gains, mu=mu, decay=decay)
+    unmeasured = stance_torques(q, qd, params, gains, mu=mu, decay=decay,
+                                measured_grf=torch.full((2, 3), float("nan"), dtype=torch.float64))
+    for f in fields(StanceOutput):
+        assert torch.equal(getattr(unmeasured, f.name), getattr(model, f.name)), f.name
+    assert int(model.iterations[0]) == 0 and not bool(model.left_cone[0])  # the model's force: inside
+    # A shove the pendulum does not model, along the decay's own path: the measured force is the
+    # zero-torque force plus k times the model's departure from it, outside the cone for this k.
+    grf0 = ground_reaction_force(q, qd, zero_torque_accelerations(q, qd, params), params)
+    k = next(k for k in np.arange(1.0, 50.0, 0.25) if _cone_violation(grf0 + k * (model.grf - grf0), mu)[0] > 0)
+    pushed = stance_torques(q, qd, params, gains, mu=mu, clip=False).grf  # env 1 measured as Eq. 10 models it
+    pushed[0] = grf0[0] + k * (model.grf[0] - grf0[0])
+    out = stance_torques(q, qd, params, gains, mu=mu, decay=decay, measured_grf=pushed)
+    n = int(out.iterations[0])
+    assert bool(out.left_cone[0]) and 0 < n < MAX_DECAY_ITERS
+    tested = lambda grf: _cone_violation(pushed[:1] + grf[:1] - model.grf[:1], mu)[0]  # noqa: E731
+    assert tested(out.grf) < 0  # inside after n steps
+    fewer = stance_torques(q, qd, params, gains, mu=mu, decay=decay, max_iters=n - 1, measured_grf=pushed)
+    assert tested(fewer.grf) > 0  # and not after n - 1
+    assert torch.allclose(out.torque[1], model.torque[1], atol=1e-9)  # measured as modelled: the model's loop
+    assert int(out.iterations[1]) == int(model.iterations[1]) > 0

@@ -79,6 +79,11 @@ def test_mixed_statures_stand_with_joints_held():
     assert (td["contact"] == 1).all()
     assert td["contact_force"].sum(-1).numpy() == pytest.approx(
         [m.body_mass.sum() * 9.81 for m in env.physics.models], rel=0.03)
+    # The contact sensor's whole force on each foot: its normal part is the touch sensor's, and
+    # standing still, the two feet carry the weight with next to no net sideways force.
+    grf = td["sole_grf"].reshape(3, 2, 3)
+    assert torch.allclose(grf[..., 2], td["contact_force"], rtol=1e-4, atol=1e-3)
+    assert grf[..., :2].sum(1).norm(dim=-1).max() < 0.03 * grf[..., 2].sum(1).min()
 
 
 def test_eq28_reward_matches_hand_computation_from_the_observation():
