@@ -370,6 +370,10 @@ class _Frame:
     sy: torch.Tensor
     """(B,) cosine and sine of the yaw of Eq. 17's heading frame (the walking heading with
     ``heading_hold``, else the torso's yaw)."""
+    contact_force: torch.Tensor | None = None
+    """(B, 2) normal force at each sole, N (read with ``heading_hold``)."""
+    sole_grf: torch.Tensor | None = None
+    """(B, 2, 3) the ground's force on each foot, world, N (read with ``cone_on_measured_force``)."""
     kin: KinematicsOutput | None = None
     """Kinematics at the measured pose (torso frame)."""
     kin_des: KinematicsOutput | None = None
@@ -501,16 +505,11 @@ class CoreController:
         g_state, swing_s, held_step = self._phase(f, state, swing_s_residual, held_step, step)
         f = self._with_kinematics(f, state, g_state)
         stance, swing_side, single = g_state.stance, g_state.swing, g_state.swinging()
-        measured = None
-        if self.p.cone_on_measured_force:  # the stance foot's measured force, in single support only
-            measured = obs["sole_grf"].to(self.dtype).unflatten(-1, (2, 3))[torch.arange(self.batch), stance]
-            measured = torch.where(single[:, None], measured, torch.full_like(measured, float("nan")))
-        q_p, pend = self._pendulum(f, stance, measured)
+        q_p, pend = self._pendulum(f, stance, single)
         # Swing leg command first: its hip reaction on the torso is cancelled by the stance hip.
         swing_cmd, xf_target, q_des_swing, xf_now, xf_traj, xf_model = self._swing(
             f, state, g_state, q_p, swing_s, foot_residual, held_step if step is not None else None)
-        stance_cmd, hip_tau = self._stance_leg(f, state, g_state, pend, swing_cmd, stance_qd_residual, stance_ankle,
-                                               obs)
+        stance_cmd, hip_tau = self._stance_leg(f, state, g_state, pend, swing_cmd, stance_qd_residual, stance_ankle)
         hold = self._trailing_hold(f, state, swing_side)
         other = {k: torch.where(single[:, None], swing_cmd[k], hold[k]) for k in hold}
         cmd = {k: _assemble(stance_cmd[k], other[k], stance) for k in stance_cmd}
@@ -550,7 +549,9 @@ class CoreController:
         return _Frame(pos=get("torso_pos"), R=R, w_world=(R @ get("torso_angvel")[..., None])[..., 0],
                       v_torso=v_torso, q=get("joint_pos"), qd=get("joint_vel"), contact=obs["contact"] > 0.5,
                       com_vel=get("com_vel") + v_torso, speed_cmd=get("target_speed")[:, 0], yaw=yaw,
-                      cy=torch.cos(frame_yaw), sy=torch.sin(frame_yaw))
+                      cy=torch.cos(frame_yaw), sy=torch.sin(frame_yaw),
+                      contact_force=get("contact_force") if "contact_force" in obs else None,
+                      sole_grf=get("sole_grf").unflatten(-1, (2, 3)) if "sole_grf" in obs else None)
 
     def _phase(self, f: "_Frame", state, swing_s_residual, held_step, step):
         """Sec. 5.1: the swing duration of each env and the gait phases advanced one tick;
@@ -589,10 +590,11 @@ class CoreController:
         axes_w = (f.R[:, None] @ kin.joint_axis[..., None])[..., 0]  # (B, 12, 3) world joint axes
         return replace(f, kin=kin, kin_des=kin_des, q_prev=q_prev, com=com, axes_w=axes_w)
 
-    def _pendulum(self, f: "_Frame", stance, measured_grf=None):
+    def _pendulum(self, f: "_Frame", stance, single):
         """Eqs. 1-14 on the stance pendulum: its state from the measured leg and torso
-        directions, and its torques (``stance.StanceOutput``); returns (q_p, output).
-        ``measured_grf``: the stance foot's measured force for Eq. 11 (NaN: the model's)."""
+        directions, and its torques (``stance.StanceOutput``); returns (q_p, output). With
+        ``cone_on_measured_force``, Eq. 11 reads the stance foot's measured force in single
+        support (``single`` (B,) bool) and the model's in double support."""
         p = self.p
         R, kin, w_world = f.R, f.kin, f.w_world
         ankle_t = _leg(kin.joint_pos, stance)[:, ANKLE_Y]
@@ -604,6 +606,10 @@ class CoreController:
         leg_dir_rate = (hip_vel - (hip_vel * leg_dir).sum(-1, keepdim=True) * leg_dir) / leg_len
         torso_z = R[:, :, 2]
         q_p, qd_p = pm.pendulum_state(leg_dir, leg_dir_rate, torso_z, torch.linalg.cross(w_world, torso_z))
+        measured_grf = None
+        if p.cone_on_measured_force:
+            measured_grf = f.sole_grf[torch.arange(self.batch), stance]
+            measured_grf = torch.where(single[:, None], measured_grf, torch.full_like(measured_grf, float("nan")))
         if self.compiled:
             pend = st._stance_torques(q_p, qd_p, self.pendulum, self.torso_gains, mu=p.friction_mu, clip=p.clip,
                                       decay=p.decay, max_iters=st.MAX_DECAY_ITERS, traced=True,
@@ -613,7 +619,7 @@ class CoreController:
                                      decay=p.decay, measured_grf=measured_grf)
         return q_p, pend
 
-    def _stance_leg(self, f: "_Frame", state, g_state, pend, swing_cmd, stance_qd_residual, stance_ankle, obs):
+    def _stance_leg(self, f: "_Frame", state, g_state, pend, swing_cmd, stance_qd_residual, stance_ankle):
         """The stance leg's command (dict of (B, 6) q, qd, tau, kp, kd) and its hip torques
         (B, 3): the pendulum's torso torque (less the swing hip's reaction and plus the
         offset-gravity moment, where switched on) mapped to the hip joints, the hip yaw, the
@@ -652,7 +658,7 @@ class CoreController:
             hip_z_err = (yaw_err / a_z).clamp(-p.max_yaw_step_rad, p.max_yaw_step_rad)
             qd_st = _leg(qd[..., None], stance)[..., 0]
             yaw_tau = p.hip_yaw_kp * hip_z_err - p.hip_yaw_kd * qd_st[:, HIP_Z] + hip_tau[:, 0]
-            normal = obs["contact_force"].to(dtype).gather(1, stance[:, None])[:, 0]
+            normal = f.contact_force.gather(1, stance[:, None])[:, 0]
             yaw_limit = p.yaw_torque_per_newton * normal
             st_tau[:, HIP_Z] = yaw_tau.clamp(-yaw_limit, yaw_limit)
         else:  # the paper's locked hip-z
