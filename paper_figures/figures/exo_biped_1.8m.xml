@@ -134,6 +134,8 @@
     <touch name="right_touch" site="right_sole_pad"/>
     <framepos name="left_sole_pos" objtype="site" objname="left_sole"/>
     <framepos name="right_sole_pos" objtype="site" objname="right_sole"/>
+    <contact name="left_grf" geom1="floor" geom2="left_foot" data="force" reduce="netforce" num="1"/>
+    <contact name="right_grf" geom1="floor" geom2="right_foot" data="force" reduce="netforce" num="1"/>
     <framequat name="torso_quat" objtype="site" objname="imu"/>
     <gyro name="torso_gyro" site="imu"/>
     <velocimeter name="torso_linvel" site="imu"/>
