@@ -516,8 +516,7 @@ class CoreController:
 
         # Integrated targets: swing leg from Eq. 26; the other leg follows its measurement.
         q_st = _leg(f.q[..., None], stance)[..., 0]
-        tr_q = _leg(state.q_des[..., None], swing_side)[..., 0]
-        q_des = _assemble(q_st, torch.where(single[:, None], q_des_swing, tr_q), stance)
+        q_des = _assemble(q_st, torch.where(single[:, None], q_des_swing, hold["q"]), stance)
         q_des = torch.where(g_state.touchdown[:, None], f.q, q_des)  # freeze the landing pose for DS
         new_state = dict(gait={name: getattr(g_state, name) for name in _GAIT_FIELDS}, q_des=q_des,
                          liftoff_xf=torch.where(g_state.liftoff[:, None], xf_now, state.liftoff_xf),

@@ -95,7 +95,12 @@ class GaitState:
         foot leaves the ground along the swing's IK trajectory (its clearance arch starts at
         lift-off), and a contact of that foot then is the toe-off itself, not a premature one;
         a contact after it, before ``min_swing_fraction`` of the swing, starts the reflex."""
-        return self.swinging() & (self.t_phase <= params.toe_off_s)
+        return self.swinging() & _within_toe_off(self.t_phase, params)
+
+
+def _within_toe_off(t_phase: torch.Tensor, params: GaitParams) -> torch.Tensor:
+    """(B,) bool: a single-support time ``t_phase`` (s) within the toe-off phase."""
+    return t_phase <= params.toe_off_s
 
 
 def double_support_duration(params: GaitParams, speed: torch.Tensor) -> torch.Tensor:
@@ -116,7 +121,7 @@ def advance(state: GaitState, params: GaitParams, contact: torch.Tensor, speed: 
     single = state.phase == SINGLE
     late_enough = t >= params.min_swing_fraction * params.swing_s
     touchdown = single & swing_contact & late_enough
-    premature = single & swing_contact & ~late_enough & (t > params.toe_off_s)
+    premature = single & swing_contact & ~late_enough & ~_within_toe_off(t, params)
     ds_over = (state.phase == DOUBLE) & (t >= double_support_duration(params, speed))
 
     # Touchdown: the swing leg becomes the (leading) stance leg, double support begins.

@@ -211,7 +211,7 @@ def _stance_torques(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams, g
     grf = _grf(terms, qdd, total_mass)
     iterations = torch.zeros(q.shape[0], dtype=torch.int64, device=q.device)
     offset = 0.0 if measured_grf is None else torch.nan_to_num(measured_grf - grf)  # unmodelled force, or 0
-    left_cone = ~_in_friction_cone(grf + offset, mu)
+    left_cone = ~_in_friction_cone(grf if measured_grf is None else grf + offset, mu)
     if clip and (traced or bool(left_cone.any())):
         qdd0 = torch.linalg.solve(terms.D, -terms.bias_force)
         shrink = 1 - (1 - decay) ** torch.arange(max_iters + 1, dtype=q.dtype, device=q.device)  # after n steps
