@@ -75,6 +75,9 @@ SEARCH_SPACE = {
     "min_foot_separation_m": (0.0, 0.25, False),
     "lateral_swing_speedup_s_per_mps": (0.0, 0.6, False),
     "lateral_swing_speed_mps": (0.1, 0.5, False),
+    "torso_lean_rad": (-0.05, 0.15, False),
+    "torso_lean_per_mps": (0.0, 0.15, False),
+    "torso_lean_per_speed_error": (0.0, 0.4, False),
 }
 
 

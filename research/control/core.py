@@ -88,6 +88,16 @@ class CoreParams:
     """Natural frequency of the torso-angle error dynamics (Eq. 9, pole placement)."""
     torso_damping: float = 1.2
     """Damping ratio of the same (over-damped: oscillation hurts foot placement)."""
+    torso_lean_rad: float = 0.0
+    """Correction (0: off): Eq. 9 holds the torso leaned forward, along Eq. 17's heading, by
+    ``torso_lean_rad + torso_lean_per_mps * command + torso_lean_per_speed_error * (command -
+    COM speed)`` (rad; clamped to +-``MAX_TORSO_LEAN_RAD``) instead of upright. With the ankle
+    unactuated, the stance hip's torque that holds a forward lean does positive work as the
+    leg rotates over the foot: the energy source of a hip-actuated, passive-ankle gait."""
+    torso_lean_per_mps: float = 0.0
+    """Lean per m/s of commanded speed (rad s/m)."""
+    torso_lean_per_speed_error: float = 0.0
+    """Lean per m/s by which the COM is slower than the command (rad s/m)."""
     stance_hip_kd: float = 20.0
     """Extra damping on the torque-controlled stance hips (N m s/rad)."""
     hip_yaw_kp: float = 300.0
@@ -191,6 +201,10 @@ class CoreParams:
         if "gait" in d:
             d["gait"] = gait.GaitParams(**_without_retired(d["gait"], gait.RETIRED))
         return CoreParams(**d)
+
+
+MAX_TORSO_LEAN_RAD = 0.35
+"""Bound on the torso lean of ``CoreParams.torso_lean_rad`` (rad, about 20 degrees)."""
 
 
 RETIRED = {"forward_target_offset_m": 0.0, "forward_target_per_mps": 0.0, "ankle_spring_nm_per_rad": 0.0,
@@ -436,6 +450,9 @@ class CoreController:
         self.tau_limit = torch.tensor([j.torque_limit_nm for j in JOINTS] * 2, **to)
         self.leg_length = torch.tensor([body_spec(float(h)).leg_length_m for h in heights], **to)
         """(B,) hip-to-sole length (m): the lever of a step decision's angle."""
+        self._lean = bool(any((getattr(p, k) != 0).any() for k in
+                              ("torso_lean_rad", "torso_lean_per_mps", "torso_lean_per_speed_error")))
+        """Whether any env leans its torso (the parameters are fixed)."""
         self._lateral_speedup = bool((p.lateral_swing_speedup_s_per_mps > 0).any())
         """Whether any env shortens its swing with lateral speed (the parameters are fixed)."""
         self.compiled = compile
@@ -609,13 +626,20 @@ class CoreController:
         if p.cone_on_measured_force:
             measured_grf = f.sole_grf[torch.arange(self.batch), stance]
             measured_grf = torch.where(single[:, None], measured_grf, torch.full_like(measured_grf, float("nan")))
+        tilt_ref = None
+        if self._lean:
+            forward_speed = f.cy * f.com_vel[:, 0] + f.sy * f.com_vel[:, 1]
+            lean = (p.torso_lean_rad + p.torso_lean_per_mps * f.speed_cmd
+                    + p.torso_lean_per_speed_error * (f.speed_cmd - forward_speed))
+            lean = lean.clamp(-MAX_TORSO_LEAN_RAD, MAX_TORSO_LEAN_RAD)
+            tilt_ref = torch.sin(lean)[:, None] * torch.stack([f.cy, f.sy], -1)
         if self.compiled:
             pend = st._stance_torques(q_p, qd_p, self.pendulum, self.torso_gains, mu=p.friction_mu, clip=p.clip,
                                       decay=p.decay, max_iters=st.MAX_DECAY_ITERS, traced=True,
-                                      measured_grf=measured_grf)
+                                      measured_grf=measured_grf, tilt_ref=tilt_ref)
         else:
             pend = st.stance_torques(q_p, qd_p, self.pendulum, self.torso_gains, mu=p.friction_mu, clip=p.clip,
-                                     decay=p.decay, measured_grf=measured_grf)
+                                     decay=p.decay, measured_grf=measured_grf, tilt_ref=tilt_ref)
         return q_p, pend
 
     def _stance_leg(self, f: "_Frame", state, g_state, pend, swing_cmd, stance_qd_residual, stance_ankle):

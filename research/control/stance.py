@@ -59,14 +59,17 @@ class StanceGains:
         return cls(kp_x=kp, kv_x=kv, kp_y=kp, kv_y=kv)
 
 
-def _constrained_accelerations(qd: torch.Tensor, terms: _StanceTerms, gains: StanceGains) -> torch.Tensor:
-    """Eq. 10 from precomputed terms; shapes as in ``stance_accelerations``."""
+def _constrained_accelerations(qd: torch.Tensor, terms: _StanceTerms, gains: StanceGains,
+                               tilt_ref: torch.Tensor | None = None) -> torch.Tensor:
+    """Eq. 10 from precomputed terms; shapes as in ``stance_accelerations``. ``tilt_ref``
+    (B, 2): the torso axis's X, Y that Eq. 9 holds (None: 0, upright)."""
     to = dict(dtype=qd.dtype, device=qd.device)
     kp = torch.stack(torch.broadcast_tensors(*(torch.as_tensor(g, **to) for g in (gains.kp_x, gains.kp_y))), -1)
     kv = torch.stack(torch.broadcast_tensors(*(torch.as_tensor(g, **to) for g in (gains.kv_x, gains.kv_y))), -1)
     xy_rate = (terms.tilt_jacobian @ qd.unsqueeze(-1)).squeeze(-1)
     lhs = torch.cat([terms.D[:, :2], terms.tilt_jacobian], dim=1)
-    rhs = torch.cat([-terms.bias_force[:, :2], -kp * terms.tilt_xy - kv * xy_rate - terms.tilt_curvature], dim=1)
+    tilt_err = terms.tilt_xy if tilt_ref is None else terms.tilt_xy - tilt_ref
+    rhs = torch.cat([-terms.bias_force[:, :2], -kp * tilt_err - kv * xy_rate - terms.tilt_curvature], dim=1)
     return torch.linalg.solve(lhs, rhs)
 
 
@@ -160,7 +163,8 @@ MAX_DECAY_ITERS = 20
 @torch.no_grad()
 def stance_torques(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams, gains: StanceGains,
                    mu: float = 0.8, clip: bool = True, decay: float = 0.5,
-                   max_iters: int = MAX_DECAY_ITERS, measured_grf: torch.Tensor | None = None) -> StanceOutput:
+                   max_iters: int = MAX_DECAY_ITERS, measured_grf: torch.Tensor | None = None,
+                   tilt_ref: torch.Tensor | None = None) -> StanceOutput:
     """The stance-leg core controller: Eq. 10 for qdd, Eq. 2 for the torques, Eq. 11/14 for
     the friction cone. Runs with or without grad enabled; the outputs carry no graph.
 
@@ -190,13 +194,16 @@ def stance_torques(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams, ga
             where none is to be used; None: Eq. 11 on the model's force alone. Given, the cone
             is tested on ``measured + (F(qdd_n) - F(qdd))``: the measured force, with the
             change of the model's force that n decay steps make.
+        tilt_ref: (B, 2) the torso axis's world X, Y that Eq. 9 holds (a leaned torso); None:
+            0, the paper's upright torso.
     """
-    return _stance_torques(q, qd, params, gains, mu, clip, decay, max_iters, measured_grf=measured_grf)
+    return _stance_torques(q, qd, params, gains, mu, clip, decay, max_iters, measured_grf=measured_grf,
+                           tilt_ref=tilt_ref)
 
 
 def _stance_torques(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams, gains: StanceGains, mu: float,
                     clip: bool, decay: float, max_iters: int, traced: bool = False,
-                    measured_grf: torch.Tensor | None = None) -> StanceOutput:
+                    measured_grf: torch.Tensor | None = None, tilt_ref: torch.Tensor | None = None) -> StanceOutput:
     """``stance_torques`` without its thread and grad settings. ``traced=True`` is the form
     ``torch.compile`` takes whole: the terms by ``_stance_terms_func`` and the decay loop run
     on every call, without the data-dependent check of whether any env left the cone (the
@@ -206,7 +213,7 @@ def _stance_torques(q: torch.Tensor, qd: torch.Tensor, params: PendulumParams, g
     plus the change that each decay step makes to the model's (the model's own force where
     NaN), so that the loop acts on the real contact (``stance_torques``)."""
     terms = (_stance_terms_func if traced else _stance_terms)(q, qd, params)
-    qdd = _constrained_accelerations(qd, terms, gains)
+    qdd = _constrained_accelerations(qd, terms, gains, tilt_ref)
     total_mass = params.leg_mass + params.upper_mass
     grf = _grf(terms, qdd, total_mass)
     iterations = torch.zeros(q.shape[0], dtype=torch.int64, device=q.device)

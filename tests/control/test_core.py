@@ -359,3 +359,30 @@ def test_the_reflex_turns_the_knees_target_controller_off():
         assert float(plain["kd"][0, knee]) == pytest.approx(p.swing_kd)
         assert float(action["tau_ff"][0, knee]) == pytest.approx(float(plain["tau_ff"][0, knee]) + p.reflex_knee_nm,
                                                                  abs=1e-3)
+
+
+def _mean_forward_tilt(params, ticks=200, after=75):
+    """Mean forward component (along the walking heading) of the torso's z axis while walking."""
+    env = ExoBipedEnv(EnvConfig(num_envs=2, heights_m=(1.8, 1.8), init_forward_speed_mps=(0.2, 0.2)), seed=3)
+    ctrl = CoreController([1.8, 1.8], params)
+    obs = env.reset()
+    state = ctrl.initial_state(obs)
+    forward = []
+    for t in range(ticks):
+        action, state, _ = ctrl(obs, state)
+        obs = env.step(obs.update(action))["next"]
+        if t >= after:
+            w, x, y, z = obs["torso_quat"].unbind(-1)
+            axis = torch.stack([2 * (x * z + w * y), 2 * (y * z - w * x)], -1)
+            forward.append(axis[:, 0] * torch.cos(state.heading) + axis[:, 1] * torch.sin(state.heading))
+    return torch.stack(forward).mean(0)
+
+
+def test_torso_lean_tilts_the_walking_torso_forward_by_about_the_lean():
+    """``torso_lean_rad`` is Eq. 9's reference along the heading: forward, about its size."""
+    from dataclasses import replace
+
+    upright = _mean_forward_tilt(load_params())
+    leaned = _mean_forward_tilt(replace(load_params(), torso_lean_rad=0.08))
+    print(f"mean forward tilt upright {upright.tolist()}, leaned 0.08 rad {leaned.tolist()}")
+    assert bool(((leaned - upright) > 0.04).all()) and bool(((leaned - upright) < 0.12).all())

@@ -507,3 +507,27 @@ def test_the_cone_on_a_measured_force_adds_the_models_change_to_the_measurement(
     assert tested(fewer.grf) > 0  # and not after n - 1
     assert torch.allclose(out.torque[1], model.torque[1], atol=1e-9)  # measured as modelled: the model's loop
     assert int(out.iterations[1]) == int(model.iterations[1]) > 0
+
+
+def test_closed_loop_holds_the_torso_at_a_leaned_reference_in_mujoco():
+    """Eq. 9 with ``tilt_ref``: the torso axis's X, Y settle at the reference (a forward and a
+    sideways lean), ankles free, the same 50 Hz loop as the upright test."""
+    ref = torch.tensor([[0.10, 0.0], [0.03, -0.05]], dtype=torch.float64)
+    q0 = torch.tensor([[0.02, -0.03, 0.0, 0.0], [-0.03, 0.02, 0.1, 0.1]], dtype=torch.float64)
+    params = pendulum_params([1.8, 1.8])
+    model = mujoco.MjModel.from_xml_string(_pendulum_mjcf(params, 0, timestep=0.002))
+    datas = [mujoco.MjData(model) for _ in range(2)]
+    for d, q in zip(datas, q0):
+        d.qpos[:] = q.numpy()
+    for _ in range(30):
+        q = torch.tensor(np.array([d.qpos for d in datas]))
+        qd = torch.tensor(np.array([d.qvel for d in datas]))
+        hip = stance_torques(q, qd, params, StanceGains(), tilt_ref=ref).torque[:, 2:]
+        for d, tau in zip(datas, hip.numpy()):
+            d.qfrc_applied[:] = (0.0, 0.0, *tau)
+            mujoco.mj_step(model, d, nstep=10)
+    xy = tilt_vector(torch.tensor(np.array([d.qpos for d in datas])))[:, :2]
+    print(f"torso X, Y after 0.6 s: {xy.tolist()} (reference {ref.tolist()})")
+    assert torch.allclose(xy, ref, atol=0.005)
+    upright = stance_torques(q, qd, params, StanceGains()).torque
+    assert not torch.allclose(upright, stance_torques(q, qd, params, StanceGains(), tilt_ref=ref).torque)
