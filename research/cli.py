@@ -398,7 +398,10 @@ def cmd_train(args: argparse.Namespace) -> int:
                           init_from=args.init_from, steer=args.steer, iterations=1, action_space=args.action_space,
                           schedule_block=args.schedule_block, bf16_update=args.bf16_update or None,
                           random_pushes_per_s=args.pushes[0] if args.pushes else None,
-                          random_push_range_n=args.pushes[1:] if args.pushes else None)
+                          random_push_range_n=args.pushes[1:] if args.pushes else None,
+                          push_curriculum=args.push_curriculum or None)
+            if args.push_curriculum and not args.pushes:
+                parser.error("--push-curriculum needs --pushes RATE:LOW:HIGH")
             iterations = args.iterations or -(-args.steps // cfg.ppo.frames_per_iteration)
             result = train(dataclasses.replace(cfg, iterations=iterations), args.run_dir, wandb_mode=args.wandb,
                            progress=not args.no_progress)
@@ -640,6 +643,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default 0.5; control.steering)")
     p.add_argument("--pushes", type=_push_spec, default=None, metavar="RATE:LOW:HIGH",
                    help="random 0.1 s pushes in training: RATE per env and second, LOW-HIGH N, any direction")
+    p.add_argument("--push-curriculum", action="store_true",
+                   help="draw the --pushes per direction from a staircase within LOW-HIGH: each direction trains "
+                        "at the force it survives 70%% of the time (envs.push_curriculum)")
     p.add_argument("--action-space", choices=("paper", "extended", "sagittal"), default=None,
                    help="the residual's action space: paper (default: foot placement and stance joint velocities), "
                         "extended (also the swing duration and the stance ankle torque) or sagittal (paper without "

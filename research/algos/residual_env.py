@@ -13,7 +13,6 @@ generator, controller, history) so that a resumed training run continues the sam
 
 from __future__ import annotations
 
-import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Composite, Unbounded
@@ -100,6 +99,7 @@ class ResidualEnv(EnvBase):
             "unstable_count": inner.unstable_count, "rng": inner.rng.bit_generator.state,
             "perturbations": {k: getattr(pert, k).copy() for k in ("start", "duration", "magnitude", "direction")},
             "obs": self._obs.clone(), "layer": {k: v.clone() for k, v in state_fields(self._state).items()},
+            "push_curriculum": None if inner.push_curriculum is None else inner.push_curriculum.state(),
         }
 
     def restore(self, snap: dict) -> None:
@@ -113,6 +113,8 @@ class ResidualEnv(EnvBase):
         inner.rng.bit_generator.state = snap["rng"]
         for k, v in snap["perturbations"].items():
             setattr(inner.perturbations, k, v.copy())
+        if snap.get("push_curriculum") is not None:
+            inner.push_curriculum.load(snap["push_curriculum"])
         self._obs = snap["obs"].clone()
         self._state = state_from_fields(snap["layer"])
 

@@ -95,6 +95,8 @@ class TrainConfig:
     """Random 0.1 s pushes in training, per env and second (``EnvConfig.random_pushes_per_s``)."""
     random_push_range_n: tuple[float, float] = (0.0, 0.0)
     """Their magnitudes (N)."""
+    push_curriculum: bool = False
+    """Draw them from a per-direction staircase within that range (``envs.push_curriculum``)."""
     init_from: str | None = None
     """Start from another run's networks: a ``checkpoint.pt`` (actor, critic, normaliser) or a
     ``policy.pt`` (actor and normaliser; the critic starts fresh). The optimiser, iteration
@@ -188,7 +190,8 @@ def exo_env_config(cfg: TrainConfig):
     return EnvConfig(num_envs=n, heights_m=heights, reward=cfg.reward, target_speed_range_mps=cfg.speed_range_mps,
                      resample_speed_with_target=True, init_forward_speed_mps=(LAUNCH_SPEED_MPS,) * 2,
                      max_forward_m=1e9, max_episode_steps=cfg.max_episode_steps, threads=cfg.threads,
-                     random_pushes_per_s=cfg.random_pushes_per_s, random_push_range_n=cfg.random_push_range_n)
+                     random_pushes_per_s=cfg.random_pushes_per_s, random_push_range_n=cfg.random_push_range_n,
+                     random_push_curriculum=cfg.push_curriculum)
 
 
 def make_exo_env(cfg: TrainConfig, seed: int):
@@ -328,7 +331,14 @@ class Trainer:
         self.iteration += 1
         self.env_steps += batch.numel()
         self.wall_s += t2 - t0
-        return iteration_row(self, stats, losses, t1 - t0, t2 - t1)
+        return iteration_row(self, stats, losses, t1 - t0, t2 - t1, **self._curriculum_columns())
+
+    def _curriculum_columns(self) -> dict:
+        """The push curriculum's weakest and mean force level (N), where there is one."""
+        curriculum = getattr(getattr(self.env, "inner", None), "push_curriculum", None)
+        if curriculum is None:
+            return {}
+        return {"push_level_min_n": float(curriculum.level.min()), "push_level_mean_n": float(curriculum.level.mean())}
 
     def run(self, until: int) -> dict:
         return run_iterations(self, until)

@@ -51,6 +51,7 @@ from research.envs import commands, rewards
 from research.envs.body import NOMINAL_HEIGHT_M, check_height
 from research.envs.mjcf import JOINTS, MAX_KD, MAX_KP, TIMESTEP_S, actuator_controls, default_gains
 from research.envs.perturbations import Perturbations
+from research.envs.push_curriculum import PushCurriculum
 from research.envs.physics import BatchedMujoco
 
 FALL_HEIGHT_M = 0.6
@@ -114,6 +115,10 @@ class EnvConfig:
     ``random_push_range_n`` and a direction uniform in (-pi, pi] (Fig. 7's convention); 0: none."""
     random_push_range_n: tuple[float, float] = (0.0, 0.0)
     """Magnitudes of the random pushes (N)."""
+    random_push_curriculum: bool = False
+    """Draw the random pushes from a per-direction staircase (``push_curriculum``) within
+    ``random_push_range_n`` instead of uniformly: each direction trains at the force it
+    survives 70% of the time."""
     threads: int = 2
     """Threads stepping the physics."""
 
@@ -148,6 +153,8 @@ def _validate(config: EnvConfig) -> np.ndarray:
     if not (config.random_pushes_per_s >= 0 and 0 <= lo <= hi):
         raise ValueError(f"random pushes need a rate >= 0 and 0 <= low <= high N, got {config.random_pushes_per_s}, "
                          f"{config.random_push_range_n}")
+    if config.random_push_curriculum and not config.random_pushes_per_s > 0:
+        raise ValueError("random_push_curriculum needs random pushes (random_pushes_per_s > 0)")
     if config.max_episode_steps < 1:
         raise ValueError(f"max_episode_steps must be >= 1, got {config.max_episode_steps}")
     return heights
@@ -177,6 +184,8 @@ class ExoBipedEnv(EnvBase):
         self.heights = heights
         self.scale = heights / NOMINAL_HEIGHT_M
         self.perturbations = Perturbations(config.num_envs)
+        self.push_curriculum = (PushCurriculum(config.num_envs, config.random_push_range_n)
+                                if config.random_push_curriculum else None)
         self.path = None if config.path is None else commands.waypoint_path(config.path)
         n = config.num_envs
         self.target_xy = np.zeros((n, 2))
@@ -237,6 +246,8 @@ class ExoBipedEnv(EnvBase):
         self.target_xy[ids] = self._new_targets(ids)
         self.step_count[ids] = 0
         self.perturbations.clear(ids)
+        if self.push_curriculum is not None:
+            self.push_curriculum.forget(ids)
 
     def _new_targets(self, ids: np.ndarray) -> np.ndarray:
         self.target_origin[ids] = self.physics.qpos[ids, :2]
@@ -293,6 +304,8 @@ class ExoBipedEnv(EnvBase):
                 self.target_speed[ids] = commands.sample_target_speed(self.rng, len(ids),
                                                                       self.config.target_speed_range_mps)
         fallen = torso[:, 2] < self._fall_height
+        if self.push_curriculum is not None:
+            self.push_curriculum.judge(ph.time, fallen & ~unstable)
         terminated = (fallen | (torso[:, 0] > self.config.max_forward_m)) & ~unstable
         truncated = (self.step_count >= self.config.max_episode_steps) | unstable
         return self._observe(unstable, terms, reward, terminated, truncated)
@@ -301,12 +314,18 @@ class ExoBipedEnv(EnvBase):
         """Start a random push (``EnvConfig.random_pushes_per_s``) in envs not being pushed."""
         cfg, ph, pert = self.config, self.physics, self.perturbations
         idle = ~(pert.active_magnitude(ph.time) > 0).any(axis=1)
+        if self.push_curriculum is not None:
+            idle &= self.push_curriculum.idle()
         start = idle & (self.rng.random(cfg.num_envs) < cfg.random_pushes_per_s / cfg.control_hz)
         if start.any():
             ids = np.nonzero(start)[0]
             pert.clear(ids)  # their earlier pushes are over
-            pert.add(ids, self.rng.uniform(*cfg.random_push_range_n, ids.size),
-                     self.rng.uniform(-np.pi, np.pi, ids.size), ph.time[ids])
+            if self.push_curriculum is not None:
+                magnitude, direction = self.push_curriculum.draw(self.rng, ids, ph.time[ids])
+            else:
+                magnitude = self.rng.uniform(*cfg.random_push_range_n, ids.size)
+                direction = self.rng.uniform(-np.pi, np.pi, ids.size)
+            pert.add(ids, magnitude, direction, ph.time[ids])
 
     def _reward_terms(self, x_before: np.ndarray) -> dict[str, np.ndarray]:
         ph = self.physics

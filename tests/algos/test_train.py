@@ -57,6 +57,20 @@ def test_resumed_run_equals_the_uninterrupted_one(tmp_path):
     assert [r["mean_step_reward"] for r in ra] == pytest.approx([r["mean_step_reward"] for r in rb], abs=1e-6)
 
 
+def test_a_resumed_run_continues_the_push_curriculum(tmp_path):
+    pushes = dict(random_pushes_per_s=5.0, random_push_range_n=(100.0, 400.0), push_curriculum=True, **TINY)
+    train(resolve("global", iterations=3, **pushes), tmp_path / "a", progress=False)
+    train(resolve("global", iterations=2, **pushes), tmp_path / "b", progress=False)
+    resume(tmp_path / "b", 3, progress=False)
+    a = torch.load(tmp_path / "a" / "checkpoint.pt", weights_only=False)["env"]["push_curriculum"]
+    b = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)["env"]["push_curriculum"]
+    assert (a["pending_bin"] >= 0).any()  # pushes were drawn and are under judgement
+    for k in a:
+        assert (a[k] == b[k]).all(), k
+    row = read_progress(tmp_path / "a" / "progress.csv")[-1]
+    assert row["push_level_min_n"] == 100.0 and row["push_level_mean_n"] >= 100.0
+
+
 def test_policy_checkpoint_round_trip_gives_the_same_actions(tmp_path):
     train(resolve("global", iterations=1, **TINY), tmp_path / "r", progress=False)
     ckpt = torch.load(tmp_path / "r" / "checkpoint.pt", weights_only=False)
@@ -94,6 +108,7 @@ def test_wandb_offline_writes_its_files_without_the_network(tmp_path, monkeypatc
     (["--env", "Hopper-v5"], "expected gym:NAME"),
     (["--method", "global", "--preset", "fast"], "unknown PPO preset 'fast'"),
     (["--method", "global"], "give --iterations K or --steps S"),
+    (["--method", "global", "--push-curriculum"], "--push-curriculum needs --pushes"),
 ])
 def test_bad_train_requests_exit_2_and_write_nothing(tmp_path, args, message):
     run_dir = tmp_path / "run"
