@@ -47,6 +47,9 @@ RETRAIN = {
                                      seed=0, iterations=350),
     "global_steered.pt": dict(method="global", preset="paper", heights_m=STATURES, reward="eq28_waypoints",
                               steer=0.25, seed=0, iterations=150, init_from_run="global_mixed_statures.pt"),
+    "global_pushes.pt": dict(method="global", preset="paper", heights_m=STATURES, reward="eq28_waypoints",
+                             steer=0.25, seed=0, iterations=300, random_pushes_per_s=0.5,
+                             random_push_range_n=(100.0, 400.0), init_from_run="global_steered.pt"),
     "local.pt": dict(method="local", preset="paper", heights_m=(1.8,), seed=0, iterations=150),
 }
 """The committed policies and how each was trained (``research train`` settings), in order:
