@@ -599,8 +599,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="turn the core's walking heading towards the target (control.steering)")
     p.set_defaults(func=cmd_waypoints)
 
-    p = sub.add_parser("ablate", help="train-run arms measured alike (local vs global, action space, statures)")
-    p.add_argument("ablation", choices=("local-vs-global", "action-space", "statures"))
+    p = sub.add_parser("ablate", help="train-run arms measured alike (local vs global, action space, statures, "
+                                      "push training)")
+    p.add_argument("ablation", choices=("local-vs-global", "action-space", "statures", "push-training"))
     p.add_argument("--arm", type=_arm, action="append", default=[], metavar="NAME=RUN_DIR[,RUN_DIR...]",
                    help="an arm: its training runs (one per seed); repeat for each arm")
     p.add_argument("--iteration", type=_positive_int, default=None,

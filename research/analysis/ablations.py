@@ -3,6 +3,7 @@
     research ablate local-vs-global --arm local=runs/l0,runs/l1,runs/l2 --arm global=runs/g0,... --out CSV
     research ablate action-space --arm paper=... --arm extended=... --out CSV
     research ablate statures --arm 1.8m=... --arm mixed=... --out CSV
+    research ablate push-training --arm uniform=... --arm curriculum=... --iteration 150 --out CSV
 
 An arm is a list of training runs that differ only in their seed (3 seeds per arm). Each
 run's policy, taken at ``iteration`` (``policies/iter_K.pt``; default its final
@@ -44,6 +45,7 @@ ABLATIONS = {
     "local-vs-global": ("walk", "push"),
     "action-space": ("walk", "push", "statures"),
     "statures": ("walk", "statures"),
+    "push-training": ("walk", "push"),
 }
 COLUMNS = ("ablation", "arm", "seed", "run_dir", "iteration", "metric", "value")
 
