@@ -68,11 +68,6 @@ class PushCurriculum:
         c = self.config
         return c.up_n * c.target / (1 - c.target)
 
-    def bin_centres(self) -> np.ndarray:
-        """(bins,) direction of each bin's centre (rad)."""
-        width = 2 * np.pi / self.config.bins
-        return -np.pi + width * (np.arange(self.config.bins) + 0.5)
-
     def idle(self) -> np.ndarray:
         """(N,) bool: envs with no push under judgement."""
         return self.pending_bin < 0
