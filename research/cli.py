@@ -399,7 +399,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                           schedule_block=args.schedule_block, bf16_update=args.bf16_update or None,
                           random_pushes_per_s=args.pushes[0] if args.pushes else None,
                           random_push_range_n=args.pushes[1:] if args.pushes else None,
-                          push_curriculum=args.push_curriculum or None)
+                          push_curriculum=args.push_curriculum or None, speed_range_mps=args.target_speeds)
             if args.push_curriculum and not args.pushes:
                 parser.error("--push-curriculum needs --pushes RATE:LOW:HIGH")
             iterations = args.iterations or -(-args.steps // cfg.ppo.frames_per_iteration)
@@ -440,6 +440,16 @@ def _push_spec(text: str) -> tuple[float, float, float]:
     if not (rate > 0 and 0 <= lo <= hi):
         raise argparse.ArgumentTypeError(f"need RATE > 0 and 0 <= LOW <= HIGH, got {text!r}")
     return rate, lo, hi
+
+
+def _speed_interval(text: str) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LOW:HIGH (m/s), got {text!r}") from None
+    if not 0 < lo <= hi < 3:
+        raise argparse.ArgumentTypeError(f"need 0 < LOW <= HIGH < 3 m/s, got {text!r}")
+    return lo, hi
 
 
 def _height_list(text: str) -> tuple[float, ...]:
@@ -647,6 +657,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--push-curriculum", action="store_true",
                    help="draw the --pushes per direction from a staircase within LOW-HIGH: each direction trains "
                         "at the force it survives 70%% of the time (envs.push_curriculum)")
+    p.add_argument("--target-speeds", type=_speed_interval, default=None, metavar="LOW:HIGH",
+                   help="commanded speeds in training, drawn uniformly at reset and with every new target "
+                        "(m/s; default 0.7:1.3)")
     p.add_argument("--action-space", choices=("paper", "extended", "sagittal"), default=None,
                    help="the residual's action space: paper (default: foot placement and stance joint velocities), "
                         "extended (also the swing duration and the stance ankle torque) or sagittal (paper without "

@@ -28,7 +28,8 @@ def run_cli(*args):
 def test_tiny_train_end_to_end_through_the_cli(tmp_path):
     run_dir = tmp_path / "run"
     r = run_cli("train", "--method", "global", "--height", "1.8", "--num-envs", "4", "--iterations", "2",
-                "--seed", "3", "--run-dir", str(run_dir), "--wandb", "disabled", "--no-progress", "--json")
+                "--seed", "3", "--target-speeds", "1.1:1.3", "--run-dir", str(run_dir), "--wandb", "disabled",
+                "--no-progress", "--json")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert out["iterations"] == 2 and out["env_steps"] == 2 * 4 * 20
@@ -38,7 +39,8 @@ def test_tiny_train_end_to_end_through_the_cli(tmp_path):
     assert list(rows[0]) == list(CSV_COLUMNS)
     for name in ("config.json", "git.txt", "checkpoint.pt", "policy.pt"):
         assert (run_dir / name).is_file(), name
-    assert json.loads((run_dir / "config.json").read_text())["seed"] == 3
+    config = json.loads((run_dir / "config.json").read_text())
+    assert config["seed"] == 3 and config["speed_range_mps"] == [1.1, 1.3]
     assert (run_dir / "git.txt").read_text().startswith("sha ")
 
 
@@ -109,6 +111,7 @@ def test_wandb_offline_writes_its_files_without_the_network(tmp_path, monkeypatc
     (["--method", "global", "--preset", "fast"], "unknown PPO preset 'fast'"),
     (["--method", "global"], "give --iterations K or --steps S"),
     (["--method", "global", "--push-curriculum"], "--push-curriculum needs --pushes"),
+    (["--method", "global", "--target-speeds", "1.4:1.2"], "need 0 < LOW <= HIGH < 3 m/s"),
 ])
 def test_bad_train_requests_exit_2_and_write_nothing(tmp_path, args, message):
     run_dir = tmp_path / "run"
