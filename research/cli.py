@@ -660,10 +660,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--target-speeds", type=_speed_interval, default=None, metavar="LOW:HIGH",
                    help="commanded speeds in training, drawn uniformly at reset and with every new target "
                         "(m/s; default 0.7:1.3)")
-    p.add_argument("--action-space", choices=("paper", "extended", "sagittal"), default=None,
+    p.add_argument("--action-space", choices=("paper", "extended", "push-off", "sagittal"), default=None,
                    help="the residual's action space: paper (default: foot placement and stance joint velocities), "
-                        "extended (also the swing duration and the stance ankle torque) or sagittal (paper without "
-                        "the lateral foot placement)")
+                        "extended (also the swing duration and the stance ankle torque, +-40 N m), push-off "
+                        "(extended with the ankle torque up to +-120 N m) or sagittal (paper without the lateral "
+                        "foot placement); --init-from a paper-space policy grows it into extended or push-off")
     p.add_argument("--init-from", metavar="CHECKPOINT",
                    help="start from these networks (a run's checkpoint.pt or policy.pt): fine-tuning")
     p.add_argument("--run-dir", help="new run directory (must not hold a run)")

@@ -76,6 +76,13 @@ class ResidualBounds:
         return ResidualBounds(swing_s=0.08, stance_ankle_nm=40.0)
 
     @staticmethod
+    def push_off() -> "ResidualBounds":
+        """The extended action space with the stance ankle's torque up to +-120 N m: enough for
+        an ankle push-off late in stance (the core's own push-off experiment added 143 N m and
+        walked 1.11 m/s at the 1.3 m/s command; paper_figures/results.md)."""
+        return ResidualBounds(swing_s=0.08, stance_ankle_nm=120.0)
+
+    @staticmethod
     def sagittal() -> "ResidualBounds":
         """The paper's action space without the lateral foot-placement residual: the core's
         Eq. 17 sets the step width alone. (The committed global policy narrows the step after a

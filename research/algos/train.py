@@ -45,6 +45,8 @@ from research.control.steering import MAX_TURN_RATE_RAD_S
 from research.envs.body import NOMINAL_HEIGHT_M
 
 METHODS = ("global", "local")
+ACTION_SPACES = ("paper", "extended", "push-off", "sagittal")
+"""The residual's action spaces (``ResidualBounds``: the paper's, and its named variants)."""
 CSV_COLUMNS = ("iteration", "env_steps", "wall_s", "mean_step_reward", "mean_episode_reward", "mean_episode_length",
                "episodes", "falls", "unstable", "mean_speed_error_mps", "mean_target_error_m", "policy_loss",
                "value_loss", "approx_kl", "clip_fraction", "entropy", "collect_s", "update_s")
@@ -143,10 +145,10 @@ def resolve(method: str | None = "global", env: str | None = None, preset: str |
         raise RunError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
     preset = preset or ("gym_mujoco" if env else "paper")
     space = kwargs.pop("action_space", None)
-    if space not in (None, "paper", "extended", "sagittal"):
-        raise RunError(f"unknown action space {space!r}; choose paper, extended or sagittal")
-    if space in ("extended", "sagittal"):
-        kwargs["bounds"] = getattr(ResidualBounds, space)()
+    if space not in (None, *ACTION_SPACES):
+        raise RunError(f"unknown action space {space!r}; choose one of {', '.join(ACTION_SPACES)}")
+    if space not in (None, "paper"):
+        kwargs["bounds"] = getattr(ResidualBounds, space.replace("-", "_"))()
     if method == "local":  # the paper's local nets see no speed or target: one stature, one speed
         unsupported = [k for k in ("steer", "init_from") if kwargs.get(k)] + (["action_space"] if space else [])
         if unsupported:
@@ -160,6 +162,25 @@ def resolve(method: str | None = "global", env: str | None = None, preset: str |
         raise RunError(str(e)) from None
     return TrainConfig(method=method, env=env, preset=preset, ppo=ppo_cfg,
                        **{k: v for k, v in kwargs.items() if v is not None})
+
+
+def grow_actions(source: dict, target: dict, init_std: float) -> dict:
+    """An actor's state dict for ``target``'s action size from ``source``'s, which may have
+    fewer actions: the paper's six into the extended eight (its first six are the paper's). The
+    added outputs start as a new actor's do (zero mean, std ``init_std``), so that the grown
+    actor acts as the source does on the shared outputs (up to float rounding) and adds nothing
+    at first."""
+    grown = dict(source)
+    for key, value in target.items():
+        old = source.get(key)
+        if old is None or old.shape == value.shape:
+            continue
+        if old.dim() != value.dim() or old.shape[0] >= value.shape[0] or old.shape[1:] != value.shape[1:]:
+            return source  # not a growth of the output: load_state_dict reports the mismatch
+        fill = torch.full_like(value[old.shape[0]:], math.log(init_std)) if key.endswith("scale") \
+            else torch.zeros_like(value[old.shape[0]:])
+        grown[key] = torch.cat([old, fill])
+    return grown
 
 
 # ---- env ----------------------------------------------------------------------------------------
@@ -241,7 +262,7 @@ class Trainer:
             raise RunError(f"--init-from: no checkpoint at {path}")
         try:
             data = torch.load(path, weights_only=False, map_location="cpu")
-            self.actor.load_state_dict(data["actor"])
+            self.actor.load_state_dict(grow_actions(data["actor"], self.actor.state_dict(), self.cfg.ppo.init_std))
             self.norm.load_state_dict(data["norm"])
             if "critic" in data:
                 self.critic.load_state_dict(data["critic"])

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from tensordict import TensorDict
 
 from research.algos.policy import GlobalPolicy
 from research.algos.train import CSV_COLUMNS, RunError, read_progress, resolve, resume, train
@@ -152,3 +153,32 @@ def test_the_committed_policies_load_and_name_their_training():
     policy = GlobalPolicy([1.8, 1.8])
     assert len(policy.config.heights_m) == 9  # the committed default trained on 1.4-2.2 m
     assert policy.config.steer == 0.25 and policy.layer.steer == 0.25  # ... on the steered core
+
+
+def test_a_paper_space_actor_grows_into_the_extended_spaces(tmp_path):
+    """--init-from a six-action policy into the push-off space: the shared outputs act as the
+    source's, the two added start at zero mean and the preset's initial std."""
+    from research.algos.networks import make_actor
+    from research.algos.train import grow_actions
+
+    source = make_actor(20, 6, hidden=(8,))
+    with torch.no_grad():
+        for p in source.parameters():
+            p.uniform_(-0.5, 0.5)
+    target = make_actor(20, 8, hidden=(8,))
+    target.load_state_dict(grow_actions(source.state_dict(), target.state_dict(), init_std=0.1))
+    obs = torch.randn(5, 20)
+    a = source(TensorDict({"obs_norm": obs}, [5]))
+    b = target(TensorDict({"obs_norm": obs}, [5]))
+    # the same up to float rounding (the last layer's product has another width)
+    assert torch.allclose(b["loc"][:, :6], a["loc"], atol=1e-6) and torch.equal(b["loc"][:, 6:], torch.zeros(5, 2))
+    assert torch.equal(b["scale"][:, :6], a["scale"]) and torch.allclose(b["scale"][:, 6:], torch.full((5, 2), 0.1))
+    with pytest.raises(RuntimeError):  # fewer outputs than the source: not a growth
+        make_actor(20, 5, hidden=(8,)).load_state_dict(grow_actions(source.state_dict(),
+                                                                    make_actor(20, 5, hidden=(8,)).state_dict(), 0.1))
+
+    train(resolve("global", iterations=1, **TINY), tmp_path / "paper", progress=False)
+    out = train(resolve("global", iterations=1, action_space="push-off",
+                        init_from=str(tmp_path / "paper" / "checkpoint.pt"), **TINY), tmp_path / "grown", progress=False)
+    config = json.loads((tmp_path / "grown" / "config.json").read_text())
+    assert config["bounds"]["stance_ankle_nm"] == 120.0 and out["iterations"] == 1
