@@ -399,7 +399,8 @@ def cmd_train(args: argparse.Namespace) -> int:
                           schedule_block=args.schedule_block, bf16_update=args.bf16_update or None,
                           random_pushes_per_s=args.pushes[0] if args.pushes else None,
                           random_push_range_n=args.pushes[1:] if args.pushes else None,
-                          push_curriculum=args.push_curriculum or None, speed_range_mps=args.target_speeds)
+                          push_curriculum=args.push_curriculum or None, speed_range_mps=args.target_speeds,
+                          symmetric=args.symmetric or None)
             if args.push_curriculum and not args.pushes:
                 parser.error("--push-curriculum needs --pushes RATE:LOW:HIGH")
             iterations = args.iterations or -(-args.steps // cfg.ppo.frames_per_iteration)
@@ -665,6 +666,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "extended (also the swing duration and the stance ankle torque, +-40 N m), push-off "
                         "(extended with the ankle torque up to +-120 N m) or sagittal (paper without the lateral "
                         "foot placement); --init-from a paper-space policy grows it into extended or push-off")
+    p.add_argument("--symmetric", action="store_true",
+                   help="a left-right symmetric policy: its input mirrored while the right leg stands, its action "
+                        "mirrored back (algos.residual.mirror_input)")
     p.add_argument("--init-from", metavar="CHECKPOINT",
                    help="start from these networks (a run's checkpoint.pt or policy.pt): fine-tuning")
     p.add_argument("--run-dir", help="new run directory (must not hold a run)")

@@ -69,7 +69,7 @@ class GlobalPolicy:
         data = load_policy_file(self.checkpoint)
         cfg = TrainConfig.from_dict(data["config"])
         self.config, self.iteration = cfg, data.get("iteration")
-        self.layer = ResidualLayer(heights_m, cfg.controller, cfg.bounds, steer=cfg.steer)
+        self.layer = ResidualLayer(heights_m, cfg.controller, cfg.bounds, steer=cfg.steer, symmetric=cfg.symmetric)
         self.batch = self.layer.batch
         self.norm = ObsNorm(POLICY_INPUT_SIZE)
         self.norm.load_state_dict(data["norm"])

@@ -48,6 +48,52 @@ ACTION_SIZE = 6
 hip-x, knee). The extended one (``ResidualBounds.extended``) adds the swing duration and
 the stance ankle's torque: 8."""
 HIP_TORQUE_SCALE_NM = 100.0
+STANCE_INPUT = HISTORY_FRAMES * FRAME_SIZE + RAW_SIZE - 1
+"""Where the policy input holds the core's stance leg (0 left, 1 right; ``core_raw``'s last)."""
+
+
+def _mirror_maps() -> tuple[torch.Tensor, torch.Tensor]:
+    """Index and sign of every policy-input component under the left-right mirror (the
+    reflection y -> -y of the model frame): mirrored[:, i] = sign[i] * x[:, index[i]].
+
+    Polar vectors (gravity, velocities, COM offsets, the swing target, the target) flip their
+    y; the torso's angular velocity, an axial vector, flips x and z; the legs swap, joint by
+    joint, with their angles unchanged (the right leg's hinge axes are the left's mirrored,
+    ``envs.mjcf``), and so do the contacts. The stance leg (``STANCE_INPUT``) is not a sign
+    flip: ``mirror_input`` sets it to 1 - stance."""
+    frame_index, frame_sign = list(range(FRAME_SIZE)), [1.0] * FRAME_SIZE
+    for i in (2, 5, 11, 14):  # gravity y, linear velocity y, COM offset y, COM velocity y
+        frame_sign[i] = -1.0
+    for i in (7, 9):  # angular velocity x and z
+        frame_sign[i] = -1.0
+    for start in (16, 28):  # joint angles, joint velocities: left 6 then right 6
+        frame_index[start:start + 12] = [*range(start + 6, start + 12), *range(start, start + 6)]
+    frame_index[40:42] = [41, 40]  # contacts
+    index = [k * FRAME_SIZE + i for k in range(HISTORY_FRAMES) for i in frame_index]
+    sign = frame_sign * HISTORY_FRAMES
+    raw0 = HISTORY_FRAMES * FRAME_SIZE  # stance hip torques (joint axes: unchanged), swing target, phase, stance
+    index += list(range(raw0, raw0 + RAW_SIZE + 3))
+    sign += [1.0, 1.0, 1.0, 1.0, -1.0, 1.0, 1.0, 1.0] + [1.0, -1.0, 1.0]  # ... target y flips, speed not
+    return torch.tensor(index), torch.tensor(sign)
+
+
+MIRROR_INDEX, MIRROR_SIGN = _mirror_maps()
+
+
+def mirror_input(x: torch.Tensor) -> torch.Tensor:
+    """The policy input (B, POLICY_INPUT_SIZE) of the mirrored world (``_mirror_maps``)."""
+    out = x[:, MIRROR_INDEX] * MIRROR_SIGN.to(x.dtype)
+    out[:, STANCE_INPUT] = 1.0 - x[:, STANCE_INPUT]
+    return out
+
+
+def mirror_action(a: torch.Tensor) -> torch.Tensor:
+    """The action (B, 6 or 8) of the mirrored world: the foot residual's lateral component
+    flips; the stance-joint terms (and the extended swing duration and ankle pitch) keep
+    theirs, since they act on the stance leg's own, mirrored, joints."""
+    sign = torch.ones(a.shape[-1], dtype=a.dtype)
+    sign[1] = -1.0
+    return a * sign
 
 
 @dataclass(frozen=True)
@@ -173,12 +219,21 @@ class ResidualLayer:
         steer: > 0: turn the core's walking heading towards the target every tick, at most
             this fast (rad/s; ``control.steering``); 0 keeps it at world +x, where the core's
             heading hold resists every turn.
+        symmetric: the policy sees every env as if its left leg stood: while the right leg is
+            in stance (the last tick's), the input is mirrored left-right and the action
+            mirrored back (``mirror_input``, ``mirror_action``), so that one network serves both
+            legs and the policy is left-right symmetric by construction.
     """
 
     def __init__(self, heights_m, controller: str = "core-clipped", bounds: ResidualBounds = ResidualBounds(),
-                 compile: bool = False, steer: float = 0.0):
+                 compile: bool = False, steer: float = 0.0, symmetric: bool = False):
         self.core = CoreController(heights_m, load_params(controller), compile=compile)
         self.batch, self.bounds, self.steer = self.core.batch, bounds, float(steer)
+        self.symmetric = bool(symmetric)
+
+    def _right_stance(self, state: "LayerState") -> torch.Tensor:
+        """(B, 1) bool: the envs whose last tick had the right leg in stance (``symmetric``)."""
+        return state.core_raw[:, RAW_SIZE - 1:] > 0.5
 
     def initial_state(self, obs: TensorDict) -> LayerState:
         first = frame(obs)
@@ -202,11 +257,15 @@ class ResidualLayer:
         c, s, _ = rotation
         target = _to_heading(obs["target_xy"] - obs["torso_pos"][:, :2], c, s)
         x = torch.cat([history.reshape(self.batch, -1), state.core_raw, target, obs["target_speed"]], -1)
+        if self.symmetric:  # every env seen as if its left leg stood: one policy for both legs
+            x = torch.where(self._right_stance(state), mirror_input(x), x)
         return x, replace(state, history=history)
 
     def act(self, obs: TensorDict, state: LayerState, action: torch.Tensor | None):
         """The env's joint command with the residual of ``action`` (B, 6 or 8) in [-1, 1] (None: the
         core alone): ``(command, state, raw)``."""
+        if action is not None and self.symmetric:  # the policy acted in the mirrored world
+            action = torch.where(self._right_stance(state), mirror_action(action), action)
         residual = None if action is None else to_residual(action, self.bounds)
         core_state = state.core
         if self.steer > 0:

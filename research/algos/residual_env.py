@@ -36,14 +36,17 @@ class ResidualEnv(EnvBase):
         controller: the core under the residual (``core-clipped`` or ``raw-core``).
         bounds: ResidualBounds.
         compile: compile the core's tick.
+        steer, symmetric: as ``ResidualLayer``'s.
     """
 
     def __init__(self, config: EnvConfig, seed: int = 0, controller: str = "core-clipped",
-                 bounds: ResidualBounds = ResidualBounds(), compile: bool = False, steer: float = 0.0):
+                 bounds: ResidualBounds = ResidualBounds(), compile: bool = False, steer: float = 0.0,
+                 symmetric: bool = False):
         inner = ExoBipedEnv(config, seed=seed)
         super().__init__(device="cpu", batch_size=inner.batch_size)
         self.inner = inner
-        self.layer = ResidualLayer(self.inner.heights, controller, bounds, compile=compile, steer=steer)
+        self.layer = ResidualLayer(self.inner.heights, controller, bounds, compile=compile, steer=steer,
+                                   symmetric=symmetric)
         n = self.batch_size
         obs = {"observation": Unbounded(shape=(*n, POLICY_INPUT_SIZE), dtype=torch.float32),
                "unstable": self.inner.observation_spec["unstable"].clone(),

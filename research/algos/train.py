@@ -93,6 +93,9 @@ class TrainConfig:
     steer: float = 0.0
     """> 0: turn the core's walking heading towards the target at most this fast (rad/s;
     ``control.steering``), in training and in every evaluation of the policy; 0: no steering."""
+    symmetric: bool = False
+    """A left-right symmetric policy (``ResidualLayer``'s ``symmetric``): the input mirrored
+    while the right leg stands, the action mirrored back."""
     random_pushes_per_s: float = 0.0
     """Random 0.1 s pushes in training, per env and second (``EnvConfig.random_pushes_per_s``)."""
     random_push_range_n: tuple[float, float] = (0.0, 0.0)
@@ -140,6 +143,8 @@ def resolve(method: str | None = "global", env: str | None = None, preset: str |
     if env is not None:
         if not env.startswith("gym:") or len(env) <= 4:
             raise RunError(f"unknown env {env!r}; expected gym:NAME, e.g. gym:Hopper-v5")
+        if kwargs.get("symmetric"):
+            raise RunError("--symmetric mirrors the exo-biped's residual policy; a gym task has none")
         method = None
     elif method not in METHODS:
         raise RunError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
@@ -150,7 +155,7 @@ def resolve(method: str | None = "global", env: str | None = None, preset: str |
     if space not in (None, "paper"):
         kwargs["bounds"] = getattr(ResidualBounds, space.replace("-", "_"))()
     if method == "local":  # the paper's local nets see no speed or target: one stature, one speed
-        unsupported = [k for k in ("steer", "init_from") if kwargs.get(k)] + (["action_space"] if space else [])
+        unsupported = [k for k in ("steer", "init_from", "symmetric") if kwargs.get(k)] + (["action_space"] if space else [])
         if unsupported:
             raise RunError(f"the local method takes no {', '.join('--' + k.replace('_', '-') for k in unsupported)}")
         kwargs["heights_m"] = kwargs.get("heights_m") or (NOMINAL_HEIGHT_M,)
@@ -198,7 +203,7 @@ def make_env(cfg: TrainConfig, seed: int):
     from research.algos.residual_env import ResidualEnv
 
     return ResidualEnv(exo_env_config(cfg), seed=seed, controller=cfg.controller, bounds=cfg.bounds,
-                       compile=cfg.compile, steer=cfg.steer)
+                       compile=cfg.compile, steer=cfg.steer, symmetric=cfg.symmetric)
 
 
 def exo_env_config(cfg: TrainConfig):

@@ -108,6 +108,8 @@ def test_wandb_offline_writes_its_files_without_the_network(tmp_path, monkeypatc
     (["--method", "walk"], "invalid choice: 'walk'"),
     (["--method", "global", "--action-space", "wide"], "invalid choice: 'wide'"),
     (["--method", "local", "--steer", "0.25"], "the local method takes no --steer"),
+    (["--method", "local", "--symmetric"], "the local method takes no --symmetric"),
+    (["--env", "gym:Hopper-v5", "--symmetric"], "a gym task has none"),
     (["--env", "Hopper-v5"], "expected gym:NAME"),
     (["--method", "global", "--preset", "fast"], "unknown PPO preset 'fast'"),
     (["--method", "global"], "give --iterations K or --steps S"),
@@ -182,3 +184,10 @@ def test_a_paper_space_actor_grows_into_the_extended_spaces(tmp_path):
                         init_from=str(tmp_path / "paper" / "checkpoint.pt"), **TINY), tmp_path / "grown", progress=False)
     config = json.loads((tmp_path / "grown" / "config.json").read_text())
     assert config["bounds"]["stance_ankle_nm"] == 120.0 and out["iterations"] == 1
+
+
+def test_a_symmetric_run_saves_and_evaluates_symmetric(tmp_path):
+    train(resolve("global", iterations=1, symmetric=True, **TINY), tmp_path / "s", progress=False)
+    assert json.loads((tmp_path / "s" / "config.json").read_text())["symmetric"] is True
+    assert GlobalPolicy([1.8], tmp_path / "s" / "policy.pt").layer.symmetric
+    assert not GlobalPolicy([1.8]).layer.symmetric  # the committed default predates the option
