@@ -661,6 +661,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--target-speeds", type=_speed_interval, default=None, metavar="LOW:HIGH",
                    help="commanded speeds in training, drawn uniformly at reset and with every new target "
                         "(m/s; default 0.7:1.3)")
+    # choices: train.ACTION_SPACES, written out so that building the parser imports no torch
     p.add_argument("--action-space", choices=("paper", "extended", "push-off", "sagittal"), default=None,
                    help="the residual's action space: paper (default: foot placement and stance joint velocities), "
                         "extended (also the swing duration and the stance ankle torque, +-40 N m), push-off "

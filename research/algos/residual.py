@@ -48,8 +48,10 @@ ACTION_SIZE = 6
 hip-x, knee). The extended one (``ResidualBounds.extended``) adds the swing duration and
 the stance ankle's torque: 8."""
 HIP_TORQUE_SCALE_NM = 100.0
-STANCE_INPUT = HISTORY_FRAMES * FRAME_SIZE + RAW_SIZE - 1
-"""Where the policy input holds the core's stance leg (0 left, 1 right; ``core_raw``'s last)."""
+RAW_STANCE = RAW_SIZE - 1
+"""Where ``core_raw`` holds the core's stance leg (0 left, 1 right)."""
+STANCE_INPUT = HISTORY_FRAMES * FRAME_SIZE + RAW_STANCE
+"""The same in the policy input."""
 
 
 def _mirror_maps() -> tuple[torch.Tensor, torch.Tensor]:
@@ -91,9 +93,9 @@ def mirror_action(a: torch.Tensor) -> torch.Tensor:
     """The action (B, 6 or 8) of the mirrored world: the foot residual's lateral component
     flips; the stance-joint terms (and the extended swing duration and ankle pitch) keep
     theirs, since they act on the stance leg's own, mirrored, joints."""
-    sign = torch.ones(a.shape[-1], dtype=a.dtype)
-    sign[1] = -1.0
-    return a * sign
+    out = a.clone()
+    out[:, 1] = -a[:, 1]
+    return out
 
 
 @dataclass(frozen=True)
@@ -233,7 +235,7 @@ class ResidualLayer:
 
     def _right_stance(self, state: "LayerState") -> torch.Tensor:
         """(B, 1) bool: the envs whose last tick had the right leg in stance (``symmetric``)."""
-        return state.core_raw[:, RAW_SIZE - 1:] > 0.5
+        return state.core_raw[:, RAW_STANCE:RAW_STANCE + 1] > 0.5
 
     def initial_state(self, obs: TensorDict) -> LayerState:
         first = frame(obs)
