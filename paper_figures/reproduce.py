@@ -180,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "figures", help="output folder")
     parser.add_argument("--quick", action="store_true", help="smallest settings (smoke test)")
-    parser.add_argument("--recompute", action="store_true", help="rerun the protocols first (about an hour)")
+    parser.add_argument("--recompute", action="store_true", help="rerun the protocols first (32 min on a 2-core CPU)")
     parser.add_argument("--only", default=",".join(PROTOCOLS), help=f"protocols to rerun, from {', '.join(PROTOCOLS)}")
     parser.add_argument("--controllers", default=None, help="controllers to rerun (default: each protocol's own)")
     parser.add_argument("--retrain", action="store_true", help="retrain the committed policies first (hours)")
