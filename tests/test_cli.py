@@ -140,3 +140,13 @@ def test_the_retrain_recipes_resolve_and_chain():
         for key in ("reward", "steer", "seed", "preset"):
             assert getattr(cfg, key) == committed.get(key, getattr(cfg, key)), (name, key)
         assert tuple(cfg.heights_m) == tuple(committed["heights_m"])
+
+
+def test_train_action_space_choices_are_the_trainers():
+    """The parser writes the choices out (building it imports no torch); they must stay the trainer's."""
+    from research.algos.train import ACTION_SPACES
+    from research.cli import build_parser
+
+    train = build_parser()._subparsers._group_actions[0].choices["train"]
+    action = next(a for a in train._actions if "--action-space" in a.option_strings)
+    assert tuple(action.choices) == ACTION_SPACES
