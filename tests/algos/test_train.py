@@ -12,7 +12,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from research.algos.policy import GlobalPolicy
+from research.algos.policy import CHECKPOINT_DIR, GlobalPolicy
 from research.algos.train import CSV_COLUMNS, RunError, read_progress, resolve, resume, train
 from research.envs.exo_env import EnvConfig, ExoBipedEnv
 
@@ -145,7 +145,7 @@ def test_walk_with_a_missing_checkpoint_exits_2(tmp_path):
 
 
 def test_the_committed_policies_load_and_name_their_training():
-    from research.algos.policy import CHECKPOINT_DIR, DEFAULT_CHECKPOINTS, load_policy_file
+    from research.algos.policy import DEFAULT_CHECKPOINTS, load_policy_file
 
     assert DEFAULT_CHECKPOINTS["global"].is_file()
     for path in CHECKPOINT_DIR.glob("*.pt"):
@@ -190,4 +190,5 @@ def test_a_symmetric_run_saves_and_evaluates_symmetric(tmp_path):
     train(resolve("global", iterations=1, symmetric=True, **TINY), tmp_path / "s", progress=False)
     assert json.loads((tmp_path / "s" / "config.json").read_text())["symmetric"] is True
     assert GlobalPolicy([1.8], tmp_path / "s" / "policy.pt").layer.symmetric
-    assert not GlobalPolicy([1.8]).layer.symmetric  # the committed default predates the option
+    assert GlobalPolicy([1.8]).layer.symmetric  # the committed default is the symmetric chain
+    assert not GlobalPolicy([1.8], CHECKPOINT_DIR / "global_pushes.pt").layer.symmetric  # the default before
