@@ -13,6 +13,12 @@ env steps per iteration, so the iteration axis is also an env-step axis), the se
 global method's other arms (mixed statures; the extended action space), the third the mean
 speed error. The local method's nets do not maximise this reward (``algos.local``): its
 curve is the same env reward, measured while they train.
+
+The fourth panel is the committed default's training, its three stages end to end
+(``CHAIN_STAGES``; the rewards of the stages differ: ``eq28_tracking``, then
+``eq28_waypoints`` with steering, then the same with random pushes), from
+``data/fig_6_default_chain.csv``, written by ``fig_6.py --collect-chain
+A0,B0,C0[;A1,B1,C1...]`` (one chain of run dirs per training seed, in stage order).
 """
 
 from __future__ import annotations
@@ -27,6 +33,9 @@ import numpy as np
 import style
 
 DATA = Path(__file__).resolve().parent / "data" / "fig_6_training.csv"
+CHAIN_DATA = DATA.with_name("fig_6_default_chain.csv")
+CHAIN_STAGES = ("statures", "steered", "pushes")
+"""The stages of the committed default's chain (``reproduce.py``'s ``RETRAIN``: ``global_sym_*``)."""
 FIRST_PANEL = ("local", "global")
 COLUMNS = ("method", "seed", "iteration", "env_steps", "mean_step_reward", "mean_speed_error_mps", "falls")
 
@@ -54,6 +63,52 @@ def collect(run_dirs: list[Path], out: Path = DATA) -> Path:
     return out
 
 
+def collect_chain(chains: list[list[Path]], out: Path = CHAIN_DATA) -> Path:
+    """Write the default chain's CSV: per training seed, its stages' rows end to end, the
+    iteration and env-step counts running on across the stages."""
+    rows = []
+    for dirs in chains:
+        if len(dirs) != len(CHAIN_STAGES):
+            raise ValueError(f"a chain is {len(CHAIN_STAGES)} run dirs ({', '.join(CHAIN_STAGES)}), got {len(dirs)}")
+        seeds = {json.loads((d / "config.json").read_text())["seed"] for d in dirs}
+        if len(seeds) != 1:
+            raise ValueError(f"the run dirs of one chain have training seeds {sorted(seeds)}")
+        it0 = steps0 = 0
+        for stage, d in zip(CHAIN_STAGES, dirs):
+            with (d / "progress.csv").open() as f:
+                progress = list(csv.DictReader(f))
+            for r in progress:
+                rows.append([stage, *seeds, it0 + int(r["iteration"]), steps0 + int(r["env_steps"]),
+                             *(r[c] for c in COLUMNS[4:])])
+            it0 += int(progress[-1]["iteration"])
+            steps0 += int(progress[-1]["env_steps"])
+    with out.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(("stage", *COLUMNS[1:]))
+        w.writerows(rows)
+    return out
+
+
+def _draw_chain(ax, path: Path) -> None:
+    rows = style.read_rows(path, "fig_6.py --collect-chain ...")
+    seeds = sorted({int(r["seed"]) for r in rows})
+    k = min(sum(1 for r in rows if int(r["seed"]) == s) for s in seeds)
+    grab = lambda col: np.array([[float(r[col]) for r in rows if int(r["seed"]) == s][:k] for s in seeds])  # noqa: E731
+    it, reward = grab("iteration")[0], grab("mean_step_reward")
+    color = style.color("global")
+    ax.plot(it, reward.mean(0), color=color, label=f"global_sym_* ({len(seeds)} seed{'s' * (len(seeds) > 1)})")
+    ax.fill_between(it, reward.min(0), reward.max(0), color=color, alpha=0.25, lw=0)
+    stage = [r["stage"] for r in rows if int(r["seed"]) == seeds[0]][:k]
+    for name in CHAIN_STAGES:
+        idx = [i for i, s in enumerate(stage) if s == name]
+        if idx:
+            if idx[0] > 0:
+                ax.axvline(it[idx[0]] - 0.5, color="0.5", lw=0.8, ls="--")
+            ax.text(it[idx[0]], 1.0, f" {name}", transform=ax.get_xaxis_transform(), va="top", fontsize=7)
+    ax.set(xlabel="iteration (x 5,120 env steps)", ylabel="average reward per step",
+           title="The committed global policy's training")
+
+
 def load(path: Path = DATA) -> dict[str, dict[str, np.ndarray]]:
     """Per method: iteration (K,), and (seeds, K) arrays of the reward and speed error."""
     if not path.exists():
@@ -72,14 +127,14 @@ def load(path: Path = DATA) -> dict[str, dict[str, np.ndarray]]:
     return out
 
 
-def draw(out: Path, path: Path = DATA) -> Path:
+def draw(out: Path, path: Path = DATA, chain_path: Path = CHAIN_DATA) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     data = load(path)
-    fig, (ax1, ax2, ax3) = plt.subplots(1, 3, figsize=(15, 3.8))
+    fig, ((ax1, ax2), (ax3, ax4)) = plt.subplots(2, 2, figsize=(12, 7.6))
     colors = iter(["#9467bd", "#ff7f0e", "#8c564b", "#17becf"])
     for method, d in data.items():
         it = d["iteration"]
@@ -100,10 +155,12 @@ def draw(out: Path, path: Path = DATA) -> Path:
             title="Local vs global, trained at 1.8 m (Fig. 6)")
     ax2.set(xlabel="iteration", ylabel="average reward per step", title="Global: other arms")
     ax3.set(xlabel="iteration", ylabel="|speed - target| (m/s)", title="Speed error during training")
-    for ax in (ax1, ax2, ax3):
+    _draw_chain(ax4, chain_path)
+    for ax in (ax1, ax2, ax3, ax4):
         ax.grid(alpha=0.3)
         if ax.lines:
             ax.legend(loc="upper right" if ax is ax3 else "lower right", fontsize=7)
+    fig.tight_layout()
     out = style.save(fig, out)
     plt.close(fig)
     return out
@@ -112,10 +169,17 @@ def draw(out: Path, path: Path = DATA) -> Path:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--collect", help="comma-separated training run dirs to write the CSV from")
+    parser.add_argument("--collect-chain", help="the default chain's run dirs: A,B,C per training seed, seeds ';'-separated")
     parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "figures" / "fig_6.png")
     args = parser.parse_args(argv)
     if args.collect:
         print(f"wrote {collect([Path(p) for p in args.collect.split(',')])}")
+    if args.collect_chain:
+        chains = [[Path(p) for p in chain.split(",")] for chain in args.collect_chain.split(";") if chain]
+        try:
+            print(f"wrote {collect_chain(chains)}")
+        except ValueError as e:
+            parser.error(str(e))
     print(f"wrote {draw(args.out)}")
     return 0
 

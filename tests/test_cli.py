@@ -1,5 +1,6 @@
 """Smoke tests: the command-line front end and the reproduce script, in subprocesses."""
 
+import csv
 import json
 import subprocess
 import sys
@@ -150,3 +151,30 @@ def test_train_action_space_choices_are_the_trainers():
     train = build_parser()._subparsers._group_actions[0].choices["train"]
     action = next(a for a in train._actions if "--action-space" in a.option_strings)
     assert tuple(action.choices) == ACTION_SPACES
+
+
+def test_fig_6_chains_the_default_stages_end_to_end(tmp_path):
+    sys.path.insert(0, str(ROOT / "paper_figures"))
+    import fig_6
+
+    def fake_run(name, seed, iterations):
+        d = tmp_path / name
+        d.mkdir()
+        (d / "config.json").write_text(json.dumps({"seed": seed}))
+        lines = ["iteration,env_steps,mean_step_reward,mean_speed_error_mps,falls"]
+        lines += [f"{k},{k * 5120},{0.1 * k},0.2,0" for k in range(1, iterations + 1)]
+        (d / "progress.csv").write_text("\n".join(lines) + "\n")
+        return d
+
+    chain = [fake_run(f"s0_{stage}", 0, n) for stage, n in zip(fig_6.CHAIN_STAGES, (3, 2, 4))]
+    out = fig_6.collect_chain([chain], tmp_path / "chain.csv")
+    rows = list(csv.DictReader(out.open()))
+    assert [int(r["iteration"]) for r in rows] == list(range(1, 10))  # 3 + 2 + 4, running on
+    assert [r["stage"] for r in rows] == ["statures"] * 3 + ["steered"] * 2 + ["pushes"] * 4
+    assert int(rows[-1]["env_steps"]) == 9 * 5120
+    with pytest.raises(ValueError, match="a chain is 3 run dirs"):
+        fig_6.collect_chain([chain[:2]], tmp_path / "bad.csv")
+    other_seed = fake_run("s1_pushes", 1, 4)
+    with pytest.raises(ValueError, match="training seeds"):
+        fig_6.collect_chain([[chain[0], chain[1], other_seed]], tmp_path / "bad.csv")
+    assert fig_6.draw(tmp_path / "f.png", chain_path=out).is_file()
