@@ -178,7 +178,7 @@ def main(argv=None) -> int:
         chains = [[Path(p) for p in chain.split(",")] for chain in args.collect_chain.split(";") if chain]
         try:
             print(f"wrote {collect_chain(chains)}")
-        except ValueError as e:
+        except (ValueError, FileNotFoundError) as e:  # a wrong chain, or a run dir without its files
             parser.error(str(e))
     print(f"wrote {draw(args.out)}")
     return 0
