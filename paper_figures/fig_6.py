@@ -27,6 +27,7 @@ import argparse
 import csv
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -89,15 +90,28 @@ def collect_chain(chains: list[list[Path]], out: Path = CHAIN_DATA) -> Path:
     return out
 
 
-def _draw_chain(ax, path: Path) -> None:
-    rows = style.read_rows(path, "fig_6.py --collect-chain ...")
+def _per_seed(rows: list[dict]) -> tuple[list[int], int, Callable[[str], np.ndarray]]:
+    """The rows' training seeds, their common length k, and ``grab(col)``: a (seeds, k) array."""
     seeds = sorted({int(r["seed"]) for r in rows})
     k = min(sum(1 for r in rows if int(r["seed"]) == s) for s in seeds)
-    grab = lambda col: np.array([[float(r[col]) for r in rows if int(r["seed"]) == s][:k] for s in seeds])  # noqa: E731
-    it, reward = grab("iteration")[0], grab("mean_step_reward")
-    color = style.color("global")
-    ax.plot(it, reward.mean(0), color=color, label=f"global_sym_* ({len(seeds)} seed{'s' * (len(seeds) > 1)})")
-    ax.fill_between(it, reward.min(0), reward.max(0), color=color, alpha=0.25, lw=0)
+    return seeds, k, lambda col: np.array([[float(r[col]) for r in rows if int(r["seed"]) == s][:k] for s in seeds])
+
+
+def _band(ax, it, v: np.ndarray, color: str, label: str) -> None:
+    """The mean over seeds as a line, shaded between the lowest and highest seed."""
+    ax.plot(it, v.mean(0), color=color, label=label)
+    ax.fill_between(it, v.min(0), v.max(0), color=color, alpha=0.25, lw=0)
+
+
+def _seeds_label(name: str, seeds) -> str:
+    return f"{name} ({len(seeds)} seed{'s' * (len(seeds) > 1)})"
+
+
+def _draw_chain(ax, path: Path) -> None:
+    rows = style.read_rows(path, "fig_6.py --collect-chain ...")
+    seeds, k, grab = _per_seed(rows)
+    it = grab("iteration")[0]
+    _band(ax, it, grab("mean_step_reward"), style.color("global"), _seeds_label("global_sym_*", seeds))
     stage = [r["stage"] for r in rows if int(r["seed"]) == seeds[0]][:k]
     for name in CHAIN_STAGES:
         idx = [i for i, s in enumerate(stage) if s == name]
@@ -117,10 +131,7 @@ def load(path: Path = DATA) -> dict[str, dict[str, np.ndarray]]:
         rows = list(csv.DictReader(f))
     out = {}
     for method in sorted({r["method"] for r in rows}):
-        mine = [r for r in rows if r["method"] == method]
-        seeds = sorted({int(r["seed"]) for r in mine})
-        k = min(sum(1 for r in mine if int(r["seed"]) == s) for s in seeds)  # common length
-        grab = lambda col: np.array([[float(r[col]) for r in mine if int(r["seed"]) == s][:k] for s in seeds])  # noqa: E731
+        seeds, _, grab = _per_seed([r for r in rows if r["method"] == method])
         out[method] = {"iteration": grab("iteration")[0], "env_steps": grab("env_steps")[0],
                        "reward": grab("mean_step_reward"), "speed_error": grab("mean_speed_error_mps"),
                        "seeds": np.array(seeds)}
@@ -139,12 +150,9 @@ def draw(out: Path, path: Path = DATA, chain_path: Path = CHAIN_DATA) -> Path:
     for method, d in data.items():
         it = d["iteration"]
         color = style.color(method) if method in FIRST_PANEL else next(colors)
-        label = f"{method} ({len(d['seeds'])} seed{'s' * (len(d['seeds']) > 1)})"
         first = ax1 if method in FIRST_PANEL else ax2
         for ax, key in ((first, "reward"), (ax3, "speed_error")):
-            v = d[key]
-            ax.plot(it, v.mean(0), color=color, label=label)
-            ax.fill_between(it, v.min(0), v.max(0), color=color, alpha=0.25, lw=0)
+            _band(ax, it, d[key], color, _seeds_label(method, d["seeds"]))
     local = data.get("local")
     if local is not None:  # the local method's foot-placement blocks (schedule_block 25: 1-25, 51-75, ...)
         block = 25
