@@ -429,7 +429,9 @@ def cmd_train(args: argparse.Namespace) -> int:
                           random_pushes_per_s=args.pushes[0] if args.pushes else None,
                           random_push_range_n=args.pushes[1:] if args.pushes else None,
                           push_curriculum=args.push_curriculum or None, speed_range_mps=args.target_speeds,
-                          symmetric=args.symmetric or None)
+                          symmetric=args.symmetric or None, restart_std=args.restart_std)
+            if args.restart_std is not None and not args.init_from:
+                parser.error("--restart-std resets the std of an --init-from policy; a new run takes the preset's")
             if args.push_curriculum and not args.pushes:
                 parser.error("--push-curriculum needs --pushes RATE:LOW:HIGH")
             iterations = args.iterations or -(-args.steps // cfg.ppo.frames_per_iteration)
@@ -724,6 +726,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "mirrored back (algos.residual.mirror_input)")
     p.add_argument("--init-from", metavar="CHECKPOINT",
                    help="start from these networks (a run's checkpoint.pt or policy.pt): fine-tuning")
+    p.add_argument("--restart-std", type=_positive_float, default=None, metavar="STD",
+                   help="with --init-from: set the actor's exploration std to STD (action units) instead of "
+                        "keeping the source's (about 0.1 for the committed policies)")
     p.add_argument("--run-dir", help="new run directory (must not hold a run)")
     p.add_argument("--resume", metavar="DIR", help="continue the run in DIR to --iterations / --steps")
     p.add_argument("--wandb", choices=("offline", "disabled"), default="offline",

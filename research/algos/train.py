@@ -106,6 +106,10 @@ class TrainConfig:
     """Start from another run's networks: a ``checkpoint.pt`` (actor, critic, normaliser) or a
     ``policy.pt`` (actor and normaliser; the critic starts fresh). The optimiser, iteration
     count and env start fresh: a fine-tuning run (e.g. on another reward)."""
+    restart_std: float | None = None
+    """With ``init_from``: set the actor's state-independent std to this (action units) instead
+    of keeping the source's, so that a fine-tune explores further from a trained policy (the
+    committed policies end their training near their initial 0.1)."""
 
     schedule_block: int = 25
     """Local method: iterations per phase of the alternation (foot-placement net first)."""
@@ -268,6 +272,11 @@ class Trainer:
         try:
             data = torch.load(path, weights_only=False, map_location="cpu")
             self.actor.load_state_dict(grow_actions(data["actor"], self.actor.state_dict(), self.cfg.ppo.init_std))
+            if self.cfg.restart_std is not None:
+                with torch.no_grad():
+                    for name, value in self.actor.named_parameters():
+                        if name.endswith("state_independent_scale"):
+                            value.fill_(math.log(self.cfg.restart_std))
             self.norm.load_state_dict(data["norm"])
             if "critic" in data:
                 self.critic.load_state_dict(data["critic"])

@@ -13,6 +13,7 @@ import torch
 from tensordict import TensorDict
 
 from research.algos.policy import CHECKPOINT_DIR, GlobalPolicy
+from research.algos.residual import POLICY_INPUT_SIZE
 from research.algos.train import CSV_COLUMNS, RunError, read_progress, resolve, resume, train
 from research.envs.exo_env import EnvConfig, ExoBipedEnv
 
@@ -192,3 +193,19 @@ def test_a_symmetric_run_saves_and_evaluates_symmetric(tmp_path):
     assert GlobalPolicy([1.8], tmp_path / "s" / "policy.pt").layer.symmetric
     assert GlobalPolicy([1.8]).layer.symmetric  # the committed default is the symmetric chain
     assert not GlobalPolicy([1.8], CHECKPOINT_DIR / "global_pushes.pt").layer.symmetric  # the default before
+
+
+def test_restart_std_sets_the_fine_tuned_actors_exploration(tmp_path):
+    """--init-from with --restart-std: the source's mean, the asked std; without it, the source's std."""
+    from research.algos.train import Trainer
+
+    train(resolve("global", iterations=1, **TINY), tmp_path / "src", progress=False)
+    src = str(tmp_path / "src" / "checkpoint.pt")
+    obs = TensorDict({"obs_norm": torch.randn(3, POLICY_INPUT_SIZE)}, [3])
+    kept = Trainer(resolve("global", init_from=src, **TINY), tmp_path / "a", progress=False).actor(obs.clone())
+    reset = Trainer(resolve("global", init_from=src, restart_std=0.4, **TINY), tmp_path / "b", progress=False).actor(obs.clone())
+    assert torch.equal(reset["loc"], kept["loc"])
+    assert torch.allclose(reset["scale"], torch.full_like(reset["scale"], 0.4))
+    assert not torch.allclose(kept["scale"], reset["scale"])
+    assert run_cli("train", "--method", "global", "--iterations", "1", "--restart-std", "0.3",
+                   "--run-dir", str(tmp_path / "c")).returncode == 2 and not (tmp_path / "c").exists()
