@@ -14,11 +14,12 @@ global method's other arms (mixed statures; the extended action space), the thir
 speed error. The local method's nets do not maximise this reward (``algos.local``): its
 curve is the same env reward, measured while they train.
 
-The fourth panel is the committed default's training, its three stages end to end
+The fourth panel is the committed default's training, its four stages end to end
 (``CHAIN_STAGES``; the rewards of the stages differ: ``eq28_tracking``, then
-``eq28_waypoints`` with steering, then the same with random pushes), from
-``data/fig_6_default_chain.csv``, written by ``fig_6.py --collect-chain
-A0,B0,C0[;A1,B1,C1...]`` (one chain of run dirs per training seed, in stage order).
+``eq28_waypoints`` with steering, then the same with random pushes, then the same with the
+actor's std reset to 0.3), from ``data/fig_6_default_chain.csv``, written by ``fig_6.py
+--collect-chain A0,B0,C0,D0[;A1,B1,C1,D1...]`` (one chain of run dirs per training seed, in
+stage order).
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ import style
 
 DATA = Path(__file__).resolve().parent / "data" / "fig_6_training.csv"
 CHAIN_DATA = DATA.with_name("fig_6_default_chain.csv")
-CHAIN_STAGES = ("statures", "steered", "pushes")
+CHAIN_STAGES = ("statures", "steered", "pushes", "explore")
 """The stages of the committed default's chain (``reproduce.py``'s ``RETRAIN``: ``global_sym_*``)."""
 FIRST_PANEL = ("local", "global")
 COLUMNS = ("method", "seed", "iteration", "env_steps", "mean_step_reward", "mean_speed_error_mps", "falls")
@@ -177,7 +178,7 @@ def draw(out: Path, path: Path = DATA, chain_path: Path = CHAIN_DATA) -> Path:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--collect", help="comma-separated training run dirs to write the CSV from")
-    parser.add_argument("--collect-chain", help="the default chain's run dirs: A,B,C per training seed, seeds ';'-separated")
+    parser.add_argument("--collect-chain", help="the default chain's run dirs: A,B,C,D per training seed, seeds ';'-separated")
     parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "figures" / "fig_6.png")
     args = parser.parse_args(argv)
     if args.collect:

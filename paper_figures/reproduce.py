@@ -62,6 +62,10 @@ RETRAIN = {
                                  steer=0.25, seed=0, iterations=300, random_pushes_per_s=0.5,
                                  random_push_range_n=(100.0, 400.0), symmetric=True,
                                  init_from_run="global_sym_steered.pt"),
+    "global_sym_explore.pt": dict(method="global", preset="paper", heights_m=STATURES, reward="eq28_waypoints",
+                                  steer=0.25, seed=0, iterations=150, random_pushes_per_s=0.5,
+                                  random_push_range_n=(100.0, 400.0), symmetric=True, restart_std=0.3,
+                                  init_from_run="global_sym_pushes.pt"),
     "local.pt": dict(method="local", preset="paper", heights_m=(1.8,), seed=0, iterations=150),
 }
 """The committed policies and how each was trained (``research train`` settings), in order:

@@ -138,7 +138,7 @@ def test_the_retrain_recipes_resolve_and_chain():
         data = torch.load(CHECKPOINT_DIR / name, weights_only=False)
         committed = data["config"]
         assert data["iteration"] == cfg.iterations, name
-        for key in ("reward", "steer", "seed", "preset"):
+        for key in ("reward", "steer", "seed", "preset", "restart_std"):
             assert getattr(cfg, key) == committed.get(key, getattr(cfg, key)), (name, key)
         assert tuple(cfg.heights_m) == tuple(committed["heights_m"])
 
@@ -166,15 +166,15 @@ def test_fig_6_chains_the_default_stages_end_to_end(tmp_path):
         (d / "progress.csv").write_text("\n".join(lines) + "\n")
         return d
 
-    chain = [fake_run(f"s0_{stage}", 0, n) for stage, n in zip(fig_6.CHAIN_STAGES, (3, 2, 4))]
+    chain = [fake_run(f"s0_{stage}", 0, n) for stage, n in zip(fig_6.CHAIN_STAGES, (3, 2, 4, 2))]
     out = fig_6.collect_chain([chain], tmp_path / "chain.csv")
     rows = list(csv.DictReader(out.open()))
-    assert [int(r["iteration"]) for r in rows] == list(range(1, 10))  # 3 + 2 + 4, running on
-    assert [r["stage"] for r in rows] == ["statures"] * 3 + ["steered"] * 2 + ["pushes"] * 4
-    assert int(rows[-1]["env_steps"]) == 9 * 5120
-    with pytest.raises(ValueError, match="a chain is 3 run dirs"):
+    assert [int(r["iteration"]) for r in rows] == list(range(1, 12))  # 3 + 2 + 4 + 2, running on
+    assert [r["stage"] for r in rows] == ["statures"] * 3 + ["steered"] * 2 + ["pushes"] * 4 + ["explore"] * 2
+    assert int(rows[-1]["env_steps"]) == 11 * 5120
+    with pytest.raises(ValueError, match="a chain is 4 run dirs"):
         fig_6.collect_chain([chain[:2]], tmp_path / "bad.csv")
     other_seed = fake_run("s1_pushes", 1, 4)
     with pytest.raises(ValueError, match="training seeds"):
-        fig_6.collect_chain([[chain[0], chain[1], other_seed]], tmp_path / "bad.csv")
+        fig_6.collect_chain([[chain[0], chain[1], other_seed, chain[3]]], tmp_path / "bad.csv")
     assert fig_6.draw(tmp_path / "f.png", chain_path=out).is_file()

@@ -18,14 +18,16 @@ from research.algos.residual import POLICY_INPUT_SIZE, LayerState, ResidualLayer
 from research.algos.train import TrainConfig
 
 CHECKPOINT_DIR = Path(__file__).with_name("checkpoints")
-DEFAULT_CHECKPOINTS = {"global": CHECKPOINT_DIR / "global_sym_pushes.pt", "local": CHECKPOINT_DIR / "local.pt"}
-"""The committed policy of each learned controller. ``global_sym_pushes.pt``: the symmetric
+DEFAULT_CHECKPOINTS = {"global": CHECKPOINT_DIR / "global_sym_explore.pt", "local": CHECKPOINT_DIR / "local.pt"}
+"""The committed policy of each learned controller. ``global_sym_explore.pt``: the symmetric
 chain (``--symmetric`` at every stage, training seed 0): ``global_sym_statures.pt`` (``paper``
 preset, 1.4-2.2 m, 350 iterations), fine-tuned 150 iterations on the steered core (0.25 rad/s)
 with the ``eq28_waypoints`` reward (``global_sym_steered.pt``), then 300 iterations with random
-0.1 s pushes (0.5 per s, 100-400 N, any direction). The same chain without the symmetry is
-``global_mixed_statures.pt`` -> ``global_steered.pt`` -> ``global_pushes.pt`` (the default
-before 2026-12-17). Recipes: ``paper_figures/reproduce.py``'s ``RETRAIN``."""
+0.1 s pushes (0.5 per s, 100-400 N, any direction; ``global_sym_pushes.pt``, the default before
+it), then 150 more with the actor's std reset from 0.095 to 0.3 (``--restart-std``).
+The same chain without the symmetry is ``global_mixed_statures.pt`` -> ``global_steered.pt``
+-> ``global_pushes.pt`` (the default before that). Recipes: ``paper_figures/reproduce.py``'s
+``RETRAIN``."""
 
 
 class CheckpointError(Exception):
