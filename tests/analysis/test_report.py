@@ -36,7 +36,9 @@ def test_a_report_writes_every_output_beside_the_committed_numbers(tiny, tmp_pat
     assert set(h["speed_walked_mps"]) == {"1"} and set(h["waypoint_static_error_m"]) == {"step"}
     assert saved["summaries"]["impact"]["out"] == str(out / "impact.csv")
     md = (out / "report.md").read_text()
-    assert "core-clipped (this run)" in md and "global (committed)" in md and "16 of 32" in md
+    committed = json.loads((ROOT / "paper_figures/data/summaries/impact_global.json").read_text())["directions"]
+    at_goal = sum(d["mean_n"] >= 300 for d in committed)  # the committed global policy's, beside this run
+    assert "core-clipped (this run)" in md and "global (committed)" in md and f"{at_goal} of 32" in md
     # a second report into the same folder is refused, the first left as it was
     with pytest.raises(ReportError, match="already exists"):
         run_report("core-clipped", out, tiny, progress=False)
