@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -429,11 +430,15 @@ def cmd_train(args: argparse.Namespace) -> int:
                           random_pushes_per_s=args.pushes[0] if args.pushes else None,
                           random_push_range_n=args.pushes[1:] if args.pushes else None,
                           push_curriculum=args.push_curriculum or None, speed_range_mps=args.target_speeds,
+                          random_push_sector=args.push_sector[:2] if args.push_sector else None,
+                          random_push_sector_share=args.push_sector[2] if args.push_sector else None,
                           symmetric=args.symmetric or None, restart_std=args.restart_std)
             if args.restart_std is not None and not args.init_from:
                 parser.error("--restart-std resets the std of an --init-from policy; a new run takes the preset's")
             if args.push_curriculum and not args.pushes:
                 parser.error("--push-curriculum needs --pushes RATE:LOW:HIGH")
+            if args.push_sector and (not args.pushes or args.push_curriculum):
+                parser.error("--push-sector needs --pushes RATE:LOW:HIGH and no --push-curriculum")
             iterations = args.iterations or -(-args.steps // cfg.ppo.frames_per_iteration)
             result = train(dataclasses.replace(cfg, iterations=iterations), args.run_dir, wandb_mode=args.wandb,
                            progress=not args.no_progress)
@@ -472,6 +477,16 @@ def _push_spec(text: str) -> tuple[float, float, float]:
     if not (rate > 0 and 0 <= lo <= hi):
         raise argparse.ArgumentTypeError(f"need RATE > 0 and 0 <= LOW <= HIGH, got {text!r}")
     return rate, lo, hi
+
+
+def _push_sector(text: str) -> tuple[float, float, float]:
+    try:
+        lo, hi, share = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LOW:HIGH:SHARE (rad, rad, 0-1), got {text!r}") from None
+    if not (-2 * math.pi <= lo < hi <= 2 * math.pi and 0 < share <= 1):
+        raise argparse.ArgumentTypeError(f"need -2 pi <= LOW < HIGH <= 2 pi rad and 0 < SHARE <= 1, got {text!r}")
+    return lo, hi, share
 
 
 def _speed_interval(text: str) -> tuple[float, float]:
@@ -712,6 +727,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--push-curriculum", action="store_true",
                    help="draw the --pushes per direction from a staircase within LOW-HIGH: each direction trains "
                         "at the force it survives 70%% of the time (envs.push_curriculum)")
+    p.add_argument("--push-sector", type=_push_sector, default=None, metavar="LOW:HIGH:SHARE",
+                   help="draw a SHARE of the --pushes in the direction sector LOW-HIGH rad (Fig. 7's angle: "
+                        "pi/2 forward, 0 left), the rest uniform; e.g. 0.6:2.54:0.5 for forward-left and -right")
     p.add_argument("--target-speeds", type=_speed_interval, default=None, metavar="LOW:HIGH",
                    help="commanded speeds in training, drawn uniformly at reset and with every new target "
                         "(m/s; default 0.7:1.3)")

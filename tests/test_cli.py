@@ -178,3 +178,18 @@ def test_fig_6_chains_the_default_stages_end_to_end(tmp_path):
     with pytest.raises(ValueError, match="training seeds"):
         fig_6.collect_chain([[chain[0], chain[1], other_seed, chain[3]]], tmp_path / "bad.csv")
     assert fig_6.draw(tmp_path / "f.png", chain_path=out).is_file()
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--push-sector", "0.6:2.54:0.5"], "--push-sector needs --pushes"),
+        (["--pushes", "0.5:100:400", "--push-sector", "2.54:0.6:0.5"], "LOW < HIGH"),
+        (["--pushes", "0.5:100:400", "--push-sector", "0.6:2.54:0"], "0 < SHARE <= 1"),
+    ],
+)
+def test_train_rejects_a_bad_push_sector_and_writes_nothing(tmp_path, args, message):
+    r = run("-m", "research.cli", "train", "--method", "global", "--iterations", "1",
+            "--run-dir", str(tmp_path / "run"), *args)
+    assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert not (tmp_path / "run").exists()

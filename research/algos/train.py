@@ -102,6 +102,11 @@ class TrainConfig:
     """Their magnitudes (N)."""
     push_curriculum: bool = False
     """Draw them from a per-direction staircase within that range (``envs.push_curriculum``)."""
+    random_push_sector: tuple[float, float] = (0.0, 0.0)
+    """A direction sector (rad, Fig. 7's convention) that takes ``random_push_sector_share`` of
+    the random pushes (``EnvConfig.random_push_sector``)."""
+    random_push_sector_share: float = 0.0
+    """That share (0: every push's direction uniform)."""
     init_from: str | None = None
     """Start from another run's networks: a ``checkpoint.pt`` (actor, critic, normaliser) or a
     ``policy.pt`` (actor and normaliser; the critic starts fresh). The optimiser, iteration
@@ -134,8 +139,9 @@ class TrainConfig:
         if "local_bounds" in d:
             lb = d["local_bounds"]
             d["local_bounds"] = LocalBounds(**{**lb, "stance_qd_rad_s": tuple(lb["stance_qd_rad_s"])})
-        if "random_push_range_n" in d:
-            d["random_push_range_n"] = tuple(d["random_push_range_n"])
+        for key in ("random_push_range_n", "random_push_sector"):
+            if key in d:
+                d[key] = tuple(d[key])
         if d.get("steer") is True:  # runs of 2026-12-16 stored a flag for the 0.5 rad/s default
             d["steer"] = MAX_TURN_RATE_RAD_S
         return TrainConfig(**d)
@@ -221,7 +227,8 @@ def exo_env_config(cfg: TrainConfig):
                      resample_speed_with_target=True, init_forward_speed_mps=(LAUNCH_SPEED_MPS,) * 2,
                      max_forward_m=1e9, max_episode_steps=cfg.max_episode_steps, threads=cfg.threads,
                      random_pushes_per_s=cfg.random_pushes_per_s, random_push_range_n=cfg.random_push_range_n,
-                     random_push_curriculum=cfg.push_curriculum)
+                     random_push_curriculum=cfg.push_curriculum, random_push_sector=cfg.random_push_sector,
+                     random_push_sector_share=cfg.random_push_sector_share)
 
 
 def make_exo_env(cfg: TrainConfig, seed: int):

@@ -119,6 +119,12 @@ class EnvConfig:
     """Draw the random pushes from a per-direction staircase (``push_curriculum``) within
     ``random_push_range_n`` instead of uniformly: each direction trains at the force it
     survives 70% of the time."""
+    random_push_sector: tuple[float, float] = (0.0, 0.0)
+    """A direction sector (rad, Fig. 7's convention, LOW < HIGH) that takes a share
+    ``random_push_sector_share`` of the uniform random pushes, the rest staying uniform in
+    (-pi, pi]: e.g. (0.6, 2.54) trains forward-left and forward-right pushes more often."""
+    random_push_sector_share: float = 0.0
+    """The share of the random pushes drawn in ``random_push_sector`` (0: none, all uniform)."""
     threads: int = 2
     """Threads stepping the physics."""
 
@@ -155,6 +161,13 @@ def _validate(config: EnvConfig) -> np.ndarray:
                          f"{config.random_push_range_n}")
     if config.random_push_curriculum and not config.random_pushes_per_s > 0:
         raise ValueError("random_push_curriculum needs random pushes (random_pushes_per_s > 0)")
+    share, (s_lo, s_hi) = config.random_push_sector_share, config.random_push_sector
+    if not 0 <= share <= 1:
+        raise ValueError(f"random_push_sector_share must be in [0, 1], got {share}")
+    if share > 0 and not (config.random_pushes_per_s > 0 and not config.random_push_curriculum
+                          and -2 * np.pi <= s_lo < s_hi <= 2 * np.pi):
+        raise ValueError("a random push sector needs uniform random pushes (no curriculum) and a sector "
+                         f"LOW < HIGH within +-2 pi rad, got {config.random_push_sector}")
     if config.max_episode_steps < 1:
         raise ValueError(f"max_episode_steps must be >= 1, got {config.max_episode_steps}")
     return heights
@@ -333,6 +346,8 @@ class ExoBipedEnv(EnvBase):
             else:
                 magnitude = self.rng.uniform(*cfg.random_push_range_n, ids.size)
                 direction = self.rng.uniform(-np.pi, np.pi, ids.size)
+                in_sector = self.rng.random(ids.size) < cfg.random_push_sector_share
+                direction[in_sector] = self.rng.uniform(*cfg.random_push_sector, int(in_sector.sum()))
             pert.add(ids, magnitude, direction, ph.time[ids])
 
     def _reward_terms(self, x_before: np.ndarray) -> dict[str, np.ndarray]:

@@ -14,7 +14,8 @@ from tensordict import TensorDict
 
 from research.algos.policy import CHECKPOINT_DIR, GlobalPolicy
 from research.algos.residual import POLICY_INPUT_SIZE
-from research.algos.train import CSV_COLUMNS, RunError, read_progress, resolve, resume, train
+from research.algos.train import (CSV_COLUMNS, RunError, TrainConfig, exo_env_config, read_progress, resolve, resume,
+                                  train)
 from research.envs.exo_env import EnvConfig, ExoBipedEnv
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -209,3 +210,12 @@ def test_restart_std_sets_the_fine_tuned_actors_exploration(tmp_path):
     assert not torch.allclose(kept["scale"], reset["scale"])
     assert run_cli("train", "--method", "global", "--iterations", "1", "--restart-std", "0.3",
                    "--run-dir", str(tmp_path / "c")).returncode == 2 and not (tmp_path / "c").exists()
+
+
+def test_a_push_sector_survives_the_config_round_trip_of_a_resume():
+    cfg = resolve("global", random_pushes_per_s=0.5, random_push_range_n=(100.0, 400.0),
+                  random_push_sector=(0.6, 2.54), random_push_sector_share=0.5, **TINY)
+    back = TrainConfig.from_dict(json.loads(json.dumps(cfg.to_dict())))
+    assert back == cfg
+    env_cfg = exo_env_config(back)
+    assert env_cfg.random_push_sector == (0.6, 2.54) and env_cfg.random_push_sector_share == 0.5

@@ -105,3 +105,27 @@ def test_random_training_pushes_one_at_a_time_within_their_range():
     assert 60 < pushed_ticks < 300
     with pytest.raises(ValueError, match="random pushes"):
         ExoBipedEnv(EnvConfig(num_envs=1, random_pushes_per_s=1.0, random_push_range_n=(300.0, 100.0)))
+
+
+def test_a_push_sector_takes_its_share_of_the_random_pushes():
+    def directions(share):
+        env = ExoBipedEnv(EnvConfig(num_envs=8, random_pushes_per_s=10.0, random_push_range_n=(100.0, 300.0),
+                                    random_push_sector=(1.0, 1.2), random_push_sector_share=share), seed=1)
+        drawn, add = [], env.perturbations.add
+        env.perturbations.add = lambda ids, magnitude, direction, start: (drawn.extend(direction),
+                                                                          add(ids, magnitude, direction, start))
+        td = env.reset()
+        for _ in range(50):  # 1 s at 10 pushes per s and env
+            td = env.step(td.update(env.zero_action()))["next"]
+        return np.array(drawn)
+
+    every = directions(1.0)
+    assert every.size > 5 and ((every >= 1.0) & (every <= 1.2)).all()
+    half = directions(0.5)
+    inside = ((half >= 1.0) & (half <= 1.2)).mean()
+    assert 0.3 < inside < 0.9  # about 0.5 + 0.5 * 0.2 / (2 pi)
+    with pytest.raises(ValueError, match="push sector"):
+        ExoBipedEnv(EnvConfig(num_envs=1, random_pushes_per_s=1.0, random_push_range_n=(100.0, 300.0),
+                              random_push_sector=(1.2, 1.0), random_push_sector_share=0.5))
+    with pytest.raises(ValueError, match="share"):
+        ExoBipedEnv(EnvConfig(num_envs=1, random_push_sector_share=1.5))
