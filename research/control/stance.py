@@ -70,7 +70,13 @@ def _constrained_accelerations(qd: torch.Tensor, terms: _StanceTerms, gains: Sta
     lhs = torch.cat([terms.D[:, :2], terms.tilt_jacobian], dim=1)
     tilt_err = terms.tilt_xy if tilt_ref is None else terms.tilt_xy - tilt_ref
     rhs = torch.cat([-terms.bias_force[:, :2], -kp * tilt_err - kv * xy_rate - terms.tilt_curvature], dim=1)
-    return torch.linalg.solve(lhs, rhs)
+    qdd, info = torch.linalg.solve_ex(lhs, rhs)
+    singular = info != 0
+    if bool(singular.any()):  # a degenerate pendulum (e.g. a fallen torso lying flat): least squares there
+        lstsq = torch.linalg.lstsq(lhs[singular], rhs[singular].unsqueeze(-1), driver="gelsd").solution.squeeze(-1)
+        qdd = qdd.clone()
+        qdd[singular] = lstsq
+    return qdd
 
 
 @single_threaded

@@ -192,6 +192,30 @@ def test_eq_10_zero_ankle_torque_and_tilt_dynamics():
     assert residual.abs().max() < 1e-5 * accel.abs().max()
 
 
+def test_a_singular_pendulum_gets_a_least_squares_solution_not_an_error():
+    """A degenerate stance pendulum (here: the tilt rows of Eq. 10 zeroed in one env, as a torso
+    lying flat after a fall can make them) must not stop the batch: that env gets the least
+    squares solution, which still meets Eq. 2's zero-ankle-torque rows; the others are unchanged."""
+    import dataclasses
+
+    from research.control.pendulum_terms import _stance_terms
+    from research.control.stance import _constrained_accelerations
+
+    params = pendulum_params([1.8] * 3)
+    q, qd = _random_states(np.random.default_rng(2), 3, angle=0.4, rate=1.0)
+    gains = StanceGains.from_poles(2.0, 1.1)
+    terms = _stance_terms(q, qd, params)
+    jac = terms.tilt_jacobian.clone()
+    jac[1] = 0.0
+    degenerate = dataclasses.replace(terms, tilt_jacobian=jac)
+    qdd = _constrained_accelerations(qd, degenerate, gains)
+    assert torch.isfinite(qdd).all()
+    plain = _constrained_accelerations(qd, terms, gains)
+    assert torch.equal(qdd[[0, 2]], plain[[0, 2]])
+    ankle_rows = (terms.D[1, :2] @ qdd[1]) + terms.bias_force[1, :2]
+    assert ankle_rows.abs().max() < 1e-8 * terms.bias_force[1, :2].abs().max()
+
+
 def test_torques_reproduce_qdd_and_grf_in_mujoco():
     """Q applied to the MuJoCo pendulum gives qacc = qdd; the ankle reaction is the GRF."""
     n = 5
