@@ -432,11 +432,14 @@ def cmd_train(args: argparse.Namespace) -> int:
                           push_curriculum=args.push_curriculum or None, speed_range_mps=args.target_speeds,
                           random_push_sector=args.push_sector[:2] if args.push_sector else None,
                           random_push_sector_share=args.push_sector[2] if args.push_sector else None,
+                          random_push_mass_scaled=args.push_mass_scaled or None,
                           symmetric=args.symmetric or None, restart_std=args.restart_std)
             if args.restart_std is not None and not args.init_from:
                 parser.error("--restart-std resets the std of an --init-from policy; a new run takes the preset's")
             if args.push_curriculum and not args.pushes:
                 parser.error("--push-curriculum needs --pushes RATE:LOW:HIGH")
+            if args.push_mass_scaled and not args.pushes:
+                parser.error("--push-mass-scaled needs --pushes RATE:LOW:HIGH")
             if args.push_sector and (not args.pushes or args.push_curriculum):
                 parser.error("--push-sector needs --pushes RATE:LOW:HIGH and no --push-curriculum")
             iterations = args.iterations or -(-args.steps // cfg.ppo.frames_per_iteration)
@@ -730,6 +733,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--push-sector", type=_push_sector, default=None, metavar="LOW:HIGH:SHARE",
                    help="draw a SHARE of the --pushes in the direction sector LOW-HIGH rad (Fig. 7's angle: "
                         "pi/2 forward, 0 left), the rest uniform; e.g. 0.6:2.54:0.5 for forward-left and -right")
+    p.add_argument("--push-mass-scaled", action="store_true",
+                   help="scale the --pushes by each stature's total mass over the 1.8 m biped's (0.66 at 1.4 m, "
+                        "1.42 at 2.2 m): the same COM velocity change at every stature")
     p.add_argument("--target-speeds", type=_speed_interval, default=None, metavar="LOW:HIGH",
                    help="commanded speeds in training, drawn uniformly at reset and with every new target "
                         "(m/s; default 0.7:1.3)")

@@ -184,6 +184,7 @@ def test_fig_6_chains_the_default_stages_end_to_end(tmp_path):
     "args, message",
     [
         (["--push-sector", "0.6:2.54:0.5"], "--push-sector needs --pushes"),
+        (["--push-mass-scaled"], "--push-mass-scaled needs --pushes"),
         (["--pushes", "0.5:100:400", "--push-sector", "2.54:0.6:0.5"], "LOW < HIGH"),
         (["--pushes", "0.5:100:400", "--push-sector", "0.6:2.54:0"], "0 < SHARE <= 1"),
     ],

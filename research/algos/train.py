@@ -107,6 +107,9 @@ class TrainConfig:
     the random pushes (``EnvConfig.random_push_sector``)."""
     random_push_sector_share: float = 0.0
     """That share (0: every push's direction uniform)."""
+    random_push_mass_scaled: bool = False
+    """Scale the random pushes by each stature's total mass over the 1.8 m biped's
+    (``EnvConfig.random_push_mass_scaled``)."""
     init_from: str | None = None
     """Start from another run's networks: a ``checkpoint.pt`` (actor, critic, normaliser) or a
     ``policy.pt`` (actor and normaliser; the critic starts fresh). The optimiser, iteration
@@ -228,7 +231,8 @@ def exo_env_config(cfg: TrainConfig):
                      max_forward_m=1e9, max_episode_steps=cfg.max_episode_steps, threads=cfg.threads,
                      random_pushes_per_s=cfg.random_pushes_per_s, random_push_range_n=cfg.random_push_range_n,
                      random_push_curriculum=cfg.push_curriculum, random_push_sector=cfg.random_push_sector,
-                     random_push_sector_share=cfg.random_push_sector_share)
+                     random_push_sector_share=cfg.random_push_sector_share,
+                     random_push_mass_scaled=cfg.random_push_mass_scaled)
 
 
 def make_exo_env(cfg: TrainConfig, seed: int):

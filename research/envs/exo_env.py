@@ -48,7 +48,7 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from research.envs import commands, rewards
-from research.envs.body import NOMINAL_HEIGHT_M, check_height
+from research.envs.body import NOMINAL_HEIGHT_M, body_spec, check_height
 from research.envs.mjcf import JOINTS, MAX_KD, MAX_KP, TIMESTEP_S, actuator_controls, default_gains
 from research.envs.perturbations import Perturbations
 from research.envs.push_curriculum import PushCurriculum
@@ -125,6 +125,10 @@ class EnvConfig:
     (-pi, pi]: e.g. (0.6, 2.54) trains forward-left and forward-right pushes more often."""
     random_push_sector_share: float = 0.0
     """The share of the random pushes drawn in ``random_push_sector`` (0: none, all uniform)."""
+    random_push_mass_scaled: bool = False
+    """Scale each random push by the env's total mass over the 1.8 m biped's (0.66 at 1.4 m,
+    1.42 at 2.2 m), so that a push changes the COM velocity alike at every stature; False:
+    the same newtons at every stature, as the stress tests push."""
     threads: int = 2
     """Threads stepping the physics."""
 
@@ -205,6 +209,9 @@ class ExoBipedEnv(EnvBase):
         self.heights = heights
         self.scale = heights / NOMINAL_HEIGHT_M
         self.perturbations = Perturbations(config.num_envs)
+        nominal_mass = body_spec(NOMINAL_HEIGHT_M).total_mass_kg
+        self.push_scale = (np.array([body_spec(h).total_mass_kg / nominal_mass for h in heights])
+                           if config.random_push_mass_scaled else np.ones(config.num_envs))
         self.push_curriculum = (PushCurriculum(config.num_envs, config.random_push_range_n)
                                 if config.random_push_curriculum else None)
         self.path = None if config.path is None else commands.waypoint_path(config.path)
@@ -348,7 +355,7 @@ class ExoBipedEnv(EnvBase):
                 direction = self.rng.uniform(-np.pi, np.pi, ids.size)
                 in_sector = self.rng.random(ids.size) < cfg.random_push_sector_share
                 direction[in_sector] = self.rng.uniform(*cfg.random_push_sector, int(in_sector.sum()))
-            pert.add(ids, magnitude, direction, ph.time[ids])
+            pert.add(ids, magnitude * self.push_scale[ids], direction, ph.time[ids])
 
     def _reward_terms(self, x_before: np.ndarray) -> dict[str, np.ndarray]:
         ph = self.physics

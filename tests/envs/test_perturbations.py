@@ -129,3 +129,16 @@ def test_a_push_sector_takes_its_share_of_the_random_pushes():
                               random_push_sector=(1.2, 1.0), random_push_sector_share=0.5))
     with pytest.raises(ValueError, match="share"):
         ExoBipedEnv(EnvConfig(num_envs=1, random_push_sector_share=1.5))
+
+
+def test_mass_scaled_training_pushes_give_every_stature_the_same_velocity_change():
+    from research.envs.body import body_spec
+
+    env = ExoBipedEnv(EnvConfig(num_envs=3, heights_m=(1.4, 1.8, 2.2), random_pushes_per_s=1000.0,
+                                random_push_range_n=(200.0, 200.0), random_push_mass_scaled=True), seed=0)
+    env.reset()
+    env._random_pushes()  # at 1000 per s every env starts one on this tick
+    drawn = env.perturbations.magnitude[:, -1]
+    masses = np.array([body_spec(h).total_mass_kg for h in (1.4, 1.8, 2.2)])
+    assert drawn == pytest.approx(200.0 * masses / masses[1])
+    assert drawn[0] == pytest.approx(132.3, abs=0.1) and drawn[2] == pytest.approx(284.6, abs=0.1)
