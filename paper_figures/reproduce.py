@@ -66,10 +66,16 @@ RETRAIN = {
                                   steer=0.25, seed=0, iterations=150, random_pushes_per_s=0.5,
                                   random_push_range_n=(100.0, 400.0), symmetric=True, restart_std=0.3,
                                   init_from_run="global_sym_pushes.pt"),
+    "global_sym_mass_pushes.pt": dict(method="global", preset="paper", heights_m=STATURES, reward="eq28_waypoints",
+                                      steer=0.25, seed=0, iterations=150, random_pushes_per_s=0.5,
+                                      random_push_range_n=(100.0, 400.0), random_push_mass_scaled=True, symmetric=True,
+                                      init_from_run="global_sym_explore.pt", init_from_file="policy.pt"),
     "local.pt": dict(method="local", preset="paper", heights_m=(1.8,), seed=0, iterations=150),
 }
 """The committed policies and how each was trained (``research train`` settings), in order:
-``init_from_run`` fine-tunes from the networks of an earlier recipe's run."""
+``init_from_run`` fine-tunes from the networks of an earlier recipe's run: its ``checkpoint.pt``
+(actor, critic, normaliser), or the file ``init_from_file`` names (``policy.pt``: the actor and
+normaliser alone, the critic fresh, as a fine-tune of a committed policy file starts)."""
 
 
 def run_protocol(name: str, controller: str, out: Path) -> dict:
@@ -150,9 +156,9 @@ def retrain(runs: Path) -> None:
     for name, recipe in RETRAIN.items():
         recipe = dict(recipe)
         method, preset = recipe.pop("method"), recipe.pop("preset")
-        parent = recipe.pop("init_from_run", None)
+        parent, parent_file = recipe.pop("init_from_run", None), recipe.pop("init_from_file", "checkpoint.pt")
         if parent is not None:
-            recipe["init_from"] = str(runs / Path(parent).stem / "checkpoint.pt")
+            recipe["init_from"] = str(runs / Path(parent).stem / parent_file)
         run_dir = runs / Path(name).stem
         print(f"[retrain] {name} into {run_dir}", flush=True)
         train(resolve(method, None, preset, **recipe), run_dir, wandb_mode="offline")

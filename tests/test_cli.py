@@ -134,11 +134,12 @@ def test_the_retrain_recipes_resolve_and_chain():
         recipe = dict(recipe)
         parent = recipe.pop("init_from_run", None)
         assert parent is None or parent in names[:k]  # fine-tunes start from an earlier recipe's run
+        assert recipe.pop("init_from_file", "checkpoint.pt") in ("checkpoint.pt", "policy.pt")
         cfg = resolve(recipe.pop("method"), None, recipe.pop("preset"), **recipe)
         data = torch.load(CHECKPOINT_DIR / name, weights_only=False)
         committed = data["config"]
         assert data["iteration"] == cfg.iterations, name
-        for key in ("reward", "steer", "seed", "preset", "restart_std"):
+        for key in ("reward", "steer", "seed", "preset", "restart_std", "random_push_mass_scaled"):
             assert getattr(cfg, key) == committed.get(key, getattr(cfg, key)), (name, key)
         assert tuple(cfg.heights_m) == tuple(committed["heights_m"])
 
