@@ -197,15 +197,19 @@ def test_knee_support_is_the_jacobian_transpose_of_the_weight():
 
 
 def test_per_env_parameters_equal_separate_controllers():
-    """A batch with one parameter set per env computes what one controller per env would."""
+    """A batch with one parameter set per env computes what one controller per env would.
+
+    In float64, where it holds to round-off: in float32 the batch of two and the batch of one
+    round differently on some CPUs (an AMD EPYC: up to 0.13 N m of tau_ff in one tick from the
+    same state), which says nothing about the per-env parameters."""
     from dataclasses import replace
 
     base = load_params()
     other = replace(base, swing_kp=base.swing_kp * 1.5, clearance_m=0.05, gait=replace(base.gait, swing_s=0.4))
     env = ExoBipedEnv(EnvConfig(num_envs=2, init_forward_speed_mps=(1.0, 1.0)), seed=2)
     obs = env.reset()
-    both = CoreController([1.8, 1.8], [base, other])
-    singles = [CoreController([1.8], p) for p in (base, other)]
+    both = CoreController([1.8, 1.8], [base, other], dtype=torch.float64)
+    singles = [CoreController([1.8], p, dtype=torch.float64) for p in (base, other)]
     state = both.initial_state(obs)
     states = [c.initial_state(obs[i : i + 1]) for i, c in enumerate(singles)]
     for _ in range(30):
@@ -213,7 +217,7 @@ def test_per_env_parameters_equal_separate_controllers():
         for i, c in enumerate(singles):
             a_i, states[i], _ = c(obs[i : i + 1], states[i])
             for key in ("q_target", "qd_target", "tau_ff", "kp", "kd"):
-                assert torch.allclose(action[key][i], a_i[key][0], atol=1e-4), key
+                assert torch.allclose(action[key][i], a_i[key][0], rtol=0, atol=1e-9), key
         obs = env.step(obs.update(action))["next"]
     with pytest.raises(ValueError, match="'heading_hold' must be the same for every env"):
         CoreController([1.8, 1.8], [base, replace(base, heading_hold=not base.heading_hold)])
