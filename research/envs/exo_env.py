@@ -353,8 +353,9 @@ class ExoBipedEnv(EnvBase):
             else:
                 magnitude = self.rng.uniform(*cfg.random_push_range_n, ids.size)
                 direction = self.rng.uniform(-np.pi, np.pi, ids.size)
-                in_sector = self.rng.random(ids.size) < cfg.random_push_sector_share
-                direction[in_sector] = self.rng.uniform(*cfg.random_push_sector, int(in_sector.sum()))
+                if cfg.random_push_sector_share > 0:  # no extra draws without a sector: the same stream as before
+                    in_sector = self.rng.random(ids.size) < cfg.random_push_sector_share
+                    direction[in_sector] = self.rng.uniform(*cfg.random_push_sector, int(in_sector.sum()))
             pert.add(ids, magnitude * self.push_scale[ids], direction, ph.time[ids])
 
     def _reward_terms(self, x_before: np.ndarray) -> dict[str, np.ndarray]:
