@@ -433,9 +433,13 @@ def cmd_train(args: argparse.Namespace) -> int:
                           random_push_sector=args.push_sector[:2] if args.push_sector else None,
                           random_push_sector_share=args.push_sector[2] if args.push_sector else None,
                           random_push_mass_scaled=args.push_mass_scaled or None,
-                          symmetric=args.symmetric or None, restart_std=args.restart_std)
+                          symmetric=args.symmetric or None, restart_std=args.restart_std,
+                          critic_warmup_iterations=args.critic_warmup or None)
             if args.restart_std is not None and not args.init_from:
                 parser.error("--restart-std resets the std of an --init-from policy; a new run takes the preset's")
+            if args.critic_warmup and not args.init_from:
+                parser.error("--critic-warmup fits the critic of an --init-from policy before its actor moves; "
+                             "a new run has no policy to hold")
             if args.push_curriculum and not args.pushes:
                 parser.error("--push-curriculum needs --pushes RATE:LOW:HIGH")
             if args.push_mass_scaled and not args.pushes:
@@ -443,6 +447,8 @@ def cmd_train(args: argparse.Namespace) -> int:
             if args.push_sector and (not args.pushes or args.push_curriculum):
                 parser.error("--push-sector needs --pushes RATE:LOW:HIGH and no --push-curriculum")
             iterations = args.iterations or -(-args.steps // cfg.ppo.frames_per_iteration)
+            if args.critic_warmup and args.critic_warmup >= iterations:
+                parser.error(f"--critic-warmup {args.critic_warmup} leaves the actor no iteration of the {iterations}")
             result = train(dataclasses.replace(cfg, iterations=iterations), args.run_dir, wandb_mode=args.wandb,
                            progress=not args.no_progress)
     except RunError as e:
@@ -753,6 +759,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--restart-std", type=_positive_float, default=None, metavar="STD",
                    help="with --init-from: set the actor's exploration std to STD (action units) instead of "
                         "keeping the source's (about 0.1 for the committed policies)")
+    p.add_argument("--critic-warmup", type=_positive_int, default=None, metavar="K",
+                   help="with --init-from: the first K iterations update the critic alone, the actor frozen (a "
+                        "policy.pt brings no critic); they count in --iterations")
     p.add_argument("--run-dir", help="new run directory (must not hold a run)")
     p.add_argument("--resume", metavar="DIR", help="continue the run in DIR to --iterations / --steps")
     p.add_argument("--wandb", choices=("offline", "disabled"), default="offline",

@@ -137,10 +137,11 @@ def trainable(batch: TensorDictBase) -> TensorDictBase:
 
 
 def update(loss_module: ClipPPOLoss, optimizer, data: TensorDictBase, cfg: PPOConfig,
-           generator: torch.Generator | None = None) -> dict[str, float]:
+           generator: torch.Generator | None = None, critic_only: bool = False) -> dict[str, float]:
     """``minibatches_per_iteration`` gradient steps on minibatches of ``data`` (flat [F]),
     drawn without replacement and reshuffled once every sample was seen. Returns the means of
-    the logged losses."""
+    the logged losses (the surrogate's too). ``critic_only``: the critic's loss alone is
+    stepped; the actor gets no gradient and Adam leaves it, and its moments, untouched."""
     actor_params = list(loss_module.actor_network.parameters())
     critic_params = list(loss_module.critic_network.parameters())
     n = data.shape[0]
@@ -156,8 +157,8 @@ def update(loss_module: ClipPPOLoss, optimizer, data: TensorDictBase, cfg: PPOCo
         cursor += size
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16_update):
             out = loss_module(mb)
-        total = out["loss_objective"] + out["loss_critic"]
-        if "loss_entropy" in out.keys():
+        total = out["loss_critic"] if critic_only else out["loss_objective"] + out["loss_critic"]
+        if "loss_entropy" in out.keys() and not critic_only:
             total = total + out["loss_entropy"]
         optimizer.zero_grad()
         total.backward()

@@ -118,6 +118,11 @@ class TrainConfig:
     """With ``init_from``: set the actor's state-independent std to this (action units) instead
     of keeping the source's, so that a fine-tune explores further from a trained policy (the
     committed policies end their training near their initial 0.1)."""
+    critic_warmup_iterations: int = 0
+    """With ``init_from``: the first this many iterations update the critic alone, the actor
+    frozen, so that a fine-tune from a ``policy.pt`` (whose critic starts fresh) takes its
+    first policy steps on fitted values, not on a zero critic's advantages. They count in
+    ``iterations`` and collect as any other iteration."""
 
     schedule_block: int = 25
     """Local method: iterations per phase of the alternation (foot-placement net first)."""
@@ -168,7 +173,7 @@ def resolve(method: str | None = "global", env: str | None = None, preset: str |
     if space not in (None, "paper"):
         kwargs["bounds"] = getattr(ResidualBounds, space.replace("-", "_"))()
     if method == "local":  # the paper's local nets see no speed or target: one stature, one speed
-        unsupported = [k for k in ("steer", "init_from", "symmetric") if kwargs.get(k)] + (["action_space"] if space else [])
+        unsupported = [k for k in ("steer", "init_from", "symmetric", "critic_warmup_iterations") if kwargs.get(k)] + (["action_space"] if space else [])
         if unsupported:
             raise RunError(f"the local method takes no {', '.join('--' + k.replace('_', '-') for k in unsupported)}")
         kwargs["heights_m"] = kwargs.get("heights_m") or (NOMINAL_HEIGHT_M,)
@@ -372,12 +377,15 @@ class Trainer:
         batch, stats = self.collect()
         t1 = time.perf_counter()
         batch = ppo.advantages(self.gae, batch)
-        losses = ppo.update(self.loss, self.optimizer, ppo.trainable(batch), self.cfg.ppo, self.sampler)
+        critic_only = self.iteration < self.cfg.critic_warmup_iterations
+        losses = ppo.update(self.loss, self.optimizer, ppo.trainable(batch), self.cfg.ppo, self.sampler,
+                            critic_only=critic_only)
         t2 = time.perf_counter()
         self.iteration += 1
         self.env_steps += batch.numel()
         self.wall_s += t2 - t0
-        return iteration_row(self, stats, losses, t1 - t0, t2 - t1, **self._curriculum_columns())
+        extra = {"critic_only": int(critic_only)} if self.cfg.critic_warmup_iterations else {}
+        return iteration_row(self, stats, losses, t1 - t0, t2 - t1, **extra, **self._curriculum_columns())
 
     def _curriculum_columns(self) -> dict:
         """The push curriculum's weakest and mean force level (N), where there is one."""

@@ -219,3 +219,39 @@ def test_a_push_sector_survives_the_config_round_trip_of_a_resume():
     assert back == cfg
     env_cfg = exo_env_config(back)
     assert env_cfg.random_push_sector == (0.6, 2.54) and env_cfg.random_push_sector_share == 0.5
+
+
+def test_a_critic_warmup_holds_the_actor_and_fits_the_critic(tmp_path):
+    """--critic-warmup K: the first K iterations of a fine-tune step the critic alone (the actor's
+    weights bitwise unchanged, the critic's moved); iteration K + 1 moves the actor too."""
+    from research.algos.train import Trainer
+
+    train(resolve("global", iterations=1, **TINY), tmp_path / "src", progress=False)
+    src = str(tmp_path / "src" / "policy.pt")  # a policy file: its critic starts fresh
+    trainer = Trainer(resolve("global", init_from=src, critic_warmup_iterations=2, iterations=3, **TINY),
+                      tmp_path / "ft", progress=False)
+    snapshot = lambda net: [p.detach().clone() for p in net.parameters()]  # noqa: E731
+    actor0, critic0 = snapshot(trainer.actor), snapshot(trainer.critic)
+    rows = []
+    for _ in range(2):
+        rows.append(trainer.iterate())
+    assert all(torch.equal(a, b) for a, b in zip(actor0, snapshot(trainer.actor)))
+    assert not all(torch.equal(a, b) for a, b in zip(critic0, snapshot(trainer.critic)))
+    rows.append(trainer.iterate())
+    assert not all(torch.equal(a, b) for a, b in zip(actor0, snapshot(trainer.actor)))
+    assert [r["critic_only"] for r in rows] == [1, 1, 0]
+    back = TrainConfig.from_dict(json.loads(json.dumps(trainer.cfg.to_dict())))
+    assert back.critic_warmup_iterations == 2
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--critic-warmup", "5"], "--critic-warmup fits the critic of an --init-from policy"),
+    (["--critic-warmup", "0"], "must be >= 1, got 0"),
+    (["--critic-warmup", "1", "--init-from", "research/algos/checkpoints/global_sym_explore.pt"],
+     "--critic-warmup 1 leaves the actor no iteration of the 1"),
+])
+def test_a_bad_critic_warmup_exits_2_and_writes_nothing(tmp_path, args, message):
+    run_dir = tmp_path / "run"
+    r = run_cli("train", "--method", "global", "--iterations", "1", *args, "--run-dir", str(run_dir))
+    assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert not run_dir.exists()
