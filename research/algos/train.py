@@ -175,7 +175,7 @@ def resolve(method: str | None = "global", env: str | None = None, preset: str |
     if method == "local":  # the paper's local nets see no speed or target: one stature, one speed
         unsupported = [k for k in ("steer", "init_from", "symmetric", "critic_warmup_iterations") if kwargs.get(k)] + (["action_space"] if space else [])
         if unsupported:
-            raise RunError(f"the local method takes no {', '.join('--' + k.replace('_', '-') for k in unsupported)}")
+            raise RunError(f"the local method takes no {', '.join('--' + k.replace('_', '-').removesuffix('-iterations') for k in unsupported)}")
         kwargs["heights_m"] = kwargs.get("heights_m") or (NOMINAL_HEIGHT_M,)
         kwargs["speed_range_mps"] = kwargs.get("speed_range_mps") or (1.0, 1.0)
     ppo_overrides = {k: kwargs.pop(k) for k in list(kwargs) if k in ppo.PPOConfig.__dataclass_fields__}

@@ -111,6 +111,7 @@ def test_wandb_offline_writes_its_files_without_the_network(tmp_path, monkeypatc
     (["--method", "global", "--action-space", "wide"], "invalid choice: 'wide'"),
     (["--method", "local", "--steer", "0.25"], "the local method takes no --steer"),
     (["--method", "local", "--symmetric"], "the local method takes no --symmetric"),
+    (["--method", "local", "--critic-warmup", "1"], "the local method takes no --critic-warmup"),
     (["--env", "gym:Hopper-v5", "--symmetric"], "a gym task has none"),
     (["--env", "Hopper-v5"], "expected gym:NAME"),
     (["--method", "global", "--preset", "fast"], "unknown PPO preset 'fast'"),
