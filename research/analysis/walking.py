@@ -326,12 +326,12 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
                               push.start_s + push.phase_step_s * (np.arange(n) % seeds), push.duration_s)
     start_xy = obs["torso_pos"][:, :2].numpy().copy()
     rec = GaitRecorder(n, heights, settle_s, start_xy, seed0, log=log_path is not None)
-    frames, renderer = ([], tracking_renderer(env)) if video_path else (None, None)
+    frames, renderer, overlay = ([], tracking_renderer(env), walk_overlay(env)) if video_path else (None, None, None)
 
     def on_step(k, obs, state, raw):
         rec(k, obs, state, raw)
         if frames is not None and k % 2 == 0:
-            frames.append(renderer.frame(0))
+            frames.append(renderer.frame(0, overlay=overlay()))
 
     desc = f"walk {controller} {height_m} m {speed_mps} m/s" if not groups else f"walk {controller} x{groups} groups"
     trial_loop(env, ctrl, obs, int(round(seconds / CONTROL_DT)), on_step, desc,
@@ -425,6 +425,13 @@ def tracking_renderer(env):
     from research.envs.render import TrackingRenderer  # offscreen GL only when a video is asked for
 
     return TrackingRenderer(env.physics)
+
+
+def walk_overlay(env, i: int = 0):
+    """The text and push arrow of env ``i``'s video frames (``render.WalkOverlay``): call it once per frame."""
+    from research.envs.render import WalkOverlay
+
+    return WalkOverlay(env, i)
 
 
 def write_video(path, frames, fps=25):

@@ -27,8 +27,8 @@ import math
 
 import numpy as np
 
-from research.analysis.walking import (PATH_LOOKAHEAD_M, tracking_renderer, start_trials, trial_loop, write_csv,
-                                      write_video)
+from research.analysis.walking import (PATH_LOOKAHEAD_M, tracking_renderer, start_trials, trial_loop, walk_overlay,
+                                      write_csv, write_video)
 from research.envs import commands
 from research.envs.exo_env import CONTROL_DT, fall_height
 
@@ -91,7 +91,8 @@ def waypoints(controller: str = "global", paths=commands.PATHS, seeds: int = 3, 
         trace, targets = [], []
         alive = np.ones(seeds, dtype=bool)
         active = np.ones(seeds, dtype=bool)  # up and not yet past the last waypoint
-        frames, renderer = ([], tracking_renderer(env)) if video_path and name == paths[0] else (None, None)
+        frames, renderer, overlay = (([], tracking_renderer(env), walk_overlay(env)) if video_path and name == paths[0]
+                                     else (None, None, None))
 
         def on_step(k, obs, state, raw):
             pos = obs["torso_pos"].numpy()
@@ -100,7 +101,7 @@ def waypoints(controller: str = "global", paths=commands.PATHS, seeds: int = 3, 
             trace.append(np.where(active[:, None], pos[:, :2], np.nan))
             targets.append(obs["target_xy"].numpy().copy())
             if frames is not None and k % 2 == 0:
-                frames.append(renderer.frame(0))
+                frames.append(renderer.frame(0, overlay=overlay()))
 
         trial_loop(env, ctrl, obs, int(round(max_seconds / CONTROL_DT)), on_step, f"waypoints {controller} {name}",
                    progress, stop=lambda: not active.any())
