@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from research.analysis.training import reward_milestone
-from research.analysis.walking import Push, run_walk
+from research.analysis.walking import Push, Trial, run_walk
 
 PUSH_DIRECTIONS = {"forward": math.pi / 2, "rearward": -math.pi / 2, "left": 0.0, "right": math.pi}
 PUSH_N, PUSH_SEEDS, PUSH_AFTER_S = 300.0, 6, 5.0
@@ -88,22 +88,22 @@ def training_metrics(run_dir: Path, iteration: int | None) -> dict:
 def evaluate(method: str, policy: Path, suites, progress: bool = False) -> dict:
     """The suites' metrics of one policy (module docstring)."""
     out = {}
-    common = dict(checkpoint=policy, progress=progress, path="straight")
+    common = dict(checkpoint=policy, path="straight")
     if "walk" in suites:
-        r = run_walk(method, 1.8, 1.0, WALK_S, WALK_SEEDS, **common)
+        r = run_walk(Trial(method, 1.8, 1.0, WALK_S, WALK_SEEDS, **common), progress=progress)
         out.update(walk_falls=r["falls"], walk_speed_mps=r.get("mean_speed_mps", math.nan),
                    walk_step_length_m=r.get("step_length_m", math.nan))
     if "push" in suites:
         survived = 0
         for name, direction in PUSH_DIRECTIONS.items():
             push = Push(force_n=PUSH_N, direction_rad=direction)
-            r = run_walk(method, 1.8, 1.0, push.start_s + push.phase_step_s * PUSH_SEEDS + PUSH_AFTER_S, PUSH_SEEDS,
-                         push=push, **common)
+            r = run_walk(Trial(method, 1.8, 1.0, push.start_s + push.phase_step_s * PUSH_SEEDS + PUSH_AFTER_S,
+                               PUSH_SEEDS, push=push, **common), progress=progress)
             out[f"push_{name}_survived"] = PUSH_SEEDS - r["falls"]
             survived += PUSH_SEEDS - r["falls"]
         out["push_survived"] = survived
     if "statures" in suites:
-        rs = run_walk(method, list(STATURES_M), 1.0, STATURE_S, STATURE_SEEDS, **common)
+        rs = run_walk(Trial(method, list(STATURES_M), 1.0, STATURE_S, STATURE_SEEDS, **common), progress=progress)
         for h, r in zip(STATURES_M, rs):
             out[f"falls_at_{h:.1f}m"] = r["falls"]
         out["stature_falls"] = sum(r["falls"] for r in rs)

@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 
-from research.analysis.controllers import check_controller
+from research.analysis.controllers import LEARNED, check_controller
 from research.envs.body import check_height
 
 PATH_LOOKAHEAD_M = 3.0
@@ -110,8 +110,8 @@ def _common(config) -> None:
     """The rules of the fields every trial config has."""
     _controller(config)
     _count(config, "seed0", 0)
-    if config.checkpoint is not None and config.controller not in ("global", "local"):
-        raise ValueError(f"--checkpoint is for a learned controller (global, local), not {config.controller}")
+    if config.checkpoint is not None and config.controller not in LEARNED:
+        raise ValueError(f"--checkpoint is for a learned controller ({', '.join(LEARNED)}), not {config.controller}")
 
 
 def from_arguments(cls, order: tuple[str, ...], args: tuple, kwargs: dict, renames: dict | None = None,
@@ -153,7 +153,7 @@ class Push:
 
 @dataclass(frozen=True)
 class WalkConfig:
-    """``research walk``: walk a controller on a batch of seeds and measure the gait."""
+    """Walk a controller on a batch of seeds and measure the gait (``research walk``)."""
 
     controller: str = "core-clipped"
     """core-clipped, raw-core, global (the learned residual policy), local, or your own MODULE:FACTORY
@@ -192,7 +192,7 @@ class WalkConfig:
 
 @dataclass(frozen=True)
 class PushConfig:
-    """``research push``: push the walking biped once per seed and count who walks on."""
+    """Push the walking biped once per seed and count the seeds that walk on (``research push``)."""
 
     controller: str = "core-clipped"
     """core-clipped, raw-core, global (the learned residual policy), local, or your own MODULE:FACTORY
@@ -293,7 +293,7 @@ class Escalation:
 
 @dataclass(frozen=True)
 class ImpactScanConfig:
-    """``research impact-scan`` (Fig. 7): escalate 0.1 s impacts in every direction until the biped falls."""
+    """Escalate 0.1 s impacts in every direction until the biped falls (Fig. 7, ``research impact-scan``)."""
 
     controller: str = "core-clipped"
     """core-clipped, raw-core, global (the learned residual policy), local, or your own MODULE:FACTORY
@@ -328,7 +328,7 @@ class ImpactScanConfig:
 
 @dataclass(frozen=True)
 class StatureScanConfig:
-    """``research stature-scan`` (Fig. 8): forward, rearward and lateral impact scans at every stature."""
+    """Forward, rearward and lateral impact scans at every stature (Fig. 8, ``research stature-scan``)."""
 
     controller: str = "core-clipped"
     """core-clipped, raw-core, global (the learned residual policy), local, or your own MODULE:FACTORY
@@ -383,7 +383,7 @@ class PersistentForce:
 
 @dataclass(frozen=True)
 class PersistentForceConfig:
-    """``research persistent-force`` (Fig. 9): a constant force for 20 s; survival, speed change, recovery."""
+    """A constant force for 20 s: survival, speed change, recovery (Fig. 9, ``research persistent-force``)."""
 
     controller: str = "core-clipped"
     """core-clipped, raw-core, global (the learned residual policy), local, or your own MODULE:FACTORY
@@ -422,7 +422,7 @@ class PersistentForceConfig:
 
 @dataclass(frozen=True)
 class WaypointsConfig:
-    """``research waypoints`` (Fig. 10): follow waypoint paths; static error, mean error and lag."""
+    """Follow waypoint paths: static error, mean error and lag (Fig. 10, ``research waypoints``)."""
 
     controller: str = "global"
     """core-clipped, raw-core, global (the learned residual policy), local, or your own MODULE:FACTORY
@@ -467,7 +467,7 @@ class WaypointsConfig:
 
 @dataclass(frozen=True)
 class SpeedRangeConfig:
-    """``research speed-range``: commanded against walked speed (Sec. 6's "steady pace")."""
+    """Commanded against walked speed, Sec. 6's "steady pace" (``research speed-range``)."""
 
     controller: str = "core-clipped"
     """core-clipped, raw-core, global (the learned residual policy), local, or your own MODULE:FACTORY

@@ -15,7 +15,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from research.analysis.walking import Push, run_walk
+from research.analysis.walking import Push, Trial, run_walk
 from research.control.core import load_params
 
 OFF = {
@@ -34,10 +34,10 @@ def measure(walk_seeds: int = 10, walk_s: float = 20.0, push_seeds: int = 6, pro
     rows = []
     for name, value in {"none (committed)": None, **OFF}.items():
         p = base if value is None else replace(base, **{name: value})
-        w = run_walk("core-clipped", 1.8, 1.0, walk_s, walk_seeds, params=p, progress=progress)
+        w = run_walk(Trial("core-clipped", 1.8, 1.0, walk_s, walk_seeds, params=p), progress=progress)
         push = Push(300.0, 0.0)
-        q = run_walk("core-clipped", 1.8, 1.0, push.start_s + push.phase_step_s * push_seeds + 5.0, push_seeds,
-                     params=p, push=push, progress=progress)
+        q = run_walk(Trial("core-clipped", 1.8, 1.0, push.start_s + push.phase_step_s * push_seeds + 5.0, push_seeds,
+                           push=push, params=p), progress=progress)
         rows.append({"off": name, "walk_falls": w["falls"], "speed_mps": w.get("mean_speed_mps"),
                      "lateral_drift_m": w.get("lateral_drift_m"), "torso_yaw_rms_rad": w.get("torso_yaw_rms_rad"),
                      "left_300n_survived": push_seeds - q["falls"]})

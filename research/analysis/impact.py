@@ -12,8 +12,8 @@ phase of the next impact).
 impact ended, the biped has walked normally for ``hold_s`` without a break, where normal is
 a torso angle P below ``max_angle_rad`` and a 1 s COM path speed within ``speed_band_mps``
 of the trial's own unpushed speed (its 1 s path speed averaged over the 2 s before the
-first impact). A trial ends at the first impact it does not recover from: a fall (torso
-centre below the env's fall height), or no recovery within ``timeout_s`` after the impact.
+first impact). A trial ends at the first impact it does not recover from: a fall (the biped
+stops walking: ``survival``), or no recovery within ``timeout_s`` after the impact.
 Its score, ``max_force_survived_n``, is the largest impact it recovered from (0 if none);
 a trial that falls before its first impact scores 0 with ``walked_unpushed`` false. A trial
 that recovers from ``max_n`` ends there (outcome ``cap``).
@@ -21,20 +21,26 @@ that recovers from ``max_n`` ends there (outcome ``cap``).
 The protocols walk along the straight path y = 0 (``commands.ALL_PATHS``), the learned
 policies' target ``PATH_LOOKAHEAD_M`` ahead, so that forward and lateral mean the same for every
 controller; the core controllers ignore targets.
+
+``impact_scan`` and ``stature_scan`` take their configs (``configs.ImpactScanConfig``,
+``configs.StatureScanConfig``, holding the ``Escalation``).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 
 import numpy as np
 
-from research.analysis.walking import PATH_LOOKAHEAD_M, start_trials, trial_loop, write_csv
-from research.envs.exo_env import CONTROL_DT, fall_height
+from research.analysis import configs
+from research.analysis.configs import (PATH_LOOKAHEAD_M, STATURE_DIRECTIONS, Escalation, ImpactScanConfig,
+                                       StatureScanConfig, from_arguments)
+from research.analysis.survival import Survival
+from research.analysis.walking import start_trials, trial_loop, write_csv
+from research.envs.exo_env import CONTROL_DT
 
-STATURE_DIRECTIONS = {"forward": math.pi / 2, "rearward": -math.pi / 2, "lateral": 0.0}
-"""Fig. 8's three directions (rad, Fig. 7 convention; lateral: towards the left)."""
+__all__ = ["Escalation", "STATURE_DIRECTIONS", "direction_range", "impact_scan", "run_escalation", "stature_scan"]
 OUTCOMES = ("fell", "not_recovered", "cap", "fell_unpushed", "unstable")
 IMPACT_COLUMNS = ("controller", "height_m", "direction_rad", "direction", "repeat", "max_force_survived_n",
                   "ended_at_force_n", "outcome", "walked_unpushed", "impacts_survived", "end_s",
@@ -45,50 +51,9 @@ its decay loop, Eq. 14, engaged; raw-core: it would have), over the whole trial 
 to its end, pushes and recoveries included."""
 
 
-@dataclass(frozen=True)
-class Escalation:
-    """The escalation protocol of the module docstring (N, s, rad, m/s)."""
-
-    first_n: float = 50.0
-    step_n: float = 25.0
-    max_n: float = 2000.0
-    duration_s: float = 0.1
-    settle_s: float = 5.0
-    phase_step_s: float = 0.15
-    jitter_s: float = 0.9
-    min_gap_s: float = 2.0
-    hold_s: float = 1.0
-    timeout_s: float = 10.0
-    max_angle_rad: float = 0.2
-    speed_band_mps: float = 0.25
-
-    def __post_init__(self):
-        for name in ("first_n", "step_n", "duration_s", "hold_s", "timeout_s", "max_angle_rad", "speed_band_mps"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        for name in ("settle_s", "phase_step_s", "jitter_s", "min_gap_s"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        if self.settle_s < 2.0:
-            raise ValueError(f"settle_s must be >= 2 s (the unpushed speed is its last 2 s), got {self.settle_s}")
-        if self.max_n < self.first_n:
-            raise ValueError(f"max_n ({self.max_n}) must be >= first_n ({self.first_n})")
-
-    def max_seconds(self, repeats: int) -> float:
-        """An upper bound on a trial's length (s)."""
-        impacts = 1 + int((self.max_n - self.first_n) // self.step_n)
-        return self.settle_s + repeats * self.phase_step_s + impacts * (self.timeout_s + self.jitter_s + 0.1)
-
-
 def direction_range(start: float, stop: float, step: float) -> np.ndarray:
-    """Directions from ``start`` to ``stop`` inclusive (within 1e-9) every ``step`` rad; Fig. 7:
-    -pi/2 to pi/2 every 0.1 (32 directions)."""
-    if not (math.isfinite(start) and math.isfinite(stop) and math.isfinite(step)) or step <= 0:
-        raise ValueError(f"directions need finite START:STOP:STEP with STEP > 0, got {start}:{stop}:{step}")
-    values = np.arange(start, stop + 1e-9, step)
-    if values.size == 0:
-        raise ValueError(f"empty direction range {start}:{stop}:{step}")
-    return values
+    """``configs.direction_range`` as an array: ``start`` to ``stop`` inclusive every ``step`` rad."""
+    return np.asarray(configs.direction_range(start, stop, step))
 
 
 class _Escalator:
@@ -99,7 +64,7 @@ class _Escalator:
         self.env, self.esc, self.n = env, esc, n
         self.directions = np.asarray(directions, float)
         self.rng = np.random.default_rng(seed + 7919)
-        self.fall_h = fall_height(heights)
+        self.survival = Survival(heights)
         self.window = int(round(1.0 / CONTROL_DT))
         self.xy = np.zeros((self.window + 1, n, 2))  # ring buffer of COM xy, 1 s
         self.ref_sum, self.ref_count = np.zeros(n), 0
@@ -125,6 +90,7 @@ class _Escalator:
         if "left_cone" in raw:  # a core controller, or a policy on one
             self.ticks += ~self.done
             self.cone_ticks += raw["left_cone"].numpy() & ~self.done
+        self.survival(t, obs)
         pos = obs["torso_pos"].numpy()
         com_xy = pos[:, :2] + obs["com_pos"].numpy()[:, :2]
         self.xy[k % (self.window + 1)] = com_xy
@@ -137,7 +103,7 @@ class _Escalator:
         live = ~self.done
         unstable = obs["unstable"].numpy().reshape(-1) & live
         self._end(np.nonzero(unstable)[0], "unstable", t)
-        fell = live & ~unstable & (pos[:, 2] < self.fall_h)
+        fell = live & ~unstable & ~self.survival.alive()
         unpushed = fell & (self.impacts == 0) & (t < self.impact_start)
         self.walked_unpushed[unpushed] = False
         self._end(np.nonzero(unpushed)[0], "fell_unpushed", t)
@@ -174,6 +140,7 @@ def run_escalation(controller: str, heights, directions, repeats_idx, esc: Escal
                    desc: str = "impact scan") -> dict[str, np.ndarray]:
     """Escalate every trial (one env each: ``heights``, ``directions``, ``repeats_idx`` per trial)
     until its end; returns per-trial arrays (the module docstring's quantities)."""
+    esc.validate()
     n = len(heights)
     if not (len(directions) == len(repeats_idx) == n) or n == 0:
         raise ValueError("give one stature, direction and repeat index per trial (at least one trial)")
@@ -205,22 +172,30 @@ def _stats(values) -> dict:
     return {"mean_n": round(float(v.mean()), 1), "min_n": float(v.min()), "max_n": float(v.max())}
 
 
-def impact_scan(controller: str = "core-clipped", height_m: float = 1.8, directions=None, repeats: int = 6,
-                esc: Escalation = Escalation(), speed_mps: float = 1.0, seed0: int = 0, checkpoint=None,
-                out=None, progress: bool = True) -> dict:
-    """Fig. 7: every direction ``repeats`` times at one stature; rows to ``out`` (CSV) and the
-    per-direction mean, min and max of the largest force survived."""
-    directions = direction_range(-math.pi / 2, math.pi / 2, 0.1) if directions is None else np.asarray(directions)
-    if repeats < 1:
-        raise ValueError(f"repeats must be >= 1, got {repeats}")
+IMPACT_ARGS = ("controller", "height_m", "directions", "repeats", "esc", "speed_mps", "seed0", "checkpoint", "out",
+               "progress")
+STATURE_ARGS = ("controller", "heights_m", "repeats", "esc", "speed_mps", "seed0", "checkpoint", "out", "progress")
+"""The protocols' parameters before their configs, in order (``configs.from_arguments``)."""
+RENAMES = {"directions": "directions_rad", "esc": "escalation"}
+
+
+def impact_scan(cfg: ImpactScanConfig | str | None = None, *args, progress: bool = True, **kwargs) -> dict:
+    """Fig. 7: every direction ``cfg.repeats`` times at one stature; rows to ``cfg.out`` (CSV)
+    and the per-direction mean, min and max of the largest force survived. (The arguments of
+    the signature before the config, ``IMPACT_ARGS``, are taken too.)"""
+    if not isinstance(cfg, ImpactScanConfig):
+        cfg, progress = from_arguments(ImpactScanConfig, IMPACT_ARGS, args if cfg is None else (cfg, *args), kwargs,
+                                       RENAMES, progress)
+    cfg.validate()
+    directions, repeats, esc = np.asarray(cfg.directions_rad, float), cfg.repeats, cfg.escalation
     dirs = np.repeat(directions, repeats)
     reps = np.tile(np.arange(repeats), len(directions))
-    heights = np.full(dirs.size, height_m)
-    res = run_escalation(controller, heights, dirs, reps, esc, speed_mps, seed0, checkpoint, progress,
-                         f"impact scan {controller} {height_m} m")
-    rows = _rows(controller, heights, dirs, [""] * dirs.size, reps, res)
-    if out is not None:
-        write_csv(out, IMPACT_COLUMNS, [[r[c] for c in IMPACT_COLUMNS] for r in rows])
+    heights = np.full(dirs.size, cfg.height_m)
+    res = run_escalation(cfg.controller, heights, dirs, reps, esc, cfg.speed_mps, cfg.seed0, cfg.checkpoint, progress,
+                         f"impact scan {cfg.controller} {cfg.height_m} m")
+    rows = _rows(cfg.controller, heights, dirs, [""] * dirs.size, reps, res)
+    if cfg.out is not None:
+        write_csv(cfg.out, IMPACT_COLUMNS, [[r[c] for c in IMPACT_COLUMNS] for r in rows])
     per_dir = []
     for j, d in enumerate(directions):
         sel = res["max_force_survived_n"][j * repeats:(j + 1) * repeats]
@@ -228,29 +203,32 @@ def impact_scan(controller: str = "core-clipped", height_m: float = 1.8, directi
         per_dir.append({"direction_rad": round(float(d), 4), **_stats(sel),
                         "eq14_engaged_fraction": None if np.isnan(engaged).all() else round(float(np.nanmean(engaged)), 5)})
     means = [p["mean_n"] for p in per_dir]
-    return {"controller": controller, "height_m": height_m, "speed_cmd_mps": speed_mps, "repeats": repeats,
-            "seed0": seed0, "escalation": asdict(esc), "directions": per_dir,
+    return {"controller": cfg.controller, "height_m": cfg.height_m, "speed_cmd_mps": cfg.speed_mps, "repeats": repeats,
+            "seed0": cfg.seed0, "escalation": asdict(esc), "directions": per_dir,
             "weakest_direction_rad": per_dir[int(np.argmin(means))]["direction_rad"],
-            "min_mean_n": float(min(means)), "outcomes": _count(res["outcome"]), "out": None if out is None else str(out)}
+            "min_mean_n": float(min(means)), "outcomes": _count(res["outcome"]),
+            "out": None if cfg.out is None else str(cfg.out)}
 
 
-def stature_scan(controller: str = "core-clipped", heights_m=None, repeats: int = 6, esc: Escalation = Escalation(),
-                 speed_mps: float = 1.0, seed0: int = 0, checkpoint=None, out=None, progress: bool = True) -> dict:
-    """Fig. 8: forward, rearward and lateral escalations at every stature, in one batch."""
-    heights_m = np.round(np.arange(1.4, 2.2 + 1e-9, 0.1), 2) if heights_m is None else np.asarray(heights_m)
-    if repeats < 1:
-        raise ValueError(f"repeats must be >= 1, got {repeats}")
+def stature_scan(cfg: StatureScanConfig | str | None = None, *args, progress: bool = True, **kwargs) -> dict:
+    """Fig. 8: forward, rearward and lateral escalations at every stature, in one batch. (The
+    arguments of the signature before the config, ``STATURE_ARGS``, are taken too.)"""
+    if not isinstance(cfg, StatureScanConfig):
+        cfg, progress = from_arguments(StatureScanConfig, STATURE_ARGS, args if cfg is None else (cfg, *args), kwargs,
+                                       RENAMES, progress)
+    cfg.validate()
+    heights_m, repeats, esc = np.asarray(cfg.heights_m, float), cfg.repeats, cfg.escalation
     names = list(STATURE_DIRECTIONS)
     combos = [(h, name, r) for h in heights_m for name in names for r in range(repeats)]
     heights = np.array([c[0] for c in combos], float)
     dnames = [c[1] for c in combos]
     dirs = np.array([STATURE_DIRECTIONS[c] for c in dnames])
     reps = np.array([c[2] for c in combos])
-    res = run_escalation(controller, heights, dirs, reps, esc, speed_mps, seed0, checkpoint, progress,
-                         f"stature scan {controller}")
-    rows = _rows(controller, heights, dirs, dnames, reps, res)
-    if out is not None:
-        write_csv(out, IMPACT_COLUMNS, [[r[c] for c in IMPACT_COLUMNS] for r in rows])
+    res = run_escalation(cfg.controller, heights, dirs, reps, esc, cfg.speed_mps, cfg.seed0, cfg.checkpoint, progress,
+                         f"stature scan {cfg.controller}")
+    rows = _rows(cfg.controller, heights, dirs, dnames, reps, res)
+    if cfg.out is not None:
+        write_csv(cfg.out, IMPACT_COLUMNS, [[r[c] for c in IMPACT_COLUMNS] for r in rows])
     per = []
     for h in heights_m:
         entry = {"height_m": round(float(h), 2)}
@@ -261,9 +239,9 @@ def stature_scan(controller: str = "core-clipped", heights_m=None, repeats: int 
         entry["walked_unpushed"] = int(res["walked_unpushed"][sel].sum())
         entry["trials"] = len(sel)
         per.append(entry)
-    return {"controller": controller, "speed_cmd_mps": speed_mps, "repeats": repeats, "seed0": seed0,
+    return {"controller": cfg.controller, "speed_cmd_mps": cfg.speed_mps, "repeats": repeats, "seed0": cfg.seed0,
             "escalation": asdict(esc), "statures": per, "outcomes": _count(res["outcome"]),
-            "out": None if out is None else str(out)}
+            "out": None if cfg.out is None else str(cfg.out)}
 
 
 def _count(outcomes) -> dict:

@@ -6,7 +6,7 @@ heading frame) from ``settle_s + k * phase_step_s`` (repeat k) for ``force_s``, 
 ``after_s`` more. Measured, from the COM's 1 s displacements along (forward) and across
 (lateral) the walking line:
 
-* ``survived``: the torso centre never dropped below the fall height;
+* ``survived``: the biped walked to the trial's end (``survival``);
 * ``speed_before_mps``: mean forward speed over the 3 s before the force;
 * ``speed_change_mps``: mean forward speed over the force's last 10 s (its second half, if
   shorter than 20 s) minus that;
@@ -14,73 +14,53 @@ heading frame) from ``settle_s + k * phase_step_s`` (repeat k) for ``force_s``, 
 * ``recovery_s``: time from the release until the forward speed is back within
   ``recovery_band_mps`` of ``speed_before_mps`` and stays there for ``recovery_hold_s``
   (None: not within the trial).
+
+``persistent_force`` takes its config (``configs.PersistentForceConfig``, holding the
+protocol's timing, ``PersistentForce``).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 
 import numpy as np
 
-from research.analysis.impact import STATURE_DIRECTIONS
-from research.analysis.walking import PATH_LOOKAHEAD_M, start_trials, still_up, trial_loop, write_csv
-from research.envs.exo_env import CONTROL_DT, fall_height
+from research.analysis.configs import (PATH_LOOKAHEAD_M, STATURE_DIRECTIONS, PersistentForce, PersistentForceConfig,
+                                       from_arguments)
+from research.analysis.survival import Survival
+from research.analysis.walking import start_trials, trial_loop, write_csv
+from research.envs.exo_env import CONTROL_DT
 
+__all__ = ["PersistentForce", "persistent_force", "recovery_time"]
 COLUMNS = ("controller", "height_m", "direction", "force_n", "repeat", "t", "speed_mps", "lateral_speed_mps",
            "lateral_m", "force_on", "survived")
 SAMPLE_EVERY = 5
 """CSV rows every this many control steps (10 Hz)."""
+PERSISTENT_ARGS = ("controller", "forces_n", "directions", "repeats", "height_m", "protocol", "speed_mps", "seed0",
+                   "checkpoint", "out", "progress")
+"""The parameters before the config, in order (``configs.from_arguments``)."""
 
 
-@dataclass(frozen=True)
-class PersistentForce:
-    """Timing of the protocol (s) and its recovery criterion (m/s, s)."""
-
-    settle_s: float = 8.0
-    force_s: float = 20.0
-    after_s: float = 15.0
-    phase_step_s: float = 0.15
-    recovery_band_mps: float = 0.1
-    recovery_hold_s: float = 2.0
-
-    def __post_init__(self):
-        if self.settle_s < 4.0:
-            raise ValueError(f"settle_s must be >= 4 s (1 s speeds and a 3 s reference), got {self.settle_s}")
-        for name in ("force_s", "after_s", "recovery_band_mps", "recovery_hold_s"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-
-
-FORCES_N = (10.0, 20.0, 30.0, 40.0)
-"""Default magnitudes (N). The core walks under 20 N rearward and lateral for 20 s but falls
-under 20 N forward and under 40 N in every direction (3 repeats each, measured)."""
-
-
-def persistent_force(controller: str = "core-clipped", forces_n=FORCES_N, directions=None,
-                     repeats: int = 3, height_m: float = 1.8, protocol: PersistentForce = PersistentForce(),
-                     speed_mps: float = 1.0, seed0: int = 0, checkpoint=None, out=None,
-                     progress: bool = True) -> dict:
-    """Every (direction, force, repeat) as one env; rows (10 Hz) to ``out`` and a summary per
-    direction and force."""
-    directions = list(STATURE_DIRECTIONS) if directions is None else list(directions)
-    unknown = [d for d in directions if d not in STATURE_DIRECTIONS]
-    if unknown or not directions:
-        raise ValueError(f"unknown directions {unknown}; choose from {', '.join(STATURE_DIRECTIONS)}")
-    forces = [float(f) for f in forces_n]
-    if not forces or not all(math.isfinite(f) and f >= 0 for f in forces):
-        raise ValueError(f"forces must be >= 0 N, got {forces_n}")
-    if repeats < 1:
-        raise ValueError(f"repeats must be >= 1, got {repeats}")
-    p = protocol
+def persistent_force(cfg: PersistentForceConfig | str | None = None, *args, progress: bool = True, **kwargs) -> dict:
+    """Every (direction, force, repeat) as one env; rows (10 Hz) to ``cfg.out`` and a summary per
+    direction and force. (The arguments of the signature before the config, ``PERSISTENT_ARGS``,
+    are taken too.)"""
+    if not isinstance(cfg, PersistentForceConfig):
+        cfg, progress = from_arguments(PersistentForceConfig, PERSISTENT_ARGS, args if cfg is None else (cfg, *args),
+                                       kwargs, progress=progress)
+    cfg.validate()
+    controller, height_m, speed_mps, repeats = cfg.controller, cfg.height_m, cfg.speed_mps, cfg.repeats
+    directions, forces = list(cfg.directions), [float(f) for f in cfg.forces_n]
+    p = cfg.protocol
     combos = [(d, f, r) for d in directions for f in forces for r in range(repeats)]
     n = len(combos)
-    env, ctrl, obs = start_trials(controller, [height_m] * n, [speed_mps] * n, seed0, checkpoint, path="straight",
-                                  lookahead_m=PATH_LOOKAHEAD_M)
+    env, ctrl, obs = start_trials(controller, [height_m] * n, [speed_mps] * n, cfg.seed0, cfg.checkpoint,
+                                  path="straight", lookahead_m=PATH_LOOKAHEAD_M)
     onset = p.settle_s + p.phase_step_s * np.array([c[2] for c in combos], float)
     env.perturbations.add(np.arange(n), [c[1] for c in combos], [STATURE_DIRECTIONS[c[0]] for c in combos], onset,
                           p.force_s)
-    fall_h = fall_height(height_m)
+    survival = Survival([height_m] * n)
     window = int(round(1.0 / CONTROL_DT))
     steps = int(math.ceil((onset.max() + p.force_s + p.after_s) / CONTROL_DT))
     com = np.zeros((steps, n, 2))
@@ -90,7 +70,7 @@ def persistent_force(controller: str = "core-clipped", forces_n=FORCES_N, direct
     def on_step(k, obs, state, raw):
         pos = obs["torso_pos"].numpy()
         com[k] = pos[:, :2] + obs["com_pos"].numpy()[:, :2]
-        alive[:] &= still_up(obs, fall_h)
+        alive[:] &= survival((k + 1) * CONTROL_DT, obs)
 
     trial_loop(env, ctrl, obs, steps, on_step, f"persistent force {controller} {height_m} m", progress)
     env.close()
@@ -116,10 +96,11 @@ def persistent_force(controller: str = "core-clipped", forces_n=FORCES_N, direct
                 "lateral_offset_m": _mean([s["lateral_offset_m"] for s in stats]),
                 "recovery_s": _mean(rec), "recovered": len(rec),
             })
-    if out is not None:
-        write_csv(out, COLUMNS, rows)
+    if cfg.out is not None:
+        write_csv(cfg.out, COLUMNS, rows)
     return {"controller": controller, "height_m": height_m, "speed_cmd_mps": speed_mps, "repeats": repeats,
-            "seed0": seed0, "protocol": asdict(p), "results": summary, "out": None if out is None else str(out)}
+            "seed0": cfg.seed0, "protocol": asdict(p), "results": summary,
+            "out": None if cfg.out is None else str(cfg.out)}
 
 
 def _trial_stats(t, v, com, onset, p: PersistentForce) -> dict:

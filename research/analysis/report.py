@@ -31,13 +31,15 @@ import os
 import shutil
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from research.analysis import impact, persistent, speed_range, waypoints
-from research.analysis.impact import direction_range
+from research.analysis.configs import (ImpactScanConfig, PersistentForceConfig, SpeedRangeConfig, StatureScanConfig,
+                                       WaypointsConfig, direction_range)
 from research.control.custom import NotSteerableError
 from research.envs.commands import PATHS
 
@@ -45,11 +47,11 @@ SUMMARIES = Path(__file__).resolve().parents[2] / "paper_figures" / "data" / "su
 BASELINES = ("core-clipped", "global")
 """The committed controllers a report is drawn beside."""
 PRESETS = {
-    "full": dict(directions_rad=tuple(float(d) for d in direction_range(-np.pi / 2, np.pi / 2, 0.1)), impact_repeats=6,
+    "full": dict(directions_rad=direction_range(-np.pi / 2, np.pi / 2, 0.1), impact_repeats=6,
                  speeds=(0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3), speed_seeds=6, speed_seconds=30.0,
                  forces_n=(10.0, 20.0, 30.0, 40.0), force_repeats=3, paths=PATHS, path_seeds=3,
                  statures_m=(1.4, 1.5, 1.6, 1.7, 1.8, 1.9, 2.0, 2.1, 2.2), stature_repeats=6),
-    "quick": dict(directions_rad=tuple(float(d) for d in direction_range(-np.pi / 2, np.pi / 2, 0.3)), impact_repeats=2,
+    "quick": dict(directions_rad=direction_range(-np.pi / 2, np.pi / 2, 0.3), impact_repeats=2,
                   speeds=(0.7, 1.0, 1.3), speed_seeds=2, speed_seconds=15.0, forces_n=(20.0, 40.0), force_repeats=1,
                   paths=PATHS, path_seeds=1, statures_m=(1.4, 1.8, 2.2), stature_repeats=1),
 }
@@ -107,6 +109,33 @@ def committed_summaries(controller: str) -> dict:
     return out
 
 
+def protocol_configs(controller: str, preset: dict, out_dir: Path, height_m: float = 1.8, seed0: int = 0,
+                     checkpoint=None) -> list[tuple]:
+    """(name, protocol function, its config) of every protocol of a ``PRESETS`` entry, their
+    CSVs into ``out_dir``; the waypoints steered (``run_report`` walks them unsteered where
+    the controller cannot be steered)."""
+    common = dict(controller=controller, seed0=seed0, checkpoint=None if checkpoint is None else str(checkpoint))
+    out = [
+        ("impact", impact.impact_scan,
+         ImpactScanConfig(height_m=height_m, directions_rad=tuple(preset["directions_rad"]),
+                          repeats=preset["impact_repeats"], out=str(out_dir / "impact.csv"), **common)),
+        ("speed", speed_range.speed_range,
+         SpeedRangeConfig(height_m=height_m, speeds_mps=tuple(preset["speeds"]), seeds=preset["speed_seeds"],
+                          seconds=preset["speed_seconds"], out=str(out_dir / "speed_range.csv"), **common)),
+        ("persistent", persistent.persistent_force,
+         PersistentForceConfig(height_m=height_m, forces_n=tuple(preset["forces_n"]), repeats=preset["force_repeats"],
+                               out=str(out_dir / "persistent_force.csv"), **common)),
+        ("waypoints", waypoints.waypoints,
+         WaypointsConfig(height_m=height_m, paths=tuple(preset["paths"]), seeds=preset["path_seeds"], steer=True,
+                         out=str(out_dir / "waypoints.csv"), **common)),
+    ]
+    if preset.get("statures_m"):
+        out.append(("stature", impact.stature_scan,
+                    StatureScanConfig(heights_m=tuple(preset["statures_m"]), repeats=preset["stature_repeats"],
+                                      out=str(out_dir / "stature_scan.csv"), **common)))
+    return out
+
+
 def run_report(controller: str, out_dir, preset: str = "quick", height_m: float = 1.8, seed0: int = 0,
                checkpoint=None, progress: bool = True) -> dict:
     """Every protocol of the preset for ``controller``; the outputs appear in ``out_dir`` only
@@ -124,27 +153,17 @@ def run_report(controller: str, out_dir, preset: str = "quick", height_m: float 
         raise ReportError(f"cannot write beside {out_dir}: {e.strerror}") from None
     try:
         summaries, wall = {}, {}
-        common = dict(seed0=seed0, checkpoint=checkpoint, progress=progress)
 
-        def timed(name, protocol, *args, **kwargs):
+        def timed(name, protocol, config):
             t0 = time.perf_counter()
-            summaries[name] = protocol(controller, *args, **kwargs, **common)
+            summaries[name] = protocol(config, progress=progress)
             wall[name] = time.perf_counter() - t0
 
-        timed("impact", impact.impact_scan, height_m, np.array(cfg["directions_rad"]), cfg["impact_repeats"],
-              out=tmp / "impact.csv")
-        timed("speed", speed_range.speed_range, cfg["speeds"], cfg["speed_seeds"], cfg["speed_seconds"],
-              height_m=height_m, out=tmp / "speed_range.csv")
-        timed("persistent", persistent.persistent_force, cfg["forces_n"], repeats=cfg["force_repeats"],
-              height_m=height_m, out=tmp / "persistent_force.csv")
-        paths = dict(paths=cfg["paths"], seeds=cfg["path_seeds"], height_m=height_m, out=tmp / "waypoints.csv")
-        try:
-            timed("waypoints", waypoints.waypoints, steer=True, **paths)
-        except NotSteerableError:  # its state is its own: walked as it is, unsteered
-            timed("waypoints", waypoints.waypoints, steer=False, **paths)
-        if cfg.get("statures_m"):
-            timed("stature", impact.stature_scan, np.array(cfg["statures_m"]), cfg["stature_repeats"],
-                  out=tmp / "stature_scan.csv")
+        for name, protocol, config in protocol_configs(controller, cfg, tmp, height_m, seed0, checkpoint):
+            try:
+                timed(name, protocol, config)
+            except NotSteerableError:  # the steered waypoints, and a state of its own: walked as it is, unsteered
+                timed(name, protocol, replace(config, steer=False))
         for summary in summaries.values():  # where the CSVs will be
             if summary.get("out"):
                 summary["out"] = str(out_dir / Path(summary["out"]).name)

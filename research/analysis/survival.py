@@ -20,8 +20,8 @@ and 1.3 m/s each): the global policy at 1.4, 1.8 and 2.2 m (along the straight l
 torso centre at 0.938-1.001 of the standing height, a sole on the ground at least every
 0.04 s, and its COM below 1.14 m/s; the core at 1.8 m 0.923-1.000, 0.02 s, 1.07 m/s (at 1.4
 and 2.2 m it falls within the 20 s, under the torso-below-fall-height rule too). Pushed 300 N
-forward, the global policy's five survivors of six dipped to 0.894 at the lowest and reached
-1.52 m/s.
+forward or to the left (6 seeds each), the survivors (the global policy's 5 and 6, the core's
+0 and 5) dipped to 0.894 of the standing height at the lowest and reached 1.52 m/s.
 """
 
 from __future__ import annotations

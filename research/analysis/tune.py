@@ -5,7 +5,7 @@ The paper's equations fix the structure; gains, timings and the gait's shape par
 tuned their reflex controller). Nothing is tuned per test or per stature.
 
 Objective of a candidate (lower is better), from ``seeds`` walking trials of ``seconds`` at
-the commanded speed, launched at ``walking.LAUNCH_SPEED_MPS`` (or the command, if lower):
+the commanded speed, launched at ``commands.LAUNCH_SPEED_MPS`` (or the command, if lower):
 
     cost = -mean(time before falling) / seconds + 0.5 * |mean speed - command|
            + max(0, 0.45 m - step length) + max(0, step length - 0.85 m)
@@ -45,7 +45,7 @@ from pathlib import Path
 import cma
 import numpy as np
 
-from research.analysis.walking import Push, run_walk
+from research.analysis.walking import Push, Trial, run_walk
 from research.control.core import PARAMS_DIR, CoreParams, load_params
 
 # name: (low, high, log-scale). ``gait.x`` entries live in CoreParams.gait.
@@ -91,7 +91,7 @@ PUSH_START_S = 4.0
 """Pushes in tuning trials start here (s), after the launch has settled."""
 SETTLE_S = 3.0
 """Speed, steps and drift are measured after this much of a trial (s): the trials launch at
-``walking.LAUNCH_SPEED_MPS`` and accelerate to the command."""
+``commands.LAUNCH_SPEED_MPS`` and accelerate to the command."""
 
 
 def _get(params: CoreParams, name: str) -> float:
@@ -143,8 +143,9 @@ def evaluate(params, seconds: float, seeds: int, speed: float = 1.0, seed0: int 
     list of candidates, a list of (cost, summary), all walked in one batch. With a ``push``,
     the cost is the fraction of pushed seeds that fell."""
     many = isinstance(params, (list, tuple))
-    res = run_walk("core-clipped", 1.8, speed, seconds, seeds, settle_s=SETTLE_S, seed0=seed0, progress=False,
-                   params=list(params) if many else params, stop_when_all_fell=True, push=push)
+    trial = Trial("core-clipped", 1.8, speed, seconds, seeds, push=push, seed0=seed0, settle_s=SETTLE_S,
+                  params=list(params) if many else params)
+    res = run_walk(trial, progress=False, stop_when_all_fell=True)
     score = (lambda r: r["falls"] / seeds) if push is not None else (
         lambda r: _cost(r, seconds, speed, placement_weight, fall_weight, torso_weight, landing_weight))
     out = [(score(r), r) for r in (res if many else [res])]

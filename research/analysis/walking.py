@@ -2,10 +2,13 @@
 
 One env per seed, all in one batched env. Every seed starts from its own randomized initial
 state (joint noise, yaw), in double support with the feet planted and the torso moving
-forward at ``LAUNCH_SPEED_MPS`` (or the command, if lower); the controller accelerates to
-the command. Metrics, all measured from the simulation:
+forward at ``commands.LAUNCH_SPEED_MPS`` (or the command, if lower); the controller
+accelerates to the command. A trial is a ``Trial`` record; ``run_walk`` walks it and returns
+the metrics, each a pure function of the recorded arrays (``metrics``):
 
-* ``falls`` / ``fell_at_s``: torso centre below the env's fall height;
+* ``falls`` / ``fell_at_s``: seeds that stopped walking (``survival``: torso out of its
+  height band, no sole contact for a second, or flying off faster than 3 m/s) and the
+  first instant each did (s, None for a seed that walked to the end);
 * ``mean_speed_mps``: forward COM travel over the measured window divided by its duration,
   averaged over seeds that did not fall (window: after ``settle_s``);
 * ``speed_std_mps``: standard deviation of the 1 s forward COM speeds in the window;
@@ -34,74 +37,84 @@ the command. Metrics, all measured from the simulation:
   the landed sole relative to the COM at the touchdown tick), with its signed forward and
   lateral medians ``touchdown_error_forward_m`` / ``touchdown_error_lateral_m`` (sole minus
   target, heading frame; lateral positive to the left).
+
+``walk`` and ``push`` run the ``research walk`` and ``research push`` commands from their
+configs (``configs.WalkConfig``, ``configs.PushConfig``).
 """
 
 from __future__ import annotations
 
 import csv
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 from tqdm import tqdm
 
-from research.control.core import CONTROLLERS as CORE_CONTROLLERS
-from research.control.core import CoreController, load_params
-from research.control.custom import CustomControllerError, NotSteerableError, is_custom, make_custom
+from research.analysis import metrics
+from research.analysis.configs import PATH_LOOKAHEAD_M, Push, PushConfig, WalkConfig
+from research.analysis.controllers import CONTROLLERS, LEARNED, make_controller
+from research.analysis.metrics import PLACEMENT_SATURATED_M
+from research.analysis.survival import Survival
+from research.control.custom import CustomControllerError, NotSteerableError, is_custom
 from research.control.gait import SINGLE, GaitState
-from research.envs.exo_env import CONTROL_DT, EnvConfig, ExoBipedEnv, fall_height, yaw
+from research.envs.commands import LAUNCH_SPEED_MPS
+from research.envs.exo_env import CONTROL_DT, EnvConfig, ExoBipedEnv, yaw
 
-CONTROLLERS = (*CORE_CONTROLLERS, "global", "local")
-LEARNED = ("global", "local")
-"""Every controller the trials run: the core ones and the learned ones."""
-LAUNCH_SPEED_MPS = 0.2
-"""Initial torso speed of a trial (or the command, if lower), m/s: the feet planted side by
-side, the first steps accelerate the body to the command. None launches at the command.
-A body moving with its feet together is an artificial start, and a fast one tests the launch
-rather than the walking: with stage 8's parameters, 30 seeds x 15 s at 0.7 m/s, a launch
-at 0.2 / 0.3 / 0.4 / 0.5 / 0.6 / 0.7 m/s gave 0 / 1 / 1 / 4 / 22 / 20 falls, all in the first
-6.3 s (0 / 1 / 1 at 1.0 m/s for 0.2 / 0.3 / 0.5, and 0 / 1 / 0 at 1.3 m/s). Tuning stages 8-17
-launched at 0.5 m/s."""
-PATH_LOOKAHEAD_M = 3.0
-"""On a path, the target is the first waypoint this far ahead (training drew targets 3-6 m)."""
-PLACEMENT_SATURATED_M = 1e-3
-"""An Eq. 17 forward target closer than this to the COM counts as clamped (m)."""
+__all__ = ["CONTROLLERS", "LAUNCH_SPEED_MPS", "LEARNED", "PATH_LOOKAHEAD_M", "PLACEMENT_SATURATED_M", "Push",
+           "Trial", "make_controller", "push", "run_walk", "start_trials", "trial_loop", "walk"]
 
 
 @dataclass(frozen=True)
-class Push:
-    """A push for every seed: magnitude (N), direction (rad, Fig. 7 convention), duration (s), and
-    start time of seed k: ``start_s + k * phase_step_s`` (a different gait phase per seed)."""
+class Trial:
+    """A walking trial: ``seeds`` envs of one controller for ``seconds``.
 
-    force_n: float
-    direction_rad: float
-    duration_s: float = 0.1
-    start_s: float = 6.0
-    phase_step_s: float = 0.07
+    Groups of ``seeds`` envs walk in one batch when ``height_m`` and / or ``speed_mps`` are
+    lists of K statures and speeds (one value broadcasts), or ``params`` a list of K
+    CoreParams (e.g. CMA-ES candidates); ``run_walk`` then returns one metric dict per group.
+    """
 
+    controller: str = "core-clipped"
+    """a name of ``controllers.CONTROLLERS`` or a user's ``MODULE:FACTORY``"""
+    height_m: float | tuple[float, ...] = 1.8
+    """stature(s), m"""
+    speed_mps: float | tuple[float, ...] = 1.0
+    """commanded speed(s), m/s"""
+    seconds: float = 60.0
+    """trial length, s"""
+    seeds: int = 10
+    """envs per group, one seed each (seeds ``seed0``, ``seed0 + 1``, ...)"""
+    push: Push | None = None
+    """one push per seed, or none"""
+    seed0: int = 0
+    """first seed"""
+    checkpoint: str | Path | None = None
+    """the policy file of a learned controller (default: the committed one)"""
+    path: str | None = None
+    """None: random targets 3-6 m ahead (as in training); or a path of ``commands.ALL_PATHS``
+    (e.g. 'straight') with the target ``PATH_LOOKAHEAD_M`` ahead on it"""
+    settle_s: float = 5.0
+    """speed, steps, cadence and the torso's angles are measured after this, s"""
+    params: object = None
+    """core controllers: one CoreParams for every env, or a list of one per group (default:
+    the committed parameters)"""
+    params_path: str | Path | None = None
+    """core controllers: the parameter file (default: the committed one)"""
+    launch_speed_mps: float | None = LAUNCH_SPEED_MPS
+    """initial forward torso speed, m/s, or the command if lower; None: the command"""
 
-def make_controller(name: str, heights, params_path=None, params=None, checkpoint=None):
-    """The named controller: a core one with the committed parameters (or ``params``: one
-    CoreParams for every env, or a list of one per env), a learned one from ``checkpoint``
-    (default: the committed policy), or a user's ``MODULE:FACTORY`` (``control.custom``).
-    Every one is called ``action, state, raw = c(obs, state)``."""
-    if is_custom(name):
-        if params is not None or params_path is not None or checkpoint is not None:
-            raise ValueError(f"controller {name!r} takes no core parameters or checkpoint")
-        return make_custom(name, heights)
-    if name not in CONTROLLERS:
-        raise ValueError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)} or MODULE:FACTORY")
-    if name in LEARNED:
-        from research.algos.policy import load_policy
+    def groups(self) -> int | None:
+        """K, the number of groups, or None for a trial of one."""
+        lists = [len(v) for v in (self.params, self.height_m, self.speed_mps) if isinstance(v, (list, tuple))]
+        if len(set(lists)) > 1:
+            raise ValueError(f"params, height_m and speed_mps lists must have one length, got {lists}")
+        return lists[0] if lists else None
 
-        return load_policy(heights, checkpoint, name)
-    if params is not None:
-        clip = name == "core-clipped"
-        if isinstance(params, (list, tuple)):
-            return CoreController(heights, [replace(p, clip=clip) for p in params])
-        return CoreController(heights, replace(params, clip=clip))
-    return CoreController(heights, load_params(name, params_path))
+    def per_group(self, name: str) -> list:
+        """The field ``name`` for each group (a single value repeated)."""
+        v = getattr(self, name)
+        return list(v) if isinstance(v, (list, tuple)) else [v] * (self.groups() or 1)
 
 
 def start_trials(controller: str, heights, speeds, seed0: int = 0, checkpoint=None, params_path=None, params=None,
@@ -151,7 +164,8 @@ def _steerable(state) -> bool:
 
 
 def still_up(obs, fall_h) -> np.ndarray:
-    """(N,) True where the torso centre is above ``fall_h`` (N,) m and the env did not blow up."""
+    """(N,) True where the torso centre is above ``fall_h`` (N,) m and the env did not blow up
+    (paper_figures/diagnostics; the trials judge survival with ``survival.Survival``)."""
     return (obs["torso_pos"][:, 2].numpy() >= fall_h) & ~obs["unstable"].numpy().reshape(-1)
 
 
@@ -202,19 +216,15 @@ class ContactGait:
 
 
 class GaitRecorder:
-    """Accumulates the gait metrics of the module docstring from a trial's steps (n envs).
-    The gait events come from the controller's state (``state.gait``) where it has one, else
-    from the contacts (``ContactGait``)."""
+    """Records a trial's steps (n envs) for the metrics of the module docstring: the survival
+    (``survival.Survival``), the series of every instant and the gait events of the measured
+    window (after ``settle_s``). The gait events come from the controller's state
+    (``state.gait``) where it has one, else from the contacts (``ContactGait``)."""
 
-    def __init__(self, n: int, heights_m, settle_s: float, start_xy: np.ndarray, seed0: int = 0,
-                 log: bool = False):
+    def __init__(self, n: int, heights_m, settle_s: float, seed0: int = 0, log: bool = False):
         self.n, self.settle_s, self.seed0 = n, settle_s, seed0
-        self.fall_h = np.broadcast_to(fall_height(heights_m), (n,))
-        self.start_xy = start_xy
-        self.fell_at = np.full(n, np.nan)
-        self.com_xy, self.torso_y, self.times = [], [], []
-        self.max_angle = np.zeros(n)
-        self.max_yaw, self.yaw_sq, self.yaw_count = np.zeros(n), np.zeros(n), np.zeros(n)
+        self.survival = Survival(np.broadcast_to(np.asarray(heights_m, float), (n,)))
+        self.times, self.com_xy, self.torso_y, self.angle, self.single, self.yaw_err = [], [], [], [], [], []
         self.touch_x = [[] for _ in range(n)]
         self.peak = np.zeros(n)
         self.clearances = [[] for _ in range(n)]
@@ -236,34 +246,25 @@ class GaitRecorder:
         return self.contact_gait(obs["contact"].numpy() > 0.5)
 
     def alive(self) -> np.ndarray:
-        return np.isnan(self.fell_at)
+        """(n,) True where the biped has walked at every instant so far."""
+        return self.survival.alive()
 
     def __call__(self, k, obs, state, raw) -> None:
         n = self.n
         t = (k + 1) * CONTROL_DT
         pos = obs["torso_pos"].numpy()
         com = pos + obs["com_pos"].numpy()
+        self.survival(t, obs)
         alive = self.alive()
-        newly = alive & (pos[:, 2] < self.fall_h)
-        self.fell_at[newly] = t
-        alive &= ~newly
         single, swing, td, stance = self._gait(obs, state)
         angle = obs["torso_angle"][:, 0].numpy()
-        measuring = t > self.settle_s
-        self.max_angle = np.where(alive & single & measuring, np.maximum(self.max_angle, angle), self.max_angle)
         heading = getattr(state, "heading", None)  # the controller's walking heading; world +x without one
         heading = heading.numpy() if isinstance(heading, torch.Tensor) else np.zeros(n)
-        yaw_err = yaw(obs["torso_quat"].numpy()) - heading
-        yaw_err = np.abs(np.remainder(yaw_err + np.pi, 2 * np.pi) - np.pi)
-        counted = alive & measuring
-        self.max_yaw = np.where(counted, np.maximum(self.max_yaw, yaw_err), self.max_yaw)
-        self.yaw_sq += np.where(counted, yaw_err**2, 0.0)
-        self.yaw_count += counted
         soles = obs["sole_pos"].numpy().reshape(n, 2, 3)
         self.peak = np.where(single, np.maximum(self.peak, soles[np.arange(n), swing, 2]), self.peak)
         targeted = "foot_target" in raw  # the landing metrics need the commanded foot target
         for i in np.nonzero(td & alive)[0]:
-            if measuring:
+            if t > self.settle_s:
                 self.touch_x[i].append(soles[i, stance[i], 0])
                 self.clearances[i].append(self.peak[i])
                 if targeted:
@@ -274,58 +275,93 @@ class GaitRecorder:
             self.prev_target = _heading_frame(raw["foot_target"].numpy()[:, :2], heading)
         self.prev_place = self.prev_target[:, 0]
         self.prev_sole_rel = _heading_frame(soles[..., :2] - com[:, None, :2], heading[:, None])
+        self.times.append(t)
         self.com_xy.append(com[:, :2].copy())
         self.torso_y.append(pos[:, 1].copy())
-        self.times.append(t)
+        self.angle.append(angle.copy())
+        self.single.append(np.asarray(single, bool).copy())
+        self.yaw_err.append(metrics.yaw_error(yaw(obs["torso_quat"].numpy()), heading))
         if self.rows is not None:
             contact = obs["contact"].numpy()
             for i in range(n):
                 self.rows.append((self.seed0 + i, round(t, 4), *pos[i], *com[i], int(contact[i, 0]),
                                   int(contact[i, 1]), float(angle[i]), int(single[i]), int(stance[i])))
 
-    def summary(self, envs: slice, **info) -> dict:
-        """The metrics of the envs ``envs`` (a slice: one group of seeds)."""
-        times, com_xy, torso_y = np.array(self.times), np.array(self.com_xy), np.array(self.torso_y)
-        g = envs
-        return _summary(info, self.settle_s, self.fell_at[g], times, com_xy[:, g], torso_y[:, g], self.start_xy[g],
-                        self.max_angle[g], self.touch_x[g], self.clearances[g], self.placements[g],
-                        self.landing_errors[g], (self.max_yaw[g], self.yaw_sq[g], self.yaw_count[g]))
+    def summary(self, envs: slice, start_y: np.ndarray, measured_s: float) -> dict:
+        """The survival and metrics of the envs ``envs`` (a slice: one group of seeds), the gait
+        metrics over its seeds that walked to the end; ``start_y`` (n,) their lateral start (m),
+        ``measured_s`` the length of the measured window (s)."""
+        fell_at = self.survival.fell_at[envs]
+        alive = np.isnan(fell_at)
+        res = {"falls": int((~alive).sum()), "fell_at_s": [None if np.isnan(f) else round(float(f), 2) for f in fell_at]}
+        times = np.array(self.times)
+        window = times > self.settle_s
+        if not (alive.any() and window.sum() > 50):
+            return res
+        ids = np.arange(self.n)[envs][alive]
+        com_xy = np.array(self.com_xy)[:, ids]
+        measured = lambda series: np.array(series)[window][:, ids]  # noqa: E731
+        per_s = int(round(1.0 / CONTROL_DT))
+        events = lambda lists: [lists[i] for i in ids]  # noqa: E731
+        landing = metrics.touchdown_errors(events(self.landing_errors))
+        found = {
+            "mean_speed_mps": (metrics.mean_speed(times, com_xy[..., 0], window), 4),
+            "speed_std_mps": (metrics.speed_std(com_xy[window][..., 0], per_s), 4),
+            "path_speed_mps": (metrics.path_speed(com_xy[window], per_s), 4),
+            "step_length_m": (metrics.step_length(events(self.touch_x)), 4),
+            "cadence_steps_per_min": (metrics.cadence(events(self.touch_x), measured_s), 2),
+            "max_torso_angle_rad": (metrics.max_torso_angle(measured(self.angle), measured(self.single)), 4),
+            "min_swing_clearance_m": (metrics.min_swing_clearance(events(self.clearances)), 4),
+            "lateral_drift_m": (metrics.lateral_drift(np.array(self.torso_y)[:, ids], start_y[ids]), 4),
+            "max_torso_yaw_rad": (metrics.max_torso_yaw(measured(self.yaw_err)), 4),
+            "torso_yaw_rms_rad": (metrics.torso_yaw_rms(measured(self.yaw_err)), 4),
+            "placement_forward_m": (metrics.placement_forward(events(self.placements)), 4),
+            "placement_saturated_fraction": (metrics.placement_saturated_fraction(events(self.placements)), 4),
+            "touchdown_target_error_m": (landing and landing["distance"], 4),
+            "touchdown_error_forward_m": (landing and landing["forward"], 4),
+            "touchdown_error_lateral_m": (landing and landing["lateral"], 4),
+        }
+        optional = ("placement_forward_m", "placement_saturated_fraction", "touchdown_target_error_m",
+                    "touchdown_error_forward_m", "touchdown_error_lateral_m")  # absent without a foot target
+        res.update({k: None if v is None else round(v, digits) for k, (v, digits) in found.items()
+                    if v is not None or k not in optional})
+        return res
 
 
-def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps: float = 1.0, seconds: float = 60.0,
-             seeds: int = 10, push: Push | None = None, log_path: str | Path | None = None, settle_s: float = 5.0,
-             seed0: int = 0, params_path=None, video_path: str | Path | None = None, progress: bool = True,
-             params=None, stop_when_all_fell: bool = False, launch_speed_mps: float | None = LAUNCH_SPEED_MPS,
-             checkpoint=None, path: str | None = None):
-    """Walk ``seeds`` envs for ``seconds`` and return the metrics (see module docstring).
+def run_walk(trial: Trial | None = None, *fields_, progress: bool = True, log_path: str | Path | None = None,
+             video_path: str | Path | None = None, stop_when_all_fell: bool = False, **field_values):
+    """Walk the ``trial`` and return its metrics (module docstring): a dict, or a list of one
+    per group (``Trial``). ``log_path``: a CSV of every control step and env; ``video_path``:
+    an MP4 of the first env; ``stop_when_all_fell``: end the trial once every seed fell.
 
-    Groups of ``seeds`` envs walk in one batch, and the result is then a list of one metric
-    dict per group: ``params`` a list of K CoreParams (e.g. CMA-ES candidates), or
-    ``height_m`` and / or ``speed_mps`` lists of K statures and speeds (one broadcasts).
-    ``checkpoint``: the policy file of a learned controller (default: the committed one).
-    ``path``: None for random targets 3-6 m ahead (as in training), or a path of
-    ``commands.ALL_PATHS`` (e.g. 'straight') with the target ``PATH_LOOKAHEAD_M`` ahead on it.
+    ``run_walk(controller, height_m, ..., name=value)`` (a Trial's fields in its order) is the
+    form from before the Trial record, kept for the callers that use it (paper_figures).
     """
-    lists = [len(v) for v in (params, height_m, speed_mps) if isinstance(v, (list, tuple))]
-    if len(set(lists)) > 1:
-        raise ValueError(f"params, height_m and speed_mps lists must have one length, got {lists}")
-    groups = lists[0] if lists else None
-    k = groups or 1
-    per_group = lambda v: list(v) if isinstance(v, (list, tuple)) else [v] * k  # noqa: E731
-    group_heights, group_speeds = per_group(height_m), per_group(speed_mps)
+    if not isinstance(trial, Trial):
+        trial = Trial(*(() if trial is None else (trial,)), *fields_, **field_values)
+    elif fields_ or field_values:
+        raise TypeError("run_walk takes a Trial or a Trial's fields, not both")
+    groups = trial.groups()
+    seeds, k = trial.seeds, groups or 1
+    if seeds < 1:
+        raise ValueError(f"seeds must be >= 1, got {seeds}")
+    group_heights, group_speeds = trial.per_group("height_m"), trial.per_group("speed_mps")
     n = seeds * k
+    params = trial.params
     if isinstance(params, (list, tuple)):
         params = [p for p in params for _ in range(seeds)]
     heights = [h for h in group_heights for _ in range(seeds)]
     speeds = [v for v in group_speeds for _ in range(seeds)]
-    env, ctrl, obs = start_trials(controller, heights, speeds, seed0, checkpoint, params_path, params,
-                                  launch_speed_mps, path=path, lookahead_m=PATH_LOOKAHEAD_M if path else 0.0)
+    env, ctrl, obs = start_trials(trial.controller, heights, speeds, trial.seed0, trial.checkpoint, trial.params_path,
+                                  params, trial.launch_speed_mps, path=trial.path,
+                                  lookahead_m=PATH_LOOKAHEAD_M if trial.path else 0.0)
     launch = env.config.init_forward_speed_mps[0]
+    push = trial.push
     if push is not None:
         env.perturbations.add(np.arange(n), push.force_n, push.direction_rad,
                               push.start_s + push.phase_step_s * (np.arange(n) % seeds), push.duration_s)
-    start_xy = obs["torso_pos"][:, :2].numpy().copy()
-    rec = GaitRecorder(n, heights, settle_s, start_xy, seed0, log=log_path is not None)
+    start_y = obs["torso_pos"][:, 1].numpy().copy()
+    rec = GaitRecorder(n, heights, trial.settle_s, trial.seed0, log=log_path is not None)
     frames, renderer, overlay = ([], tracking_renderer(env), walk_overlay(env)) if video_path else (None, None, None)
 
     def on_step(k, obs, state, raw):
@@ -333,71 +369,58 @@ def run_walk(controller: str = "core-clipped", height_m: float = 1.8, speed_mps:
         if frames is not None and k % 2 == 0:
             frames.append(renderer.frame(0, overlay=overlay()))
 
-    desc = f"walk {controller} {height_m} m {speed_mps} m/s" if not groups else f"walk {controller} x{groups} groups"
-    trial_loop(env, ctrl, obs, int(round(seconds / CONTROL_DT)), on_step, desc,
+    desc = (f"walk {trial.controller} {trial.height_m} m {trial.speed_mps} m/s" if not groups
+            else f"walk {trial.controller} x{groups} groups")
+    trial_loop(env, ctrl, obs, int(round(trial.seconds / CONTROL_DT)), on_step, desc,
                progress, stop=(lambda: not rec.alive().any()) if stop_when_all_fell else None)
     env.close()
     if rec.rows is not None:
         _write_csv(log_path, rec.rows)
     if frames is not None:
         write_video(video_path, frames)
-    info = dict(controller=controller, seconds=seconds, seeds=seeds, seed0=seed0, push=push)
+
+    def summary(g: int, height_m, speed_mps) -> dict:
+        got = rec.summary(slice(g * seeds, (g + 1) * seeds), start_y, trial.seconds - trial.settle_s)
+        res = {"controller": trial.controller, "height_m": height_m, "speed_cmd_mps": speed_mps,
+               "seconds": trial.seconds, "seeds": seeds, "seed0": trial.seed0, "falls": got.pop("falls"),
+               "fell_at_s": got.pop("fell_at_s")}
+        if push is not None:
+            res.update(force_n=push.force_n, direction_rad=push.direction_rad, duration_s=push.duration_s,
+                       survived=seeds - res["falls"])
+        return {**res, **got}
+
     if not groups:
-        return {**rec.summary(slice(None), height_m=height_m, speed_cmd_mps=speed_mps, **info),
-                "launch_speed_mps": launch}
-    return [rec.summary(slice(g * seeds, (g + 1) * seeds), height_m=group_heights[g], speed_cmd_mps=group_speeds[g],
-                        **info) for g in range(groups)]
+        return {**summary(0, trial.height_m, trial.speed_mps), "launch_speed_mps": launch}
+    return [summary(g, group_heights[g], group_speeds[g]) for g in range(groups)]
 
 
-def _summary(info, settle_s, fell_at, times, com_xy, torso_y, start_xy, max_angle, touch_x, clearances, placements,
-             landing_errors, yaw_stats):
-    controller, height_m, speed_mps, seconds = info["controller"], info["height_m"], info["speed_cmd_mps"], info["seconds"]
-    seeds, seed0, push = info["seeds"], info["seed0"], info["push"]
-    alive = np.isnan(fell_at)
-    window = times > settle_s
-    res = {
-        "controller": controller, "height_m": height_m, "speed_cmd_mps": speed_mps, "seconds": seconds,
-        "seeds": seeds, "seed0": seed0, "falls": int((~alive).sum()),
-        "fell_at_s": [None if np.isnan(f) else round(float(f), 2) for f in fell_at],
-    }
-    if push is not None:
-        res.update(force_n=push.force_n, direction_rad=push.direction_rad, duration_s=push.duration_s,
-                   survived=int(alive.sum()))
-    if alive.any() and window.sum() > 50:
-        xy = com_xy[window][:, alive]
-        x = xy[..., 0]
-        tw = times[window]
-        res["mean_speed_mps"] = round(float(((x[-1] - x[0]) / (tw[-1] - tw[0])).mean()), 4)
-        per_s = int(round(1.0 / CONTROL_DT))
-        v1 = (x[per_s::per_s] - x[:-per_s:per_s][: len(x[per_s::per_s])]) / 1.0
-        res["speed_std_mps"] = round(float(v1.std()), 4) if v1.size else None
-        d1 = np.linalg.norm(xy[per_s::per_s] - xy[:-per_s:per_s][: len(xy[per_s::per_s])], axis=-1)
-        res["path_speed_mps"] = round(float(d1.mean()), 4) if d1.size else None
-        lengths, cadence = [], []
-        for i in np.nonzero(alive)[0]:
-            tx = np.array(touch_x[i])
-            if tx.size > 2:
-                lengths.append(np.diff(tx).mean())
-                cadence.append(60.0 * tx.size / (seconds - settle_s))
-        res["step_length_m"] = round(float(np.mean(lengths)), 4) if lengths else None
-        res["cadence_steps_per_min"] = round(float(np.mean(cadence)), 2) if cadence else None
-        res["max_torso_angle_rad"] = round(float(max_angle[alive].max()), 4)
-        clear = [min(c) for i, c in enumerate(clearances) if alive[i] and c]
-        res["min_swing_clearance_m"] = round(float(min(clear)), 4) if clear else None
-        res["lateral_drift_m"] = round(float(np.abs(torso_y[:, alive] - start_xy[alive, 1]).max()), 4)
-        max_yaw, yaw_sq, yaw_count = (a[alive] for a in yaw_stats)
-        res["max_torso_yaw_rad"] = round(float(max_yaw.max()), 4)
-        res["torso_yaw_rms_rad"] = round(float(np.sqrt(yaw_sq.sum() / max(yaw_count.sum(), 1))), 4)
-        place = np.concatenate([placements[i] for i in np.nonzero(alive)[0]] + [np.zeros(0)])
-        if place.size:
-            res["placement_forward_m"] = round(float(place.mean()), 4)
-            res["placement_saturated_fraction"] = round(float((np.abs(place) <= PLACEMENT_SATURATED_M).mean()), 4)
-        errors = np.array([e for i in np.nonzero(alive)[0] for e in landing_errors[i]]).reshape(-1, 2)
-        if errors.size:
-            res["touchdown_target_error_m"] = round(float(np.median(np.linalg.norm(errors, axis=-1))), 4)
-            res["touchdown_error_forward_m"] = round(float(np.median(errors[:, 0])), 4)
-            res["touchdown_error_lateral_m"] = round(float(np.median(errors[:, 1])), 4)
-    return res
+def _one_or_list(values):
+    """A command's tuple of statures or speeds as a Trial's: one value, or a list (groups)."""
+    return values[0] if len(values) == 1 else list(values)
+
+
+def walk(cfg: WalkConfig, progress: bool = True):
+    """``research walk``: the gait metrics of ``cfg``'s trial (``run_walk``)."""
+    cfg.validate()
+    trial = Trial(cfg.controller, _one_or_list(cfg.height_m), _one_or_list(cfg.speed_mps), cfg.seconds, cfg.seeds,
+                  seed0=cfg.seed0, checkpoint=cfg.checkpoint, path=cfg.path)
+    return run_walk(trial, progress=progress, log_path=cfg.log, video_path=cfg.video)
+
+
+PUSH_KEYS = ("controller", "height_m", "speed_cmd_mps", "force_n", "direction_rad", "duration_s", "seeds",
+             "survived", "falls", "fell_at_s")
+"""What ``push`` reports of each group's trial."""
+
+
+def push(cfg: PushConfig, progress: bool = True):
+    """``research push``: one push per seed (seed k at 6 + 0.07 k s) and how many walked on
+    to the trial's end (``survival``), per group."""
+    cfg.validate()
+    trial = Trial(cfg.controller, _one_or_list(cfg.height_m), _one_or_list(cfg.speed_mps), cfg.seconds(), cfg.seeds,
+                  push=cfg.push(), seed0=cfg.seed0, checkpoint=cfg.checkpoint, path=cfg.path)
+    result = run_walk(trial, progress=progress, video_path=cfg.video)
+    pick = lambda r: {k: r[k] for k in PUSH_KEYS}  # noqa: E731
+    return [pick(r) for r in result] if isinstance(result, list) else pick(result)
 
 
 LOG_COLUMNS = ("seed", "t", "torso_x", "torso_y", "torso_z", "com_x", "com_y", "com_z", "left_contact",

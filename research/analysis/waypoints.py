@@ -1,7 +1,8 @@
 """Waypoint following (Fig. 10): walk a path of waypoints and measure how closely the torso follows.
 
 Each trial walks one of the four paths of ``commands.PATHS`` (waypoints 1 m apart over
-30 m) until the torso passes the last waypoint (or falls, or ``max_seconds`` pass); its
+30 m) until the torso passes the last waypoint (or stops walking, ``survival``, or
+``max_seconds`` pass); its
 torso path is recorded until then (NaN after). The target is the
 first waypoint more than ``lookahead_m`` ahead of the torso (training drew targets 3-6 m
 ahead; 0 gives the next waypoint). The path's lateral coordinate as a function of the
@@ -18,7 +19,8 @@ the torso passes it):
   taken out (for the step path, the steady offset after the step and the overshoot);
 * ``final_error_m``: |y - y_path| at the end of the path.
 
-All measured over the samples with 1 m <= x <= the last waypoint.
+All measured over the samples with 1 m <= x <= the last waypoint. ``waypoints`` takes its
+config (``configs.WaypointsConfig``).
 """
 
 from __future__ import annotations
@@ -27,10 +29,12 @@ import math
 
 import numpy as np
 
-from research.analysis.walking import (PATH_LOOKAHEAD_M, tracking_renderer, start_trials, trial_loop, walk_overlay,
+from research.analysis.configs import WaypointsConfig, from_arguments
+from research.analysis.survival import Survival
+from research.analysis.walking import (tracking_renderer, start_trials, trial_loop, walk_overlay,
                                       write_csv, write_video)
 from research.envs import commands
-from research.envs.exo_env import CONTROL_DT, fall_height
+from research.envs.exo_env import CONTROL_DT
 
 COLUMNS = ("controller", "steer", "path", "kind", "seed", "t", "torso_x", "torso_y", "waypoint_x", "waypoint_y")
 """Rows of kind ``torso`` (10 Hz samples: the torso and its current target waypoint) and of
@@ -69,24 +73,28 @@ def tracking_errors(t, x, y, reference, x_end: float, max_lag_s: float = MAX_LAG
             "lag_s": round(shift * dt, 3), "final_error_m": round(float(abs(y[last] - r[last])), 4)}
 
 
-def waypoints(controller: str = "global", paths=commands.PATHS, seeds: int = 3, height_m: float = 1.8,
-              speed_mps: float = 1.0, lookahead_m: float = PATH_LOOKAHEAD_M, max_seconds: float = 60.0,
-              seed0: int = 0, checkpoint=None, out=None, progress: bool = True, video_path=None,
-              steer: bool = False) -> dict:
-    """Walk every path with ``seeds`` seeds. All paths in one batch needs one path per env, so
-    each path is its own batch of ``seeds`` envs; rows at 10 Hz to ``out``; ``video_path``:
-    an MP4 of the first path's first seed."""
-    paths = list(paths)
-    unknown = [p for p in paths if p not in commands.PATHS]
-    if unknown or not paths:
-        raise ValueError(f"unknown paths {unknown}; choose from {', '.join(commands.PATHS)}")
-    if seeds < 1:
-        raise ValueError(f"seeds must be >= 1, got {seeds}")
+WAYPOINTS_ARGS = ("controller", "paths", "seeds", "height_m", "speed_mps", "lookahead_m", "max_seconds", "seed0",
+                  "checkpoint", "out", "progress", "video_path", "steer")
+"""The parameters before the config, in order (``configs.from_arguments``)."""
+
+
+def waypoints(cfg: WaypointsConfig | str | None = None, *args, progress: bool = True, **kwargs) -> dict:
+    """Walk every path of ``cfg`` with ``cfg.seeds`` seeds. All paths in one batch needs one path
+    per env, so each path is its own batch of seeds; rows at 10 Hz to ``cfg.out``;
+    ``cfg.video``: an MP4 of the first path's first seed. (The arguments of the signature
+    before the config, ``WAYPOINTS_ARGS``, are taken too.)"""
+    if not isinstance(cfg, WaypointsConfig):
+        cfg, progress = from_arguments(WaypointsConfig, WAYPOINTS_ARGS, args if cfg is None else (cfg, *args), kwargs,
+                                       {"video_path": "video"}, progress)
+    cfg.validate()
+    controller, seeds, height_m, seed0, steer, video_path = (cfg.controller, cfg.seeds, cfg.height_m, cfg.seed0,
+                                                             cfg.steer, cfg.video)
+    paths = list(commands.PATHS if cfg.paths is None else cfg.paths)
     rows, results = [], []
-    fall_h = fall_height(height_m)
     for name in paths:
-        env, ctrl, obs = start_trials(controller, [height_m] * seeds, [speed_mps] * seeds, seed0, checkpoint,
-                                      path=name, lookahead_m=lookahead_m, steer=steer)
+        env, ctrl, obs = start_trials(controller, [height_m] * seeds, [cfg.speed_mps] * seeds, seed0, cfg.checkpoint,
+                                      path=name, lookahead_m=cfg.lookahead_m, steer=steer)
+        survival = Survival([height_m] * seeds)
         x_end = float(env.path[-1, 0])
         trace, targets = [], []
         alive = np.ones(seeds, dtype=bool)
@@ -96,14 +104,14 @@ def waypoints(controller: str = "global", paths=commands.PATHS, seeds: int = 3, 
 
         def on_step(k, obs, state, raw):
             pos = obs["torso_pos"].numpy()
-            alive[:] &= (pos[:, 2] >= fall_h) | ~active  # a fall after the path's end is not counted
+            alive[:] &= survival((k + 1) * CONTROL_DT, obs) | ~active  # a fall after the path's end is not counted
             active[:] &= alive & (pos[:, 0] <= x_end)
             trace.append(np.where(active[:, None], pos[:, :2], np.nan))
             targets.append(obs["target_xy"].numpy().copy())
             if frames is not None and k % 2 == 0:
                 frames.append(renderer.frame(0, overlay=overlay()))
 
-        trial_loop(env, ctrl, obs, int(round(max_seconds / CONTROL_DT)), on_step, f"waypoints {controller} {name}",
+        trial_loop(env, ctrl, obs, int(round(cfg.max_seconds / CONTROL_DT)), on_step, f"waypoints {controller} {name}",
                    progress, stop=lambda: not active.any())
         env.close()
         if frames is not None:
@@ -126,8 +134,8 @@ def waypoints(controller: str = "global", paths=commands.PATHS, seeds: int = 3, 
         agg_max = {f"{k}_max": (round(float(np.max([p[k] for p in good])), 4) if good else None)
                    for k in ("static_error_m", "lag_s")}
         results.append({"path": name, "falls": int((~alive).sum()), **agg, **agg_max, "seeds": per_seed})
-    if out is not None:
-        write_csv(out, COLUMNS, rows)
-    return {"controller": controller, "steer": steer, "height_m": height_m, "speed_cmd_mps": speed_mps,
-            "lookahead_m": lookahead_m,
-            "seeds": seeds, "seed0": seed0, "paths": results, "out": None if out is None else str(out)}
+    if cfg.out is not None:
+        write_csv(cfg.out, COLUMNS, rows)
+    return {"controller": controller, "steer": steer, "height_m": height_m, "speed_cmd_mps": cfg.speed_mps,
+            "lookahead_m": cfg.lookahead_m,
+            "seeds": seeds, "seed0": seed0, "paths": results, "out": None if cfg.out is None else str(cfg.out)}

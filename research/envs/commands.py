@@ -9,6 +9,11 @@ import numpy as np
 
 TARGET_SPEED_RANGE_MPS = (0.7, 1.3)
 """Commanded walking speeds of the paper (m/s)."""
+LAUNCH_SPEED_MPS = 0.2
+"""Initial torso speed of a walking trial and of a training episode (or the command, if lower),
+m/s: the feet planted side by side, the first steps accelerate the body to the command. A body
+moving with its feet together is an artificial start, and a fast one tests the launch rather
+than the walking (the launch speeds measured: ``paper_figures/results.md``)."""
 TARGET_AHEAD_RANGE_M = (3.0, 6.0)
 """A new random target lies this far ahead of the torso (m)."""
 TARGET_LATERAL_RANGE_M = (-1.5, 1.5)

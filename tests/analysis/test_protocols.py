@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from research.analysis import impact, persistent, speed_range, waypoints
-from research.analysis.impact import Escalation
+from research.analysis.configs import (Escalation, ImpactScanConfig, PersistentForce, PersistentForceConfig,
+                                       SpeedRangeConfig, WaypointsConfig)
 from research.envs.exo_env import yaw
 from research.envs.perturbations import push_direction
 
@@ -34,7 +35,8 @@ def test_an_escalation_steps_the_force_and_ends_at_its_cap():
 def test_impact_scan_writes_one_row_per_trial(tmp_path):
     esc = Escalation(first_n=1500.0, max_n=1500.0, settle_s=2.0, timeout_s=2.0)
     out = tmp_path / "scan.csv"
-    r = impact.impact_scan("core-clipped", 1.8, directions=[0.0, 1.0], repeats=2, esc=esc, out=out, progress=False)
+    r = impact.impact_scan(ImpactScanConfig(directions_rad=(0.0, 1.0), repeats=2, escalation=esc, out=str(out)),
+                           progress=False)
     lines = out.read_text().splitlines()
     assert lines[0].split(",")[:6] == ["controller", "height_m", "direction_rad", "direction", "repeat",
                                         "max_force_survived_n"]
@@ -70,9 +72,9 @@ def test_the_persistent_force_is_what_was_asked_at_the_torso(monkeypatch):
         return env, ctrl, obs
 
     monkeypatch.setattr(persistent, "start_trials", spying_start)
-    proto = persistent.PersistentForce(settle_s=4.0, force_s=1.0, after_s=0.5, phase_step_s=0.0)
-    r = persistent.persistent_force("core-clipped", forces_n=[40.0], directions=["forward", "lateral"], repeats=1,
-                                    protocol=proto, progress=False)
+    proto = PersistentForce(settle_s=4.0, force_s=1.0, after_s=0.5, phase_step_s=0.0)
+    r = persistent.persistent_force(PersistentForceConfig(forces_n=(40.0,), directions=("forward", "lateral"),
+                                                          repeats=1, protocol=proto), progress=False)
     times = np.array([t[0] for t, _, _ in seen])  # both envs share the clock
     forces = np.array([f for _, f, _ in seen])  # (T, 2 envs, 3)
     yaws = np.array([h for _, _, h in seen])
@@ -113,23 +115,36 @@ def test_path_reference_is_the_waypoint_polyline():
 
 def test_waypoints_and_speed_range_run_and_write(tmp_path):
     out = tmp_path / "wp.csv"
-    r = waypoints.waypoints("core-clipped", ["step"], seeds=1, max_seconds=1.0, out=out, progress=False)
+    r = waypoints.waypoints(WaypointsConfig("core-clipped", paths=("step",), seeds=1, max_seconds=1.0, out=str(out)),
+                            progress=False)
     assert r["paths"][0]["path"] == "step"
     text = out.read_text()
     assert text.splitlines()[0] == "controller,steer,path,kind,seed,t,torso_x,torso_y,waypoint_x,waypoint_y"
     assert text.count(",waypoint,") == 30  # the path's 30 waypoints
     out2 = tmp_path / "speed.csv"
-    s = speed_range.speed_range("core-clipped", [0.7, 1.0], seeds=1, seconds=7.0, out=out2, progress=False)
+    s = speed_range.speed_range(SpeedRangeConfig(speeds_mps=(0.7, 1.0), seeds=1, seconds=7.0, out=str(out2)),
+                                progress=False)
     assert [p["speed_cmd_mps"] for p in s["speeds"]] == [0.7, 1.0]
     assert len(out2.read_text().splitlines()) == 3
 
 
-def test_protocols_reject_bad_input():
+def test_protocols_reject_bad_input_before_any_work():
     with pytest.raises(ValueError, match="unknown paths"):
-        waypoints.waypoints("global", ["spiral"])
-    with pytest.raises(ValueError, match="forces must be >= 0"):
-        persistent.persistent_force("core-clipped", forces_n=[-1.0])
-    with pytest.raises(ValueError, match="unknown directions"):
-        persistent.persistent_force("core-clipped", directions=["up"])
-    with pytest.raises(ValueError, match="first_n must be > 0"):
-        Escalation(first_n=0.0)
+        waypoints.waypoints(WaypointsConfig(paths=("spiral",)))
+    with pytest.raises(ValueError, match=r"--forces must be a finite number in \[0, 200\] N"):
+        persistent.persistent_force(PersistentForceConfig(forces_n=(-1.0,)))
+    with pytest.raises(ValueError, match="--directions: unknown"):
+        persistent.persistent_force(PersistentForceConfig(directions=("up",)))
+    with pytest.raises(ValueError, match="--first must be"):
+        impact.run_escalation("core-clipped", [1.8], [0.0], [0], Escalation(first_n=0.0))
+    with pytest.raises(ValueError, match=r"--speeds must be a finite number in \(0, 2\] m/s"):
+        speed_range.speed_range(SpeedRangeConfig(speeds_mps=(3.0,)))
+
+
+def test_the_protocols_take_their_arguments_from_before_the_configs(tmp_path):
+    """paper_figures/reproduce.py calls ``impact_scan(controller, 1.8, out=...)``."""
+    esc = Escalation(first_n=1500.0, max_n=1500.0, settle_s=2.0, timeout_s=2.0)
+    out = tmp_path / "scan.csv"
+    r = impact.impact_scan("core-clipped", 1.8, [1.0], 1, esc, out=out, progress=False)
+    assert r["escalation"]["first_n"] == 1500.0 and [d["direction_rad"] for d in r["directions"]] == [1.0]
+    assert r["out"] == str(out) and out.is_file()

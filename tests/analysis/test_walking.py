@@ -1,10 +1,10 @@
 """Behaviour: the tuned core controller walks (a short trial that fails if the biped falls)."""
 
-from research.analysis.walking import run_walk
+from research.analysis.walking import Push, Trial, run_walk
 
 
 def test_core_clipped_walks_six_seconds_on_three_seeds():
-    res = run_walk("core-clipped", 1.8, 1.0, seconds=6.0, seeds=3, seed0=0, settle_s=2.0, progress=False)
+    res = run_walk(Trial("core-clipped", 1.8, 1.0, seconds=6.0, seeds=3, seed0=0, settle_s=2.0), progress=False)
     assert res["falls"] == 0, res["fell_at_s"]
     assert res["mean_speed_mps"] > 0.3  # it walks forward, not in place
     assert res["min_swing_clearance_m"] > 0.01  # steps, not a shuffle
@@ -24,8 +24,8 @@ def test_placement_saturation_is_measured_at_touchdown():
     # A desired midstance speed far above any reachable one clamps Eq. 17's forward term at
     # every touchdown; a lower one places the foot ahead of the COM at some of them.
     high, low = replace(base, midstance_speed_ratio=3.0), replace(base, midstance_speed_ratio=0.8)
-    res_high, res_low = run_walk("core-clipped", 1.8, 1.0, seconds=4.0, seeds=2, settle_s=1.5, progress=False,
-                                 params=[high, low])
+    res_high, res_low = run_walk(Trial("core-clipped", 1.8, 1.0, seconds=4.0, seeds=2, settle_s=1.5,
+                                       params=[high, low]), progress=False)
     assert res_high["placement_saturated_fraction"] == 1.0
     assert res_high["placement_forward_m"] == 0.0
     assert res_low["placement_saturated_fraction"] < 1.0
@@ -41,8 +41,8 @@ def test_touchdown_target_error_measures_how_far_the_sole_lands_from_the_target(
     # The committed swing leg's PD lags its trajectory and overshoots the target forward; the
     # full inverse-dynamics feedforward tracks it (measured, 20 s x 4 seeds: 9.3 cm and 1.8 cm).
     exact = replace(base, swing_inertia_ff=1.0)
-    res_base, res_exact = run_walk("core-clipped", 1.8, 1.0, seconds=5.0, seeds=2, settle_s=2.0, progress=False,
-                                   params=[base, exact])
+    res_base, res_exact = run_walk(Trial("core-clipped", 1.8, 1.0, seconds=5.0, seeds=2, settle_s=2.0,
+                                         params=[base, exact]), progress=False)
     assert 0.04 < res_base["touchdown_error_forward_m"] < 0.2, res_base
     assert res_exact["touchdown_target_error_m"] < 0.5 * res_base["touchdown_target_error_m"], res_exact
     for res in (res_base, res_exact):  # the median distance bounds each signed median
@@ -51,9 +51,18 @@ def test_touchdown_target_error_measures_how_far_the_sole_lands_from_the_target(
 
 
 def test_groups_of_statures_and_speeds_walk_in_one_batch():
-    res = run_walk("core-clipped", [1.7, 1.9], [0.7, 1.0], seconds=3.0, seeds=2, settle_s=1.0, progress=False)
+    res = run_walk(Trial("core-clipped", [1.7, 1.9], [0.7, 1.0], seconds=3.0, seeds=2, settle_s=1.0), progress=False)
     assert [(r["height_m"], r["speed_cmd_mps"], r["seeds"]) for r in res] == [(1.7, 0.7, 2), (1.9, 1.0, 2)]
     assert all(r["falls"] == 0 for r in res)
+
+
+def test_a_biped_thrown_clear_of_the_ground_has_not_survived():
+    # 100 kN for 0.1 s throws the body tens of metres: its torso stays above the fall height,
+    # but it is neither in its height band nor touching the ground, nor below 3 m/s.
+    res = run_walk(Trial("core-clipped", 1.8, 1.0, seconds=2.5, seeds=2, settle_s=0.5,
+                         push=Push(100000.0, 0.0, start_s=1.0, phase_step_s=0.1)), progress=False)
+    assert res["survived"] == 0 and res["falls"] == 2
+    assert all(1.0 < t < 1.3 for t in res["fell_at_s"]), res["fell_at_s"]  # within a few ticks of the push
 
 
 def test_per_env_target_speeds_and_their_length_check():
