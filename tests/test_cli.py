@@ -1,4 +1,6 @@
-"""Smoke tests: the command-line front end and the reproduce script, in subprocesses."""
+"""Smoke tests: the command-line front end and the reproduce script. Each command runs in this
+process through ``research.cli.main`` (the ``cli`` fixture); a few go through the installed
+``research`` command in a subprocess, for what only a process shows: its exit status and stderr."""
 
 import csv
 import json
@@ -9,15 +11,13 @@ from pathlib import Path
 import pytest
 import torch
 
+from tests.conftest import research_command
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def run(*args, cwd=ROOT):
-    return subprocess.run([sys.executable, *args], cwd=cwd, capture_output=True, text=True, timeout=300)
-
-
-def test_model_json_reports_table_1():
-    r = run("-m", "research.cli", "model", "--height", "1.8", "--json")
+def test_model_json_reports_table_1(cli):
+    r = cli("model", "--height", "1.8", "--json")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert out["height_m"] == 1.8 and out["timestep_s"] == 0.002
@@ -28,18 +28,56 @@ def test_model_json_reports_table_1():
 
 
 @pytest.mark.parametrize("height", ["1.29", "2.31", "tall"])
-def test_bad_height_exits_2_and_writes_nothing(tmp_path, height):
+def test_bad_height_exits_2_and_writes_nothing(cli, tmp_path, height):
     mjcf = tmp_path / "m.xml"
-    r = run("-m", "research.cli", "model", "--height", height, "--mjcf", str(mjcf), "--png", str(tmp_path / "m.png"))
+    r = cli("model", "--height", height, "--mjcf", str(mjcf), "--png", str(tmp_path / "m.png"))
     assert r.returncode == 2
     assert "supported range [1.3, 2.3]" in r.stderr or "not a number" in r.stderr
     assert "Traceback" not in r.stderr
     assert not any(tmp_path.iterdir())
 
 
-def test_model_writes_mjcf_and_picture(tmp_path):
-    r = run("-m", "research.cli", "model", "--height", "2.0", "--mjcf", str(tmp_path / "m.xml"),
-            "--png", str(tmp_path / "m.png"))
+INSTALLED = {
+    # name: (argv after `research`, exit status, text on stderr (stdout for --help))
+    "bad-controller": (["walk", "--controller", "pid", "--seconds", "1"], 2, "unknown controller 'pid'"),
+    "bad-height": (["model", "--height", "2.31", "--mjcf", "{tmp}/m.xml"], 2, "supported range [1.3, 2.3]"),
+    "missing-checkpoint": (["impact-scan", "--controller", "global", "--checkpoint", "{tmp}/none.pt", "--out",
+                            "{tmp}/out.csv"], 2, "no policy checkpoint"),
+    "help": (["--help"], 0, "usage: research"),
+}
+
+
+@pytest.fixture(scope="module")
+def installed_runs(tmp_path_factory):
+    """Every case of INSTALLED through the installed command, started at once (each process
+    spends its seconds importing torch, TorchRL and MuJoCo; two cores share four)."""
+    tmp = tmp_path_factory.mktemp("installed")
+    procs = {}
+    for name, (args, _, _) in INSTALLED.items():
+        (tmp / name).mkdir()
+        argv = [a.format(tmp=tmp / name) for a in args]
+        procs[name] = subprocess.Popen([*research_command(), *argv], cwd=ROOT, stdout=subprocess.PIPE,
+                                       stderr=subprocess.PIPE, text=True)
+    runs = {}
+    for name, p in procs.items():
+        out, err = p.communicate(timeout=300)
+        runs[name] = (p.returncode, out, err, tmp / name)
+    return runs
+
+
+@pytest.mark.parametrize("name", list(INSTALLED))
+def test_the_installed_command_exits_with_one_line(installed_runs, name):
+    code, out, err, tmp = installed_runs[name]
+    _, expected_code, message = INSTALLED[name]
+    assert code == expected_code, err
+    assert message in (out if name == "help" else err) and "Traceback" not in err, err
+    if code == 2:
+        assert err.splitlines()[-1].startswith("research ") and ": error: " in err.splitlines()[-1]
+    assert not any(tmp.iterdir())  # nothing written
+
+
+def test_model_writes_mjcf_and_picture(cli, tmp_path):
+    r = cli("model", "--height", "2.0", "--mjcf", str(tmp_path / "m.xml"), "--png", str(tmp_path / "m.png"))
     assert r.returncode == 0, r.stderr
     import mujoco
 
@@ -57,9 +95,16 @@ def test_render_draws_the_body():
     assert skin.sum() > 200
 
 
-def test_reproduce_quick(tmp_path):
-    r = run("paper_figures/reproduce.py", "--quick", "--out", str(tmp_path))
-    assert r.returncode == 0, r.stderr
+def _reproduce():
+    sys.path.insert(0, str(ROOT / "paper_figures"))
+    import reproduce
+
+    return reproduce
+
+
+def test_reproduce_quick(tmp_path, monkeypatch):
+    monkeypatch.chdir(ROOT)
+    assert _reproduce().main(["--quick", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "fig_1_statures.png").exists() and (tmp_path / "exo_biped_1.8m.xml").exists()
 
 
@@ -72,14 +117,14 @@ def test_reproduce_quick(tmp_path):
         (["push", "--force", "300", "--direction", "nan"], "must be finite"),
     ],
 )
-def test_walk_and_push_reject_bad_input(args, message):
-    r = run("-m", "research.cli", *args)
+def test_walk_and_push_reject_bad_input(cli, args, message):
+    r = cli(*args)
     assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr
 
 
-def test_walk_runs_and_reports_the_gait_metrics(tmp_path):
+def test_walk_runs_and_reports_the_gait_metrics(cli, tmp_path):
     log = tmp_path / "walk.csv"
-    r = run("-m", "research.cli", "walk", "--seconds", "0.4", "--seeds", "2", "--log", str(log), "--json")
+    r = cli("walk", "--seconds", "0.4", "--seeds", "2", "--log", str(log), "--json")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert out["controller"] == "core-clipped" and out["seeds"] == 2 and len(out["fell_at_s"]) == 2
@@ -103,26 +148,26 @@ def test_walk_runs_and_reports_the_gait_metrics(tmp_path):
         (["speed-range", "--speeds", "1.3:0.7:0.1"], "non-empty"),
     ],
 )
-def test_protocols_reject_bad_input_and_write_nothing(tmp_path, args, message):
+def test_protocols_reject_bad_input_and_write_nothing(cli, tmp_path, args, message):
     out = tmp_path / "out.csv"
-    r = run("-m", "research.cli", *args, "--out", str(out))
+    r = cli(*args, "--out", str(out))
     assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert not out.exists()
 
 
-def test_reproduce_names_a_missing_csv(tmp_path):
-    sys.path.insert(0, str(ROOT / "paper_figures"))
+def test_reproduce_names_a_missing_csv(tmp_path, capsys):
+    reproduce = _reproduce()
     import fig_9
 
     with pytest.raises(FileNotFoundError, match="research persistent-force"):
         fig_9.draw(tmp_path / "f.png", tmp_path / "absent.csv")
-    r = run("paper_figures/reproduce.py", "--only", "spiral")
-    assert r.returncode == 2 and "unknown protocols" in r.stderr
+    with pytest.raises(SystemExit) as e:
+        reproduce.main(["--only", "spiral"])
+    assert e.value.code == 2 and "unknown protocols" in capsys.readouterr().err
 
 
 def test_the_retrain_recipes_resolve_and_chain():
-    sys.path.insert(0, str(ROOT / "paper_figures"))
-    import reproduce
+    reproduce = _reproduce()
 
     from research.algos.policy import CHECKPOINT_DIR, DEFAULT_CHECKPOINTS
     from research.algos.train import resolve
@@ -190,8 +235,8 @@ def test_fig_6_chains_the_default_stages_end_to_end(tmp_path):
         (["--pushes", "0.5:100:400", "--push-sector", "0.6:2.54:0"], "0 < SHARE <= 1"),
     ],
 )
-def test_train_rejects_a_bad_push_sector_and_writes_nothing(tmp_path, args, message):
-    r = run("-m", "research.cli", "train", "--method", "global", "--iterations", "1",
+def test_train_rejects_a_bad_push_sector_and_writes_nothing(cli, tmp_path, args, message):
+    r = cli("train", "--method", "global", "--iterations", "1",
             "--run-dir", str(tmp_path / "run"), *args)
     assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert not (tmp_path / "run").exists()

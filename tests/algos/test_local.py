@@ -15,7 +15,6 @@ from research.algos.networks import ObsNorm
 from research.algos.train import read_progress, resolve
 from research.control.core import CoreController, load_params
 from research.envs.exo_env import EnvConfig, ExoBipedEnv
-from tests.algos.test_train import run_cli
 
 CFG = EnvConfig(num_envs=3, init_forward_speed_mps=(0.2, 0.2))
 GAMMA, LMBDA = 0.9, 0.8
@@ -121,20 +120,20 @@ def test_the_frozen_net_does_not_change_in_the_others_phase(tmp_path):
     trainer.close()
 
 
-def test_tiny_local_run_end_to_end_through_the_cli(tmp_path):
+def test_tiny_local_run_end_to_end_through_the_cli(cli, small_ppo_updates, tmp_path):
     run_dir = tmp_path / "local"
-    r = run_cli("train", "--method", "local", "--num-envs", "4", "--iterations", "2", "--schedule-block", "1",
+    r = cli("train", "--method", "local", "--num-envs", "4", "--iterations", "2", "--schedule-block", "1",
                 "--seed", "1", "--run-dir", str(run_dir), "--wandb", "disabled", "--no-progress", "--json")
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["iterations"] == 2
     rows = read_progress(run_dir / "progress.csv")
     assert [row["phase"] for row in rows] == ["step", "stance"]
-    r = run_cli("train", "--resume", str(run_dir), "--iterations", "3", "--no-progress", "--json")
+    r = cli("train", "--resume", str(run_dir), "--iterations", "3", "--no-progress", "--json")
     assert r.returncode == 0, r.stderr
     assert [row["phase"] for row in read_progress(run_dir / "progress.csv")] == ["step", "stance", "step"]
-    r = run_cli("walk", "--controller", "local", "--checkpoint", str(run_dir / "policy.pt"), "--seconds", "2",
-                "--seeds", "2", "--json")
+    r = cli("walk", "--controller", "local", "--checkpoint", str(run_dir / "policy.pt"), "--seconds", "2",
+            "--seeds", "2", "--json")
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["controller"] == "local"
-    r = run_cli("walk", "--controller", "global", "--checkpoint", str(run_dir / "policy.pt"), "--seconds", "1")
+    r = cli("walk", "--controller", "global", "--checkpoint", str(run_dir / "policy.pt"), "--seconds", "1")
     assert r.returncode == 2 and "holds a local policy" in r.stderr and "Traceback" not in r.stderr

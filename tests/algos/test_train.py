@@ -2,11 +2,7 @@
 round trip, wandb offline files, and bad inputs."""
 
 import json
-import os
 import socket
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 import torch
@@ -18,21 +14,23 @@ from research.algos.train import (CSV_COLUMNS, RunError, TrainConfig, exo_env_co
                                   train)
 from research.envs.exo_env import EnvConfig, ExoBipedEnv
 
-ROOT = Path(__file__).resolve().parents[2]
 TINY = dict(num_envs=4, steps_per_env=6, minibatches_per_iteration=3, minibatch_size=8)
 
 
-def run_cli(*args):
-    env = {**os.environ, "WANDB_MODE": "offline"}
-    return subprocess.run([sys.executable, "-m", "research.cli", *args], cwd=ROOT, capture_output=True, text=True,
-                          timeout=300, env=env)
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """One iteration of the global method at the TINY sizes: the source run of the tests that
+    read a run's checkpoint.pt or policy.pt (none of them writes into it)."""
+    run_dir = tmp_path_factory.mktemp("tiny") / "run"
+    train(resolve("global", iterations=1, **TINY), run_dir, progress=False)
+    return run_dir
 
 
-def test_tiny_train_end_to_end_through_the_cli(tmp_path):
+def test_tiny_train_end_to_end_through_the_cli(cli, small_ppo_updates, tmp_path):
     run_dir = tmp_path / "run"
-    r = run_cli("train", "--method", "global", "--height", "1.8", "--num-envs", "4", "--iterations", "2",
-                "--seed", "3", "--target-speeds", "1.1:1.3", "--run-dir", str(run_dir), "--wandb", "disabled",
-                "--no-progress", "--json")
+    r = cli("train", "--method", "global", "--height", "1.8", "--num-envs", "4", "--iterations", "2",
+            "--seed", "3", "--target-speeds", "1.1:1.3", "--run-dir", str(run_dir), "--wandb", "disabled",
+            "--no-progress", "--json")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert out["iterations"] == 2 and out["env_steps"] == 2 * 4 * 20
@@ -76,12 +74,11 @@ def test_a_resumed_run_continues_the_push_curriculum(tmp_path):
     assert row["push_level_min_n"] == 100.0 and row["push_level_mean_n"] >= 100.0
 
 
-def test_policy_checkpoint_round_trip_gives_the_same_actions(tmp_path):
-    train(resolve("global", iterations=1, **TINY), tmp_path / "r", progress=False)
-    ckpt = torch.load(tmp_path / "r" / "checkpoint.pt", weights_only=False)
+def test_policy_checkpoint_round_trip_gives_the_same_actions(tiny_run, tmp_path):
+    ckpt = torch.load(tiny_run / "checkpoint.pt", weights_only=False)
     # make the mean non-zero so that the comparison means something
     last = [k for k in ckpt["actor"] if k.endswith("weight")][-1]
-    policy_file = torch.load(tmp_path / "r" / "policy.pt", weights_only=False)
+    policy_file = torch.load(tiny_run / "policy.pt", weights_only=False)
     policy_file["actor"][last] = torch.randn_like(policy_file["actor"][last]) * 0.01
     torch.save(policy_file, tmp_path / "p.pt")
     env = ExoBipedEnv(EnvConfig(num_envs=4), seed=0)
@@ -89,7 +86,7 @@ def test_policy_checkpoint_round_trip_gives_the_same_actions(tmp_path):
     p1, p2 = GlobalPolicy(env.heights, tmp_path / "p.pt"), GlobalPolicy(env.heights, tmp_path / "p.pt")
     a1, _, _ = p1(obs, p1.initial_state(obs))
     a2, _, _ = p2(obs, p2.initial_state(obs))
-    zero = GlobalPolicy(env.heights, tmp_path / "r" / "policy.pt")
+    zero = GlobalPolicy(env.heights, tiny_run / "policy.pt")
     a0, _, _ = zero(obs, zero.initial_state(obs))
     assert all(torch.equal(a1[k], a2[k]) for k in a1.keys())
     assert not all(torch.equal(a1[k], a0[k]) for k in a1.keys())
@@ -119,31 +116,31 @@ def test_wandb_offline_writes_its_files_without_the_network(tmp_path, monkeypatc
     (["--method", "global", "--push-curriculum"], "--push-curriculum needs --pushes"),
     (["--method", "global", "--target-speeds", "1.4:1.2"], "need 0 < LOW <= HIGH < 3 m/s"),
 ])
-def test_bad_train_requests_exit_2_and_write_nothing(tmp_path, args, message):
+def test_bad_train_requests_exit_2_and_write_nothing(cli, tmp_path, args, message):
     run_dir = tmp_path / "run"
-    r = run_cli("train", *args, "--run-dir", str(run_dir), *([] if "--iterations" in args or message.startswith(
+    r = cli("train", *args, "--run-dir", str(run_dir), *([] if "--iterations" in args or message.startswith(
         "give") else ["--iterations", "1"]))
     assert r.returncode == 2, r.stderr
     assert message in r.stderr and "Traceback" not in r.stderr
     assert not run_dir.exists()
 
 
-def test_a_missing_run_or_an_occupied_run_dir_exits_2(tmp_path):
-    r = run_cli("train", "--resume", str(tmp_path / "nothing"), "--iterations", "2")
+def test_a_missing_run_or_an_occupied_run_dir_exits_2(cli, tmp_path):
+    r = cli("train", "--resume", str(tmp_path / "nothing"), "--iterations", "2")
     assert r.returncode == 2 and "no run to resume" in r.stderr and "Traceback" not in r.stderr
     (tmp_path / "busy").mkdir()
     (tmp_path / "busy" / "config.json").write_text("{}")
-    r = run_cli("train", "--method", "global", "--iterations", "1", "--run-dir", str(tmp_path / "busy"))
+    r = cli("train", "--method", "global", "--iterations", "1", "--run-dir", str(tmp_path / "busy"))
     assert r.returncode == 2 and "already holds a run" in r.stderr
     assert sorted(p.name for p in (tmp_path / "busy").iterdir()) == ["config.json"]
     with pytest.raises(RunError):
         resolve("walk")
 
 
-def test_walk_with_a_missing_checkpoint_exits_2(tmp_path):
-    r = run_cli("walk", "--controller", "global", "--checkpoint", str(tmp_path / "none.pt"), "--seconds", "1")
+def test_walk_with_a_missing_checkpoint_exits_2(cli, tmp_path):
+    r = cli("walk", "--controller", "global", "--checkpoint", str(tmp_path / "none.pt"), "--seconds", "1")
     assert r.returncode == 2 and "no policy checkpoint" in r.stderr and "Traceback" not in r.stderr
-    r = run_cli("push", "--controller", "raw-core", "--checkpoint", str(tmp_path / "none.pt"), "--force", "1")
+    r = cli("push", "--controller", "raw-core", "--checkpoint", str(tmp_path / "none.pt"), "--force", "1")
     assert r.returncode == 2 and "--checkpoint is for a learned controller" in r.stderr
 
 
@@ -160,7 +157,7 @@ def test_the_committed_policies_load_and_name_their_training():
     assert policy.config.steer == 0.25 and policy.layer.steer == 0.25  # ... on the steered core
 
 
-def test_a_paper_space_actor_grows_into_the_extended_spaces(tmp_path):
+def test_a_paper_space_actor_grows_into_the_extended_spaces(tiny_run, tmp_path):
     """--init-from a six-action policy into the push-off space: the shared outputs act as the
     source's, the two added start at zero mean and the preset's initial std."""
     from research.algos.networks import make_actor
@@ -182,9 +179,8 @@ def test_a_paper_space_actor_grows_into_the_extended_spaces(tmp_path):
         make_actor(20, 5, hidden=(8,)).load_state_dict(grow_actions(source.state_dict(),
                                                                     make_actor(20, 5, hidden=(8,)).state_dict(), 0.1))
 
-    train(resolve("global", iterations=1, **TINY), tmp_path / "paper", progress=False)
-    out = train(resolve("global", iterations=1, action_space="push-off",
-                        init_from=str(tmp_path / "paper" / "checkpoint.pt"), **TINY), tmp_path / "grown", progress=False)
+    out = train(resolve("global", iterations=1, action_space="push-off", init_from=str(tiny_run / "checkpoint.pt"),
+                        **TINY), tmp_path / "grown", progress=False)
     config = json.loads((tmp_path / "grown" / "config.json").read_text())
     assert config["bounds"]["stance_ankle_nm"] == 120.0 and out["iterations"] == 1
 
@@ -197,20 +193,19 @@ def test_a_symmetric_run_saves_and_evaluates_symmetric(tmp_path):
     assert not GlobalPolicy([1.8], CHECKPOINT_DIR / "global_pushes.pt").layer.symmetric  # the default before
 
 
-def test_restart_std_sets_the_fine_tuned_actors_exploration(tmp_path):
+def test_restart_std_sets_the_fine_tuned_actors_exploration(cli, tiny_run, tmp_path):
     """--init-from with --restart-std: the source's mean, the asked std; without it, the source's std."""
     from research.algos.train import Trainer
 
-    train(resolve("global", iterations=1, **TINY), tmp_path / "src", progress=False)
-    src = str(tmp_path / "src" / "checkpoint.pt")
+    src = str(tiny_run / "checkpoint.pt")
     obs = TensorDict({"obs_norm": torch.randn(3, POLICY_INPUT_SIZE)}, [3])
     kept = Trainer(resolve("global", init_from=src, **TINY), tmp_path / "a", progress=False).actor(obs.clone())
     reset = Trainer(resolve("global", init_from=src, restart_std=0.4, **TINY), tmp_path / "b", progress=False).actor(obs.clone())
     assert torch.equal(reset["loc"], kept["loc"])
     assert torch.allclose(reset["scale"], torch.full_like(reset["scale"], 0.4))
     assert not torch.allclose(kept["scale"], reset["scale"])
-    assert run_cli("train", "--method", "global", "--iterations", "1", "--restart-std", "0.3",
-                   "--run-dir", str(tmp_path / "c")).returncode == 2 and not (tmp_path / "c").exists()
+    assert cli("train", "--method", "global", "--iterations", "1", "--restart-std", "0.3",
+               "--run-dir", str(tmp_path / "c")).returncode == 2 and not (tmp_path / "c").exists()
 
 
 def test_a_push_sector_survives_the_config_round_trip_of_a_resume():
@@ -222,13 +217,12 @@ def test_a_push_sector_survives_the_config_round_trip_of_a_resume():
     assert env_cfg.random_push_sector == (0.6, 2.54) and env_cfg.random_push_sector_share == 0.5
 
 
-def test_a_critic_warmup_holds_the_actor_and_fits_the_critic(tmp_path):
+def test_a_critic_warmup_holds_the_actor_and_fits_the_critic(tiny_run, tmp_path):
     """--critic-warmup K: the first K iterations of a fine-tune step the critic alone (the actor's
     weights bitwise unchanged, the critic's moved); iteration K + 1 moves the actor too."""
     from research.algos.train import Trainer
 
-    train(resolve("global", iterations=1, **TINY), tmp_path / "src", progress=False)
-    src = str(tmp_path / "src" / "policy.pt")  # a policy file: its critic starts fresh
+    src = str(tiny_run / "policy.pt")  # a policy file: its critic starts fresh
     trainer = Trainer(resolve("global", init_from=src, critic_warmup_iterations=2, iterations=3, **TINY),
                       tmp_path / "ft", progress=False)
     snapshot = lambda net: [p.detach().clone() for p in net.parameters()]  # noqa: E731
@@ -251,8 +245,8 @@ def test_a_critic_warmup_holds_the_actor_and_fits_the_critic(tmp_path):
     (["--critic-warmup", "1", "--init-from", "research/algos/checkpoints/global_sym_explore.pt"],
      "--critic-warmup 1 leaves the actor no iteration of the 1"),
 ])
-def test_a_bad_critic_warmup_exits_2_and_writes_nothing(tmp_path, args, message):
+def test_a_bad_critic_warmup_exits_2_and_writes_nothing(cli, tmp_path, args, message):
     run_dir = tmp_path / "run"
-    r = run_cli("train", "--method", "global", "--iterations", "1", *args, "--run-dir", str(run_dir))
+    r = cli("train", "--method", "global", "--iterations", "1", *args, "--run-dir", str(run_dir))
     assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert not run_dir.exists()

@@ -5,7 +5,7 @@ import pytest
 from research.algos.train import resolve, train
 from research.analysis import ablations
 from research.analysis.ablations import AblationError, read_rows, run_ablation, summarize, write_rows
-from tests.algos.test_train import TINY, run_cli
+from tests.algos.test_train import TINY
 
 
 @pytest.fixture(scope="module")
@@ -16,13 +16,17 @@ def local_run(tmp_path_factory):
 
 
 def test_an_ablation_measures_every_run_and_writes_tidy_rows(local_run, tmp_path, monkeypatch):
-    for name, value in (("WALK_S", 6.0), ("WALK_SEEDS", 2), ("PUSH_SEEDS", 1), ("PUSH_AFTER_S", 0.2)):
+    two_directions = {k: ablations.PUSH_DIRECTIONS[k] for k in ("forward", "rearward")}  # of the four
+    for name, value in (("WALK_S", 6.0), ("WALK_SEEDS", 2), ("PUSH_SEEDS", 1), ("PUSH_AFTER_S", 0.2),
+                        ("PUSH_DIRECTIONS", two_directions)):
         monkeypatch.setattr(ablations, name, value)
     rows = run_ablation("local-vs-global", {"local": [local_run]}, progress=False)
     metrics = {r["metric"]: r["value"] for r in rows}
     assert {"iterations", "env_steps", "milestone_iteration", "walk_falls", "walk_speed_mps", "push_survived",
             "push_forward_survived", "footstep_decisions"} <= set(metrics)
-    assert metrics["iterations"] == 1 and 0 <= metrics["push_survived"] <= 4
+    assert metrics["iterations"] == 1 and 0 <= metrics["push_survived"] <= 2
+    assert metrics["push_survived"] == metrics["push_forward_survived"] + metrics["push_rearward_survived"]
+    assert "push_left_survived" not in metrics  # one metric per direction pushed
     assert all(r["arm"] == "local" and r["seed"] == 4 for r in rows)
     path = write_rows(tmp_path / "a.csv", rows)
     back = read_rows(path)
@@ -33,14 +37,14 @@ def test_an_ablation_measures_every_run_and_writes_tidy_rows(local_run, tmp_path
     assert s["iterations"] == {"mean": 2.0, "min": 1.0, "max": 3.0}
 
 
-def test_bad_arms_are_clear_errors(local_run, tmp_path):
+def test_bad_arms_are_clear_errors(cli, local_run, tmp_path):
     with pytest.raises(AblationError, match="no policy at iteration 7"):
         run_ablation("statures", {"a": [local_run]}, iteration=7, progress=False)
     with pytest.raises(AblationError, match="not a training run"):
         run_ablation("statures", {"a": [tmp_path]}, progress=False)
-    r = run_cli("ablate", "statures", "--arm", "nodirs", "--out", str(tmp_path / "x.csv"))
+    r = cli("ablate", "statures", "--arm", "nodirs", "--out", str(tmp_path / "x.csv"))
     assert r.returncode == 2 and "expected NAME=RUN_DIR" in r.stderr and "Traceback" not in r.stderr
-    r = run_cli("ablate", "statures", "--arm", f"a={tmp_path / 'none'}", "--out", str(tmp_path / "x.csv"))
+    r = cli("ablate", "statures", "--arm", f"a={tmp_path / 'none'}", "--out", str(tmp_path / "x.csv"))
     assert r.returncode == 2 and "not a training run" in r.stderr
     assert not (tmp_path / "x.csv").exists()
 

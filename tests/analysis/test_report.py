@@ -1,13 +1,14 @@
 """``research report``: one controller through the protocols, beside the committed ones."""
 
+import functools
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from research.analysis import report
+from research.analysis.impact import Escalation
+from research.analysis.persistent import PersistentForce
 from research.analysis.report import ReportError, compare, headline, run_report
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -15,11 +16,21 @@ TINY = dict(directions_rad=(1.5708,), impact_repeats=1, speeds=(1.0,), speed_see
             forces_n=(20.0,), force_repeats=1, paths=("step",), path_seeds=1, statures_m=())
 """One forward direction (the core falls at about 100 N), one speed, one force, one path, no
 stature scan."""
+SHORT = {
+    "impact_scan": dict(esc=Escalation(first_n=150.0, step_n=150.0, settle_s=2.0, timeout_s=3.0)),
+    "persistent_force": dict(protocol=PersistentForce(settle_s=4.0, force_s=2.0, after_s=1.0)),
+    "waypoints": dict(max_seconds=10.0),
+}
+"""The protocols' trials shortened (a report preset sets their counts, not their lengths): the
+first forward impact is one the core does not survive, the constant force lasts 2 s, the step
+path is walked for 10 s (past its step at 5 m)."""
 
 
 @pytest.fixture
 def tiny(monkeypatch):
     monkeypatch.setitem(report.PRESETS, "tiny", TINY)
+    for module, (name, kwargs) in zip((report.impact, report.persistent, report.waypoints), SHORT.items()):
+        monkeypatch.setattr(module, name, functools.partial(getattr(module, name), **kwargs))
     return "tiny"
 
 
@@ -55,13 +66,17 @@ def test_a_report_writes_every_output_beside_the_committed_numbers(tiny, tmp_pat
 
 
 def test_a_failing_protocol_leaves_nothing_behind(tiny, tmp_path, monkeypatch):
+    written = []
+
     def broken(*args, **kwargs):
+        written.extend(p.name for p in tmp_path.glob(".rep.*/*"))
         raise RuntimeError("simulated failure")
 
-    monkeypatch.setattr(report.persistent, "persistent_force", broken)
+    # the second protocol fails, the first one's CSV in the temporary folder by then
+    monkeypatch.setattr(report.speed_range, "speed_range", broken)
     with pytest.raises(RuntimeError, match="simulated failure"):
         run_report("core-clipped", tmp_path / "rep", tiny, progress=False)
-    assert list(tmp_path.iterdir()) == []
+    assert written == ["impact.csv"] and list(tmp_path.iterdir()) == []
 
 
 def test_headline_from_summaries_by_hand():
@@ -82,7 +97,7 @@ def test_headline_from_summaries_by_hand():
     assert h["persistent_survived_n"] == {"forward": 10.0, "lateral": 0.0}
 
 
-def test_the_cli_refuses_bad_input_and_writes_nothing(tmp_path):
+def test_the_cli_refuses_bad_input_and_writes_nothing(cli, tmp_path):
     used = tmp_path / "used"
     used.mkdir()
     (used / "x.txt").write_text("keep")
@@ -92,8 +107,7 @@ def test_the_cli_refuses_bad_input_and_writes_nothing(tmp_path):
                            "invalid choice"),
                           (["--controller", "global", "--checkpoint", str(tmp_path / "none.pt"), "--out-dir",
                             str(tmp_path / "c")], "no policy checkpoint")):
-        r = subprocess.run([sys.executable, "-m", "research.cli", "report", *args], cwd=ROOT, capture_output=True,
-                           text=True, timeout=120)
+        r = cli("report", *args)
         assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["used"] and (used / "x.txt").read_text() == "keep"
 
