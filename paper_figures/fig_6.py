@@ -34,6 +34,8 @@ from pathlib import Path
 import numpy as np
 import style
 
+from research.algos.config import migrate
+
 DATA = Path(__file__).resolve().parent / "data" / "fig_6_training.csv"
 CHAIN_DATA = DATA.with_name("fig_6_default_chain.csv")
 CHAIN_STAGES = ("statures", "steered", "pushes", "explore")
@@ -46,13 +48,13 @@ def collect(run_dirs: list[Path], out: Path = DATA) -> Path:
     """Write the tidy CSV from training runs (their config.json and progress.csv)."""
     rows = []
     for d in run_dirs:
-        cfg = json.loads((d / "config.json").read_text())
-        method = cfg["method"] or cfg["env"]
+        cfg = migrate(json.loads((d / "config.json").read_text()))  # runs of either layout
+        method = cfg["method"] or f"gym:{cfg['gym']}"
         if cfg["preset"] != "paper":
             method = f"{method}_{cfg['preset']}"
         if cfg.get("bounds", {}).get("swing_s", 0) > 0:
             method = f"{method}_extended"
-        if len(cfg["heights_m"]) > 1:
+        if len(cfg["env"]["heights_m"]) > 1:
             method = f"{method}_mixed_statures"
         with (d / "progress.csv").open() as f:
             for r in csv.DictReader(f):

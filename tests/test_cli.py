@@ -113,7 +113,7 @@ def test_reproduce_quick(tmp_path, monkeypatch):
     [
         (["walk", "--controller", "pid"], "unknown controller 'pid'"),
         (["walk", "--height", "2.5"], "supported range"),
-        (["push", "--force", "-300"], "must be >= 0"),
+        (["push", "--force", "-300"], "--force must be a finite number in [0, 2000] N"),
         (["push", "--force", "300", "--direction", "nan"], "must be finite"),
     ],
 )
@@ -139,11 +139,11 @@ def test_walk_runs_and_reports_the_gait_metrics(cli, tmp_path):
         (["impact-scan", "--controller", "pid"], "unknown controller 'pid'"),
         (["impact-scan", "--directions", "1:0:0.1"], "non-empty range"),
         (["impact-scan", "--directions", "0:1:0"], "STEP > 0"),
-        (["impact-scan", "--first", "-25"], "must be > 0"),
+        (["impact-scan", "--first", "-25"], "--first must be a finite number in (0, 2000] N"),
         (["stature-scan", "--height", "1.2"], "supported range"),
-        (["persistent-force", "--forces", "20,-5"], "must be >= 0"),
+        (["persistent-force", "--forces", "20,-5"], "--forces must be a finite number in [0, 200] N"),
         (["persistent-force", "--directions", "up"], "unknown ['up']"),
-        (["waypoints", "--path", "spiral"], "unknown ['spiral']"),
+        (["waypoints", "--path", "spiral"], "unknown paths ['spiral']"),
         (["waypoints", "--checkpoint", "no/such/policy.pt"], "no policy checkpoint"),
         (["speed-range", "--speeds", "1.3:0.7:0.1"], "non-empty"),
     ],
@@ -180,13 +180,17 @@ def test_the_retrain_recipes_resolve_and_chain():
         parent = recipe.pop("init_from_run", None)
         assert parent is None or parent in names[:k]  # fine-tunes start from an earlier recipe's run
         assert recipe.pop("init_from_file", "checkpoint.pt") in ("checkpoint.pt", "policy.pt")
+        if parent is not None:
+            recipe["init_from"] = parent  # reproduce.py points it at the parent's run
         cfg = resolve(recipe.pop("method"), None, recipe.pop("preset"), **recipe)
         data = torch.load(CHECKPOINT_DIR / name, weights_only=False)
         committed = data["config"]
         assert data["iteration"] == cfg.iterations, name
-        for key in ("reward", "steer", "seed", "preset", "restart_std", "random_push_mass_scaled"):
+        for key in ("steer", "seed", "preset", "restart_std"):
             assert getattr(cfg, key) == committed.get(key, getattr(cfg, key)), (name, key)
-        assert tuple(cfg.heights_m) == tuple(committed["heights_m"])
+        for key in ("reward", "random_push_mass_scaled", "random_pushes_per_s"):
+            assert getattr(cfg.env, key) == committed.get(key, getattr(cfg.env, key)), (name, key)
+        assert tuple(cfg.env.heights_m) == tuple(committed["heights_m"])
 
 
 def test_train_action_space_choices_are_the_trainers():
@@ -229,10 +233,14 @@ def test_fig_6_chains_the_default_stages_end_to_end(tmp_path):
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["--push-sector", "0.6:2.54:0.5"], "--push-sector needs --pushes"),
-        (["--push-mass-scaled"], "--push-mass-scaled needs --pushes"),
-        (["--pushes", "0.5:100:400", "--push-sector", "2.54:0.6:0.5"], "LOW < HIGH"),
-        (["--pushes", "0.5:100:400", "--push-sector", "0.6:2.54:0"], "0 < SHARE <= 1"),
+        (["--push-sector", "0.6:2.54", "--push-sector-share", "0.5"], "--push-sector-share needs random pushes"),
+        (["--push-mass-scaled"], "--push-mass-scaled needs random pushes"),
+        (["--pushes", "0.5", "--push-range", "100:400", "--push-sector", "2.54:0.6", "--push-sector-share", "0.5"],
+         "LOW < HIGH"),
+        (["--pushes", "0.5", "--push-range", "100:400", "--push-sector", "0.6:2.54", "--push-sector-share", "2"],
+         "0 < --push-sector-share <= 1"),
+        (["--pushes", "0.5:100:400"], "--pushes RATE:LOW:HIGH is now --pushes RATE --push-range LOW:HIGH"),
+        (["--push-sector", "0.6:2.54:0.5"], "--push-sector LOW:HIGH:SHARE is now"),
     ],
 )
 def test_train_rejects_a_bad_push_sector_and_writes_nothing(cli, tmp_path, args, message):

@@ -28,11 +28,10 @@ the local method walks the world +x as the core does.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import torch
 from tensordict import TensorDict
 
+from research.algos.config import LocalBounds  # noqa: F401  (the bounds live with the config)
 from research.control import gait
 from research.control.core import ControllerState, CoreController, Residual, _leg, load_params, quat_to_mat
 
@@ -42,28 +41,6 @@ STEP_ACTION_SIZE = 3
 STANCE_ACTION_SIZE = 2
 ALIVE_BONUS = 1.0
 """Stance reward per tick alive (see the module docstring)."""
-
-
-@dataclass(frozen=True)
-class LocalBounds:
-    """Largest residual per component; each net's action in [-1, 1] scales to these."""
-
-    step_angle_rad: float = 0.15
-    """Swing-leg angle beyond the core's placement: at the 1.8 m model's 0.886 m leg, +-0.13 m
-    of forward placement, about the global method's 0.15 m foot bound."""
-    step_duration_s: float = 0.08
-    """Swing duration change, of the core's 0.32 s."""
-    knee_timing: float = 0.2
-    """Shift of the clearance peak (the knee's turn from flexion to extension), fraction of
-    the swing, around the core's 0.5."""
-    stance_qd_rad_s: tuple[float, float] = (1.0, 1.0)
-    """Stance hip-y and hip-x velocity targets (rad/s), as the global method's."""
-
-    def step_scale(self) -> torch.Tensor:
-        return torch.tensor([self.step_angle_rad, self.step_duration_s, self.knee_timing], dtype=torch.float32)
-
-    def stance_scale(self) -> torch.Tensor:
-        return torch.tensor(self.stance_qd_rad_s, dtype=torch.float32)
 
 
 def to_residual(step_action: torch.Tensor, stance_action: torch.Tensor, bounds: LocalBounds) -> Residual:

@@ -44,7 +44,7 @@ from research.algos import ppo
 from research.algos.local import (STANCE_ACTION_SIZE, STANCE_INPUT_SIZE, STEP_ACTION_SIZE, STEP_INPUT_SIZE,
                                   LocalLayer, forward_travel, stance_input, stance_reward, step_input)
 from research.algos.networks import ObsNorm, make_actor, make_critic
-from research.algos.train import EPISODE_WINDOW, Trainer, _atomic_save, _wandb_run, iteration_row, make_exo_env
+from research.algos.run import EPISODE_WINDOW, RunBase, _atomic_save, _wandb_run, iteration_row, make_exo_env
 
 PHASES = ("step", "stance")
 LOCAL_COLUMNS = ("phase", "decisions", "step_reward", "stance_reward")
@@ -130,7 +130,7 @@ def decisions_to_batch(slots: list[dict], norm: ObsNorm) -> TensorDict | None:
     }, batch_size=[n, K])
 
 
-class LocalTrainer:
+class LocalTrainer(RunBase):
     """The local method's run; the same interface as ``train.Trainer`` (``run``, ``save``, ``load``)."""
 
     def __init__(self, cfg, run_dir: Path, wandb_mode: str = "disabled", progress: bool = True, fresh: bool = True):
@@ -292,5 +292,3 @@ class LocalTrainer:
         return iteration_row(self, stats, losses, t1 - t0, t2 - t1, phase=phase, decisions=decisions,
                              step_reward=step_reward, stance_reward=stance_reward)
 
-    # the global trainer's loop, summary and close: they use only the attributes both have
-    run, summary, close = Trainer.run, Trainer.summary, Trainer.close

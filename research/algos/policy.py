@@ -15,7 +15,7 @@ from tensordict import TensorDict
 
 from research.algos.networks import ObsNorm, make_actor
 from research.algos.residual import POLICY_INPUT_SIZE, LayerState, ResidualLayer
-from research.algos.train import TrainConfig
+from research.algos.config import TrainConfig
 
 CHECKPOINT_DIR = Path(__file__).with_name("checkpoints")
 DEFAULT_CHECKPOINTS = {"global": CHECKPOINT_DIR / "global_sym_explore.pt", "local": CHECKPOINT_DIR / "local.pt"}

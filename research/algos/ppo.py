@@ -41,67 +41,12 @@ loss x 0.5, gradient clipping 0.5, initial std 1, no learning-rate annealing.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, replace
-
 import torch
 from tensordict import TensorDictBase
 from torchrl.objectives import ClipPPOLoss, group_optimizers
 from torchrl.objectives.value import GAE
 
-
-@dataclass(frozen=True)
-class PPOConfig:
-    """PPO settings (see the module docstring for the presets' reading of Table 2)."""
-
-    num_envs: int = 256
-    """Envs collected in parallel (one batched env)."""
-    steps_per_env: int = 20
-    """Control steps per env per iteration; an iteration collects num_envs x steps_per_env."""
-    minibatch_size: int = 512
-    minibatches_per_iteration: int = 100
-    actor_lr: float = 1e-5
-    critic_lr: float = 1e-4
-    gamma: float = 0.995
-    lmbda: float = 0.95
-    clip_epsilon: float = 0.2
-    entropy_coeff: float = 0.0
-    critic_loss: str = "l1"
-    """``l1``, ``l2`` or ``smooth_l1``."""
-    critic_coeff: float = 1.0
-    max_grad_norm: float = 1.0
-    """Gradient-norm clip, applied to each network separately."""
-    hidden: tuple[int, ...] = (400, 400, 400)
-    activation: str = "leaky_relu"
-    init_std: float = 0.1
-    """Initial standard deviation of the Gaussian actor (action units)."""
-    bf16_update: bool = False
-    """Run the update's forward and backward passes of both networks under CPU autocast to
-    bfloat16 (the matrix products on the CPU's AMX units where it has them); the weights, the
-    gradients' accumulation, Adam and the losses stay float32 (``networks._float32_output``).
-    Collection and GAE are float32 either way. Off in every preset (the committed policies
-    were trained without it); ``research train --bf16-update``."""
-
-    @property
-    def frames_per_iteration(self) -> int:
-        return self.num_envs * self.steps_per_env
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-
-PRESETS = {
-    "paper": PPOConfig(),
-    "paper_fast_actor": PPOConfig(actor_lr=1e-4),
-    "gym_mujoco": PPOConfig(num_envs=1, steps_per_env=2048, minibatch_size=64, minibatches_per_iteration=320,
-                            actor_lr=3e-4, critic_lr=3e-4, gamma=0.99, critic_loss="l2", critic_coeff=0.5,
-                            max_grad_norm=0.5, hidden=(64, 64), activation="tanh", init_std=1.0),
-}
-
-
-def preset(name: str, **overrides) -> PPOConfig:
-    if name not in PRESETS:
-        raise ValueError(f"unknown PPO preset {name!r}; choose one of {', '.join(PRESETS)}")
-    return replace(PRESETS[name], **overrides)
+from research.algos.config import PRESETS, PPOConfig, preset  # noqa: F401  (the presets live with the config)
 
 
 def make_loss(actor, critic, cfg: PPOConfig) -> tuple[ClipPPOLoss, GAE]:

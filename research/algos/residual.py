@@ -33,6 +33,7 @@ from dataclasses import dataclass, fields, replace
 import torch
 from tensordict import TensorDict
 
+from research.algos.config import ACTION_SIZE, ResidualBounds  # noqa: F401  (the bounds live with the config)
 from research.control import gait
 from research.control.core import ControllerState, CoreController, Residual, load_params, quat_to_mat
 from research.control.steering import steer_heading, with_heading
@@ -43,10 +44,6 @@ HISTORY_FRAMES = 5
 FRAME_SIZE = 42
 RAW_SIZE = 8
 POLICY_INPUT_SIZE = HISTORY_FRAMES * FRAME_SIZE + RAW_SIZE + 3
-ACTION_SIZE = 6
-"""The paper's action space: foot placement (x, y, z) and stance joint velocities (hip-y,
-hip-x, knee). The extended one (``ResidualBounds.extended``) adds the swing duration and
-the stance ankle's torque: 8."""
 HIP_TORQUE_SCALE_NM = 100.0
 RAW_STANCE = RAW_SIZE - 1
 """Where ``core_raw`` holds the core's stance leg (0 left, 1 right)."""
@@ -96,58 +93,6 @@ def mirror_action(a: torch.Tensor) -> torch.Tensor:
     out = a.clone()
     out[:, 1] = -a[:, 1]
     return out
-
-
-@dataclass(frozen=True)
-class ResidualBounds:
-    """Largest residual per component; the policy's action in [-1, 1] scales to these."""
-
-    foot_m: tuple[float, float, float] = (0.15, 0.10, 0.05)
-    """Swing-foot target residual, forward / left / up (m). The core's own forward target sits
-    at the COM; 0.15 m lets a policy place the foot as far ahead as a 300 N push needs
-    (0.32-0.36 m from Eq. 17 at full leg reach, see paper_figures/results.md)."""
-    stance_qd_rad_s: tuple[float, float, float] = (1.0, 1.0, 0.5)
-    """Stance hip-y, hip-x and knee velocity targets (rad/s): with the committed damping
-    (hip 43 N m s/rad, knee 75) at most about 43 N m at the hips and 38 N m at the knee."""
-
-    swing_s: float = 0.0
-    """Swing-duration residual (s), every tick; > 0 (with ``stance_ankle_nm``) makes the
-    action space the extended one (8 components)."""
-    stance_ankle_nm: float = 0.0
-    """Stance ankle-y torque residual (N m), every tick (the extended action space)."""
-
-    @staticmethod
-    def extended() -> "ResidualBounds":
-        """The extended action space of the ablation: the paper's six plus the swing duration
-        (+-0.08 s of the core's 0.32 s) and the stance ankle's pitch torque (+-40 N m, a fifth
-        of the ankle's 200 N m limit)."""
-        return ResidualBounds(swing_s=0.08, stance_ankle_nm=40.0)
-
-    @staticmethod
-    def push_off() -> "ResidualBounds":
-        """The extended action space with the stance ankle's torque up to +-120 N m: enough for
-        an ankle push-off late in stance (the core's own push-off experiment added 143 N m and
-        walked 1.11 m/s at the 1.3 m/s command; paper_figures/results.md)."""
-        return ResidualBounds(swing_s=0.08, stance_ankle_nm=120.0)
-
-    @staticmethod
-    def sagittal() -> "ResidualBounds":
-        """The paper's action space without the lateral foot-placement residual: the core's
-        Eq. 17 sets the step width alone. (The committed global policy narrows the step after a
-        lateral push: it lands the foot 0.08-0.13 m out where Eq. 17 asks for 0.19-0.21 m.)"""
-        return ResidualBounds(foot_m=(0.15, 0.0, 0.05))
-
-    @property
-    def is_extended(self) -> bool:
-        return self.swing_s > 0 or self.stance_ankle_nm > 0
-
-    @property
-    def action_size(self) -> int:
-        return ACTION_SIZE + 2 if self.is_extended else ACTION_SIZE
-
-    def scale(self) -> torch.Tensor:
-        extra = (self.swing_s, self.stance_ankle_nm) if self.is_extended else ()
-        return torch.tensor([*self.foot_m, *self.stance_qd_rad_s, *extra], dtype=torch.float32)
 
 
 def to_residual(action: torch.Tensor, bounds: ResidualBounds) -> Residual:

@@ -1,11 +1,11 @@
 """Training runs: build env, build networks, build loss, loop (collect, GAE, update, log, save).
 
     research train --method global --height 1.8 --num-envs 256 --iterations 600 --seed 0 --run-dir runs/g0
-    research train --env gym:Hopper-v5 --steps 1000000 --seed 0 --run-dir runs/hopper0
+    research train --gym Hopper-v5 --steps 1000000 --seed 0 --run-dir runs/hopper0
 
 A run directory holds::
 
-    config.json        the resolved TrainConfig (env, PPO preset and overrides, seed)
+    config.json        the resolved TrainConfig (its EnvConfig and PPOConfig nested; seed)
     git.txt            the git SHA and diff of the working tree at the start
     progress.csv       one row per iteration (``CSV_COLUMNS``)
     checkpoint.pt      everything to resume: networks, normaliser, optimiser, random states,
@@ -21,171 +21,25 @@ the loss; they are truncations, so GAE does not carry values across them either.
 
 from __future__ import annotations
 
-import csv
 import json
 import math
-import os
-import subprocess
 import time
 from collections import deque
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import torch
 from tensordict import TensorDict
-from tqdm import tqdm
 
 from research.algos import ppo
-from research.algos.local import LocalBounds
+from research.algos.config import (ACTION_SPACES, METHODS, TrainConfig, resolve,  # noqa: F401  (imported from here too)
+                                   validate)
 from research.algos.networks import ObsNorm, make_actor, make_critic
-from research.algos.residual import POLICY_INPUT_SIZE, ResidualBounds
-from research.analysis.walking import LAUNCH_SPEED_MPS  # training episodes launch as the trials do
-from research.control.steering import MAX_TURN_RATE_RAD_S
-from research.envs.body import NOMINAL_HEIGHT_M
-
-METHODS = ("global", "local")
-ACTION_SPACES = ("paper", "extended", "push-off", "sagittal")
-"""The residual's action spaces (``ResidualBounds``: the paper's, and its named variants)."""
-CSV_COLUMNS = ("iteration", "env_steps", "wall_s", "mean_step_reward", "mean_episode_reward", "mean_episode_length",
-               "episodes", "falls", "unstable", "mean_speed_error_mps", "mean_target_error_m", "policy_loss",
-               "value_loss", "approx_kl", "clip_fraction", "entropy", "collect_s", "update_s")
-EPISODE_WINDOW = 100
-"""Completed episodes averaged for ``mean_episode_reward`` and ``mean_episode_length``."""
-
-
-class RunError(Exception):
-    """A bad run request (unknown method, missing checkpoint, occupied run dir): exit 2."""
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """One training run."""
-
-    method: str | None = "global"
-    """Residual method (``global`` or ``local``), or None with ``env`` set."""
-    env: str | None = None
-    """``gym:NAME`` (e.g. ``gym:Hopper-v5``): a gymnasium task, without the residual layer."""
-    heights_m: tuple[float, ...] = (NOMINAL_HEIGHT_M,)
-    """Training statures; envs cycle through them (several: mixed statures)."""
-    controller: str = "core-clipped"
-    """The core under the residual."""
-    reward: str = "eq28_tracking"
-    """Reward preset of the exo env (``rewards.REWARD_PRESETS``)."""
-    speed_range_mps: tuple[float, float] = (0.7, 1.3)
-    """Target speeds, drawn at reset and with every new target."""
-    max_episode_steps: int = 32_000
-    """Table 2."""
-    preset: str = "paper"
-    """PPO preset (``ppo.PRESETS``)."""
-    ppo: ppo.PPOConfig = field(default_factory=ppo.PPOConfig)
-    """The resolved PPO settings (the preset with overrides)."""
-    bounds: ResidualBounds = field(default_factory=ResidualBounds)
-    seed: int = 0
-    iterations: int = 100
-    save_every: int = 25
-    """Keep a copy of the policy every this many iterations (policies/iter_K.pt)."""
-    compile: bool = False
-    """Compile the core controller's tick (about a minute first; faster after)."""
-    threads: int = 2
-    """CPU threads of the physics and of torch (1 lets two runs share a 2-core machine
-    without their thread pools contending)."""
-    steer: float = 0.0
-    """> 0: turn the core's walking heading towards the target at most this fast (rad/s;
-    ``control.steering``), in training and in every evaluation of the policy; 0: no steering."""
-    symmetric: bool = False
-    """A left-right symmetric policy (``ResidualLayer``'s ``symmetric``): the input mirrored
-    while the right leg stands, the action mirrored back."""
-    random_pushes_per_s: float = 0.0
-    """Random 0.1 s pushes in training, per env and second (``EnvConfig.random_pushes_per_s``)."""
-    random_push_range_n: tuple[float, float] = (0.0, 0.0)
-    """Their magnitudes (N)."""
-    push_curriculum: bool = False
-    """Draw them from a per-direction staircase within that range (``envs.push_curriculum``)."""
-    random_push_sector: tuple[float, float] = (0.0, 0.0)
-    """A direction sector (rad, Fig. 7's convention) that takes ``random_push_sector_share`` of
-    the random pushes (``EnvConfig.random_push_sector``)."""
-    random_push_sector_share: float = 0.0
-    """That share (0: every push's direction uniform)."""
-    random_push_mass_scaled: bool = False
-    """Scale the random pushes by each stature's total mass over the 1.8 m biped's
-    (``EnvConfig.random_push_mass_scaled``)."""
-    init_from: str | None = None
-    """Start from another run's networks: a ``checkpoint.pt`` (actor, critic, normaliser) or a
-    ``policy.pt`` (actor and normaliser; the critic starts fresh). The optimiser, iteration
-    count and env start fresh: a fine-tuning run (e.g. on another reward)."""
-    restart_std: float | None = None
-    """With ``init_from``: set the actor's state-independent std to this (action units) instead
-    of keeping the source's, so that a fine-tune explores further from a trained policy (the
-    committed policies end their training near their initial 0.1)."""
-    critic_warmup_iterations: int = 0
-    """With ``init_from``: the first this many iterations update the critic alone, the actor
-    frozen, so that a fine-tune from a ``policy.pt`` (whose critic starts fresh) takes its
-    first policy steps on fitted values, not on a zero critic's advantages. They count in
-    ``iterations`` and collect as any other iteration."""
-
-    schedule_block: int = 25
-    """Local method: iterations per phase of the alternation (foot-placement net first)."""
-    local_bounds: LocalBounds = field(default_factory=LocalBounds)
-    """Local method: the two nets' residual bounds."""
-
-    @property
-    def task(self) -> str:
-        return self.env if self.env else f"exo_{self.method}"
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    @staticmethod
-    def from_dict(d: dict) -> "TrainConfig":
-        d = dict(d)
-        d["ppo"] = ppo.PPOConfig(**{**d["ppo"], "hidden": tuple(d["ppo"]["hidden"])})
-        b = d["bounds"]
-        d["bounds"] = ResidualBounds(foot_m=tuple(b["foot_m"]), stance_qd_rad_s=tuple(b["stance_qd_rad_s"]),
-                                     swing_s=b.get("swing_s", 0.0), stance_ankle_nm=b.get("stance_ankle_nm", 0.0))
-        d["heights_m"], d["speed_range_mps"] = tuple(d["heights_m"]), tuple(d["speed_range_mps"])
-        if "local_bounds" in d:
-            lb = d["local_bounds"]
-            d["local_bounds"] = LocalBounds(**{**lb, "stance_qd_rad_s": tuple(lb["stance_qd_rad_s"])})
-        for key in ("random_push_range_n", "random_push_sector"):
-            if key in d:
-                d[key] = tuple(d[key])
-        if d.get("steer") is True:  # runs of 2026-12-16 stored a flag for the 0.5 rad/s default
-            d["steer"] = MAX_TURN_RATE_RAD_S
-        return TrainConfig(**d)
-
-
-def resolve(method: str | None = "global", env: str | None = None, preset: str | None = None, **kwargs) -> TrainConfig:
-    """A TrainConfig from a method or gym env, a PPO preset (default: ``paper`` for the residual
-    method, ``gym_mujoco`` for gym) and overrides (``num_envs`` goes to the PPO settings)."""
-    if env is not None:
-        if not env.startswith("gym:") or len(env) <= 4:
-            raise RunError(f"unknown env {env!r}; expected gym:NAME, e.g. gym:Hopper-v5")
-        if kwargs.get("symmetric"):
-            raise RunError("--symmetric mirrors the exo-biped's residual policy; a gym task has none")
-        method = None
-    elif method not in METHODS:
-        raise RunError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
-    preset = preset or ("gym_mujoco" if env else "paper")
-    space = kwargs.pop("action_space", None)
-    if space not in (None, *ACTION_SPACES):
-        raise RunError(f"unknown action space {space!r}; choose one of {', '.join(ACTION_SPACES)}")
-    if space not in (None, "paper"):
-        kwargs["bounds"] = getattr(ResidualBounds, space.replace("-", "_"))()
-    if method == "local":  # the paper's local nets see no speed or target: one stature, one speed
-        unsupported = [k for k in ("steer", "init_from", "symmetric", "critic_warmup_iterations") if kwargs.get(k)] + (["action_space"] if space else [])
-        if unsupported:
-            raise RunError(f"the local method takes no {', '.join('--' + k.replace('_', '-').removesuffix('-iterations') for k in unsupported)}")
-        kwargs["heights_m"] = kwargs.get("heights_m") or (NOMINAL_HEIGHT_M,)
-        kwargs["speed_range_mps"] = kwargs.get("speed_range_mps") or (1.0, 1.0)
-    ppo_overrides = {k: kwargs.pop(k) for k in list(kwargs) if k in ppo.PPOConfig.__dataclass_fields__}
-    try:
-        ppo_cfg = ppo.preset(preset, **{k: v for k, v in ppo_overrides.items() if v is not None})
-    except ValueError as e:
-        raise RunError(str(e)) from None
-    return TrainConfig(method=method, env=env, preset=preset, ppo=ppo_cfg,
-                       **{k: v for k, v in kwargs.items() if v is not None})
-
+from research.algos.residual import POLICY_INPUT_SIZE
+from research.algos.run import (CSV_COLUMNS, EPISODE_WINDOW, RunBase, RunError, _append_csv,  # noqa: F401
+                                _atomic_save, _git_info, _wandb_run, exo_env_config, iteration_row, make_exo_env,
+                                peak_rss_mb, read_progress)
 
 def grow_actions(source: dict, target: dict, init_std: float) -> dict:
     """An actor's state dict for ``target``'s action size from ``source``'s, which may have
@@ -209,13 +63,13 @@ def grow_actions(source: dict, target: dict, init_std: float) -> dict:
 # ---- env ----------------------------------------------------------------------------------------
 def make_env(cfg: TrainConfig, seed: int):
     """The training env: the residual env (batch [N]) or a gymnasium task (batch [])."""
-    if cfg.env:
+    if cfg.gym:
         from torchrl.envs import DoubleToFloat, GymEnv, TransformedEnv
 
         try:
-            env = GymEnv(cfg.env[4:])
+            env = GymEnv(cfg.gym)
         except Exception as e:  # gymnasium raises several types for unknown or broken ids
-            raise RunError(f"cannot make {cfg.env}: {e}") from None
+            raise RunError(f"cannot make {cfg.task}: {e}") from None
         env.set_seed(seed)
         return TransformedEnv(env, DoubleToFloat())  # MuJoCo tasks observe float64
     from research.algos.residual_env import ResidualEnv
@@ -224,37 +78,14 @@ def make_env(cfg: TrainConfig, seed: int):
                        compile=cfg.compile, steer=cfg.steer, symmetric=cfg.symmetric)
 
 
-def exo_env_config(cfg: TrainConfig):
-    """The exo env's EnvConfig of a residual run: envs cycling through the training statures,
-    launched as the walking trials are, targets and speeds drawn as ``cfg`` says."""
-    from research.envs.exo_env import EnvConfig
-
-    n = cfg.ppo.num_envs
-    heights = tuple(cfg.heights_m[i % len(cfg.heights_m)] for i in range(n))
-    return EnvConfig(num_envs=n, heights_m=heights, reward=cfg.reward, target_speed_range_mps=cfg.speed_range_mps,
-                     resample_speed_with_target=True, init_forward_speed_mps=(LAUNCH_SPEED_MPS,) * 2,
-                     max_forward_m=1e9, max_episode_steps=cfg.max_episode_steps, threads=cfg.threads,
-                     random_pushes_per_s=cfg.random_pushes_per_s, random_push_range_n=cfg.random_push_range_n,
-                     random_push_curriculum=cfg.push_curriculum, random_push_sector=cfg.random_push_sector,
-                     random_push_sector_share=cfg.random_push_sector_share,
-                     random_push_mass_scaled=cfg.random_push_mass_scaled)
-
-
-def make_exo_env(cfg: TrainConfig, seed: int):
-    """The bare exo env of a residual run (the local method drives the core itself)."""
-    from research.envs.exo_env import ExoBipedEnv
-
-    return ExoBipedEnv(exo_env_config(cfg), seed=seed)
-
-
 def _sizes(cfg: TrainConfig, env) -> tuple[int, int]:
-    if cfg.env:
+    if cfg.gym:
         return env.observation_spec["observation"].shape[-1], env.action_spec.shape[-1]
     return POLICY_INPUT_SIZE, cfg.bounds.action_size
 
 
 # ---- the run ------------------------------------------------------------------------------------
-class Trainer:
+class Trainer(RunBase):
     """Everything a run holds; ``run(until)`` trains to ``until`` iterations."""
 
     def __init__(self, cfg: TrainConfig, run_dir: Path, wandb_mode: str = "disabled", progress: bool = True,
@@ -394,61 +225,6 @@ class Trainer:
             return {}
         return {"push_level_min_n": float(curriculum.level.min()), "push_level_mean_n": float(curriculum.level.mean())}
 
-    def run(self, until: int) -> dict:
-        return run_iterations(self, until)
-
-    def summary(self) -> dict:
-        rows = read_progress(self.run_dir / "progress.csv")
-        tail = rows[-max(1, len(rows) // 10):] if rows else []
-        finals = [r["mean_episode_reward"] for r in tail if not math.isnan(r["mean_episode_reward"])]
-        return {"task": self.cfg.task, "iterations": self.iteration, "env_steps": self.env_steps,
-                "wall_s": round(self.wall_s, 2),
-                "final_mean_return": round(float(np.mean(finals)), 4) if finals else None,
-                "final_mean_step_reward": round(float(np.mean([r["mean_step_reward"] for r in tail])), 5)
-                if tail else None,
-                "checkpoint": str(self.run_dir / "checkpoint.pt"), "policy": str(self.run_dir / "policy.pt"),
-                "run_dir": str(self.run_dir), "peak_rss_mb": round(peak_rss_mb(), 1)}
-
-    def close(self) -> None:
-        if self.wandb is not None:
-            self.wandb.finish()
-        self.env.close()
-
-
-def iteration_row(trainer, stats: dict, losses: dict, collect_s: float, update_s: float, **extra) -> dict:
-    """One progress.csv row (``CSV_COLUMNS``, then ``extra``) after an iteration of ``trainer``."""
-    eps = list(trainer.episodes)
-    mean = lambda xs: float(np.mean(xs)) if xs else math.nan  # noqa: E731
-    return {
-        "iteration": trainer.iteration, "env_steps": trainer.env_steps, "wall_s": round(trainer.wall_s, 3),
-        "mean_step_reward": mean(stats["reward"]), "mean_episode_reward": mean([r for r, _ in eps]),
-        "mean_episode_length": mean([n for _, n in eps]), "episodes": len(eps), "falls": stats["falls"],
-        "unstable": stats["unstable"], "mean_speed_error_mps": mean(stats["speed_err"]),
-        "mean_target_error_m": mean(stats.get("target_err", [])), "policy_loss": losses.get("loss_objective", math.nan),
-        "value_loss": losses.get("loss_critic", math.nan), "approx_kl": losses.get("kl_approx", math.nan),
-        "clip_fraction": losses.get("clip_fraction", math.nan), "entropy": losses.get("entropy", math.nan),
-        "collect_s": round(collect_s, 4), "update_s": round(update_s, 4), **extra,
-    }
-
-
-def run_iterations(trainer, until: int) -> dict:
-    """Train ``trainer`` to ``until`` iterations: iterate, save, a CSV row and a wandb log each."""
-    csv_path = trainer.run_dir / "progress.csv"
-    _truncate_csv(csv_path, trainer.iteration)
-    bar = tqdm(total=until, initial=trainer.iteration, desc=f"train {trainer.cfg.task}", disable=not trainer.progress,
-               mininterval=2.0)
-    while trainer.iteration < until:
-        row = trainer.iterate()
-        trainer.save()
-        _append_csv(csv_path, row)
-        if trainer.wandb is not None:
-            trainer.wandb.log({f"charts/{k}": v for k, v in row.items() if isinstance(v, (int, float))
-                               and k != "iteration"}, step=row["iteration"])
-        bar.update(1)
-        bar.set_postfix(reward=f"{row['mean_step_reward']:.3f}", **({"phase": row["phase"]} if "phase" in row else {}),
-                        steps_per_s=f"{row['env_steps'] / max(row['wall_s'], 1e-9):.0f}")
-    bar.close()
-    return trainer.summary()
 
 
 def trainer_class(cfg: TrainConfig):
@@ -469,6 +245,7 @@ def policy_state(trainer: Trainer) -> dict:
 # ---- entry points -------------------------------------------------------------------------------
 def train(cfg: TrainConfig, run_dir: str | Path, wandb_mode: str = "disabled", progress: bool = True) -> dict:
     """A new run in ``run_dir`` (empty or absent) for ``cfg.iterations`` iterations."""
+    validate(cfg)
     run_dir = Path(run_dir)
     if (run_dir / "config.json").exists() or (run_dir / "checkpoint.pt").exists():
         raise RunError(f"{run_dir} already holds a run; use --resume {run_dir} to continue it")
@@ -503,75 +280,3 @@ def resume(run_dir: str | Path, iterations: int | None = None, wandb_mode: str =
         trainer.close()
 
 
-def read_progress(path: str | Path) -> list[dict]:
-    path = Path(path)
-    if not path.exists():
-        return []
-    with path.open() as f:
-        return [{k: _parse(k, v) for k, v in row.items()} for row in csv.DictReader(f)]
-
-
-def _parse(key: str, value: str):
-    if key in ("iteration", "env_steps", "episodes", "falls", "unstable", "decisions"):
-        return int(value)
-    try:
-        return float(value)
-    except ValueError:  # the local method's phase
-        return value
-
-
-def peak_rss_mb() -> float:
-    import resource
-
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-
-
-# ---- files --------------------------------------------------------------------------------------
-def _atomic_save(obj, path: Path) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
-
-
-def _append_csv(path: Path, row: dict) -> None:
-    new = not path.exists()
-    with path.open("a", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=[*CSV_COLUMNS, *(k for k in row if k not in CSV_COLUMNS)])
-        if new:
-            w.writeheader()
-        w.writerow(row)
-
-
-def _truncate_csv(path: Path, iteration: int) -> None:
-    """Drop rows past ``iteration`` (a run killed between its CSV row and its checkpoint)."""
-    rows = [r for r in read_progress(path) if r["iteration"] <= iteration]
-    if path.exists():
-        path.unlink()
-    for r in rows:
-        _append_csv(path, r)
-
-
-def _git_info() -> str:
-    root = Path(__file__).resolve().parents[2]
-    try:
-        sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True).stdout.strip()
-        diff = subprocess.run(["git", "diff", "HEAD"], cwd=root, capture_output=True, text=True).stdout
-    except OSError:
-        return "git unavailable\n"
-    return f"sha {sha or 'unknown'}\n\n{diff}"
-
-
-def _wandb_run(cfg: TrainConfig, run_dir: Path, mode: str):
-    """An offline wandb run under ``run_dir/wandb`` (None when disabled). Never the network."""
-    if mode == "disabled":
-        return None
-    os.environ["WANDB_MODE"] = "offline"
-    os.environ.setdefault("WANDB_SILENT", "true")
-    import wandb
-
-    name = f"{cfg.task}__{cfg.preset}__{cfg.seed}__{int(time.time())}"
-    run = wandb.init(project="exo-biped", name=name, dir=str(run_dir), mode="offline", config=cfg.to_dict(),
-                     reinit="create_new")
-    (run_dir / "wandb").mkdir(exist_ok=True)
-    run.config.update({"git": _git_info()[:20000]}, allow_val_change=True)
-    return run

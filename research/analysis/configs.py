@@ -50,6 +50,39 @@ def direction_range(start: float, stop: float, step: float) -> tuple[float, ...]
     return tuple(start + k * delta for k in range(count))
 
 
+def parse_directions(text: str) -> tuple[float, ...]:
+    """``--directions``: ``START:STOP:STEP`` in rad (``direction_range``) or a comma list."""
+    import argparse
+
+    try:
+        if ":" in text:
+            start, stop, step = (float(v) for v in text.split(":"))
+            return direction_range(start, stop, step)
+        return tuple(float(v) for v in text.split(","))
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"expected START:STOP:STEP in rad with a non-empty range, or a comma list, "
+                                         f"got {text!r} ({e})") from None
+
+
+def parse_speeds(text: str) -> tuple[float, ...]:
+    """``--speeds``: ``START:STOP:STEP`` in m/s (inclusive, rounded to 4 decimals) or a comma list."""
+    import argparse
+
+    try:
+        if ":" not in text:
+            return tuple(float(v) for v in text.split(","))
+        start, stop, step = (float(v) for v in text.split(":"))
+        if not step > 0:
+            raise ValueError("STEP must be > 0")
+        speeds = tuple(round(start + k * step, 4) for k in range(int(math.floor((stop + 1e-9 - start) / step)) + 1))
+        if not speeds:
+            raise ValueError("empty range")
+        return speeds
+    except (ValueError, OverflowError) as e:
+        raise argparse.ArgumentTypeError(f"expected START:STOP:STEP with a non-empty range, or a comma list of "
+                                         f"speeds in m/s, got {text!r} ({e})") from None
+
+
 def _flag(config, name: str) -> str:
     """The command-line spelling of ``config``'s field ``name``."""
     f = next(f for f in fields(config) if f.name == name)
@@ -309,7 +342,9 @@ class ImpactScanConfig:
     out: str | None = None
     """write the tidy CSV here"""
     directions_rad: tuple[float, ...] = field(default=direction_range(-math.pi / 2, math.pi / 2, 0.1),
-                                              metadata={"flag": "--directions"})
+                                              metadata={"flag": "--directions", "parse": parse_directions,
+                                                        "metavar": "START:STOP:STEP",
+                                                        "show": "-1.5708:1.5708:0.1"})
     """push directions, rad (Fig. 7's angle): -pi/2 to pi/2 every 0.1, 32 directions"""
     repeats: int = 6
     """trials per direction"""
@@ -480,7 +515,9 @@ class SpeedRangeConfig:
     """policy file of a learned controller (default: the committed one)"""
     out: str | None = None
     """write the tidy CSV here"""
-    speeds_mps: tuple[float, ...] = field(default=(0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3), metadata={"flag": "--speeds"})
+    speeds_mps: tuple[float, ...] = field(default=(0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3),
+                                          metadata={"flag": "--speeds", "parse": parse_speeds,
+                                                    "metavar": "START:STOP:STEP", "show": "0.7:1.3:0.1"})
     """commanded speeds, m/s, each in (0, 2]"""
     seeds: int = 6
     """trials per speed"""

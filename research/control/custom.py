@@ -32,7 +32,7 @@ state has one (``state.gait``, as the core's), else from the feet's contacts
 (``analysis.walking.ContactGait``). The torso's yaw is measured against ``state.heading``
 where the state has one, else against the world's +x (the protocols walk along it).
 
-``research.control.hip_assist:make`` is a worked example: the committed core controller with
+``research.examples.hip_assist:make`` is a worked example: the committed core controller with
 a swing-phase hip-flexion assist added to its torques.
 """
 
@@ -82,7 +82,7 @@ def parse_spec(spec: str) -> tuple[str, str, dict]:
                                         f"{e}") from None
     if not module_name or not name.isidentifier():
         raise CustomControllerError(f"controller {spec!r}: expected MODULE:FACTORY, e.g. "
-                                    "research.control.hip_assist:make or research.control.hip_assist:make(assist_nm=20)")
+                                    "research.examples.hip_assist:make or research.examples.hip_assist:make(assist_nm=20)")
     return module_name, name, kwargs
 
 

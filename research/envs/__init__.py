@@ -1,11 +1,7 @@
 """Body model, kinematics, the batched MuJoCo env, perturbations and commands.
 
-Importing this package registers ``ExoBiped-v0`` with gymnasium, so that
-``gymnasium.make("ExoBiped-v0", height_m=1.8)`` works after ``import research.envs`` (or,
-without the import, ``gymnasium.make("research.envs:ExoBiped-v0")``).
+``ExoBiped-v0`` is registered with gymnasium by ``research.envs.gym_env``: after
+``import research.envs.gym_env``, ``gymnasium.make("ExoBiped-v0", height_m=1.8)`` works; without
+the import, ``gymnasium.make("research.envs.gym_env:ExoBiped-v0")`` does. (Importing this
+package imports no gymnasium, torch or MuJoCo, so that the command line answers at once.)
 """
-
-import gymnasium
-
-if "ExoBiped-v0" not in gymnasium.registry:
-    gymnasium.register(id="ExoBiped-v0", entry_point="research.envs.gym_env:ExoBipedGymEnv")

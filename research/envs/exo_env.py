@@ -49,6 +49,7 @@ from torchrl.envs import EnvBase
 
 from research.envs import commands, rewards
 from research.envs.body import NOMINAL_HEIGHT_M, body_spec, check_height
+from research.envs.config import CONTROL_HZ, EnvConfig  # noqa: F401  (EnvConfig: imported from here too)
 from research.envs.mjcf import JOINTS, MAX_KD, MAX_KP, TIMESTEP_S, actuator_controls, default_gains
 from research.envs.perturbations import Perturbations
 from research.envs.push_curriculum import PushCurriculum
@@ -56,8 +57,6 @@ from research.envs.physics import BatchedMujoco
 
 FALL_HEIGHT_M = 0.6
 """Torso height below which the 1.8 m biped has fallen (m); scales with stature."""
-CONTROL_HZ = 50.0
-"""The control rate of the paper (Hz), the env's default."""
 CONTROL_DT = 1.0 / CONTROL_HZ
 """Its period (s): one env step."""
 CONTACT_THRESHOLD_N = 1.0
@@ -69,68 +68,6 @@ OBS_SIZES = {
     "contact_force": 2, "sole_pos": 6, "target_xy": 2, "target_speed": 1, "time": 1, "sole_grf": 6,
 }
 REWARD_TERMS = ("height", "target", "target_leg", "speed", "speed_abs", "speed_tracking", "forward_travel", "torso_stability")
-
-
-@dataclass(frozen=True)
-class EnvConfig:
-    """Settings of the exo-biped environment."""
-
-    num_envs: int = 16
-    """Simulations in the batch (N)."""
-    heights_m: tuple[float, ...] = (NOMINAL_HEIGHT_M,)
-    """Statures (m): one for every env, or one per env (length N) to mix them."""
-    control_hz: float = CONTROL_HZ
-    """Control rate (Hz); physics substeps at the model's 2 ms timestep in between."""
-    max_episode_steps: int = 32_000
-    """Truncation (control steps), Table 2."""
-    max_forward_m: float = 100.0
-    """Episodes end when the torso passes this forward coordinate (m)."""
-    reward: str = "eq28"
-    """Reward preset: one of rewards.REWARD_PRESETS."""
-    path: str | None = None
-    """None: random targets (training); else a path preset of commands.ALL_PATHS (the Fig. 10
-    paths, or 'straight')."""
-    path_lookahead_m: float = 0.0
-    """On a path, the target is the first waypoint more than this far ahead of the torso (m,
-    forward coordinate); 0: the next waypoint. Training drew targets 3-6 m ahead."""
-    target_speed_range_mps: tuple[float, float] = commands.TARGET_SPEED_RANGE_MPS
-    """Target speeds are drawn uniformly from this range at reset (m/s)."""
-    target_speeds_mps: tuple[float, ...] | None = None
-    """One fixed target speed per env (length N), in place of the range (m/s): a batch of
-    trials at several speeds."""
-    resample_speed_with_target: bool = False
-    """Draw a new target speed with every new random target as well (training: speed changes
-    every few metres, not once per episode)."""
-    init_joint_noise_rad: float = 0.02
-    """Initial joint angles are uniform in +-this (rad)."""
-    init_yaw_noise_rad: float = 0.05
-    """Initial torso yaw is uniform in +-this (rad)."""
-    init_forward_speed_mps: tuple[float, float] = (0.0, 0.0)
-    """Initial torso velocity along its heading, uniform in this range (m/s); the legs' joint
-    velocities are set so that both feet stand still on the ground (a launch from double
-    support, not a slide)."""
-    random_pushes_per_s: float = 0.0
-    """Training perturbations: each env takes random 0.1 s pushes at the torso centre at this
-    mean rate (a Poisson process, one push at a time), of a magnitude uniform in
-    ``random_push_range_n`` and a direction uniform in (-pi, pi] (Fig. 7's convention); 0: none."""
-    random_push_range_n: tuple[float, float] = (0.0, 0.0)
-    """Magnitudes of the random pushes (N)."""
-    random_push_curriculum: bool = False
-    """Draw the random pushes from a per-direction staircase (``push_curriculum``) within
-    ``random_push_range_n`` instead of uniformly: each direction trains at the force it
-    survives 70% of the time."""
-    random_push_sector: tuple[float, float] = (0.0, 0.0)
-    """A direction sector (rad, Fig. 7's convention, LOW < HIGH) that takes a share
-    ``random_push_sector_share`` of the uniform random pushes, the rest staying uniform in
-    (-pi, pi]: e.g. (0.6, 2.54) trains forward-left and forward-right pushes more often."""
-    random_push_sector_share: float = 0.0
-    """The share of the random pushes drawn in ``random_push_sector`` (0: none, all uniform)."""
-    random_push_mass_scaled: bool = False
-    """Scale each random push by the env's total mass over the 1.8 m biped's (0.66 at 1.4 m,
-    1.42 at 2.2 m), so that a push changes the COM velocity alike at every stature; False:
-    the same newtons at every stature, as the stress tests push."""
-    threads: int = 2
-    """Threads stepping the physics."""
 
 
 def substeps(config: EnvConfig, timestep_s: float) -> int:

@@ -18,6 +18,8 @@ from tensordict import TensorDict
 
 from research.envs.exo_env import OBS_SIZES, REWARD_TERMS, EnvConfig, ExoBipedEnv, zero_command
 
+if "ExoBiped-v0" not in gymnasium.registry:
+    gymnasium.register(id="ExoBiped-v0", entry_point="research.envs.gym_env:ExoBipedGymEnv")
 
 OBS_SIZE = sum(OBS_SIZES.values())
 """Observation length: the named observations of ``exo_env.OBS_SIZES``, concatenated."""
@@ -40,7 +42,8 @@ def joint_command(action: np.ndarray) -> TensorDict:
 
 
 class ExoBipedGymEnv(gymnasium.Env):
-    """gymnasium.make("ExoBiped-v0", height_m=1.8, reward="eq28", path=None, max_episode_steps=32000)."""
+    """gymnasium.make("research.envs.gym_env:ExoBiped-v0", height_m=1.8, reward="eq28", path=None,
+    max_episode_steps=32000)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
 

@@ -12,6 +12,7 @@ from research.algos.policy import CHECKPOINT_DIR, GlobalPolicy
 from research.algos.residual import POLICY_INPUT_SIZE
 from research.algos.train import (CSV_COLUMNS, RunError, TrainConfig, exo_env_config, read_progress, resolve, resume,
                                   train)
+from research.configs import ConfigError
 from research.envs.exo_env import EnvConfig, ExoBipedEnv
 
 TINY = dict(num_envs=4, steps_per_env=6, minibatches_per_iteration=3, minibatch_size=8)
@@ -41,7 +42,7 @@ def test_tiny_train_end_to_end_through_the_cli(cli, small_ppo_updates, tmp_path)
     for name in ("config.json", "git.txt", "checkpoint.pt", "policy.pt"):
         assert (run_dir / name).is_file(), name
     config = json.loads((run_dir / "config.json").read_text())
-    assert config["seed"] == 3 and config["speed_range_mps"] == [1.1, 1.3]
+    assert config["seed"] == 3 and config["env"]["target_speed_range_mps"] == [1.1, 1.3]
     assert (run_dir / "git.txt").read_text().startswith("sha ")
 
 
@@ -104,16 +105,20 @@ def test_wandb_offline_writes_its_files_without_the_network(tmp_path, monkeypatc
 
 
 @pytest.mark.parametrize("args, message", [
-    (["--method", "walk"], "invalid choice: 'walk'"),
+    (["--method", "walk"], "invalid choice 'walk'"),
     (["--method", "global", "--action-space", "wide"], "invalid choice: 'wide'"),
     (["--method", "local", "--steer", "0.25"], "the local method takes no --steer"),
     (["--method", "local", "--symmetric"], "the local method takes no --symmetric"),
     (["--method", "local", "--critic-warmup", "1"], "the local method takes no --critic-warmup"),
-    (["--env", "gym:Hopper-v5", "--symmetric"], "a gym task has none"),
-    (["--env", "Hopper-v5"], "expected gym:NAME"),
-    (["--method", "global", "--preset", "fast"], "unknown PPO preset 'fast'"),
+    (["--gym", "Hopper-v5", "--symmetric"], "a gym task has none"),
+    (["--gym", "Nope-v0"], "cannot make gym:Nope-v0"),
+    (["--env", "gym:Hopper-v5"], "--env is now --gym NAME"),
+    (["--method", "global", "--gym", "Hopper-v5"], "give one of --method global|local or --gym NAME"),
+    (["--method", "global", "--preset", "fast"], "invalid choice 'fast'"),
     (["--method", "global"], "give --iterations K or --steps S"),
-    (["--method", "global", "--push-curriculum"], "--push-curriculum needs --pushes"),
+    (["--method", "global", "--push-curriculum"], "--push-curriculum needs random pushes"),
+    (["--method", "global", "--height", "1.8,2.5"], "--height: height 2.5 m is outside the supported range"),
+    (["--method", "global", "--actor-lr", "nan"], "must be finite"),
     (["--method", "global", "--target-speeds", "1.4:1.2"], "need 0 < LOW <= HIGH < 3 m/s"),
 ])
 def test_bad_train_requests_exit_2_and_write_nothing(cli, tmp_path, args, message):
@@ -133,7 +138,7 @@ def test_a_missing_run_or_an_occupied_run_dir_exits_2(cli, tmp_path):
     r = cli("train", "--method", "global", "--iterations", "1", "--run-dir", str(tmp_path / "busy"))
     assert r.returncode == 2 and "already holds a run" in r.stderr
     assert sorted(p.name for p in (tmp_path / "busy").iterdir()) == ["config.json"]
-    with pytest.raises(RunError):
+    with pytest.raises(ConfigError, match="unknown method 'walk'"):
         resolve("walk")
 
 
@@ -150,10 +155,10 @@ def test_the_committed_policies_load_and_name_their_training():
     assert DEFAULT_CHECKPOINTS["global"].is_file()
     for path in CHECKPOINT_DIR.glob("*.pt"):
         data = load_policy_file(path)
-        assert data["config"]["method"] in ("global", "local") and data["config"]["heights_m"], path
+        assert data["config"]["method"] in ("global", "local") and TrainConfig.from_dict(data["config"]).env.heights_m
         assert data["iteration"] > 0 and path.stat().st_size < 5e6
     policy = GlobalPolicy([1.8, 1.8])
-    assert len(policy.config.heights_m) == 9  # the committed default trained on 1.4-2.2 m
+    assert len(policy.config.env.heights_m) == 9  # the committed default trained on 1.4-2.2 m
     assert policy.config.steer == 0.25 and policy.layer.steer == 0.25  # ... on the steered core
 
 
@@ -241,7 +246,7 @@ def test_a_critic_warmup_holds_the_actor_and_fits_the_critic(tiny_run, tmp_path)
 
 @pytest.mark.parametrize("args, message", [
     (["--critic-warmup", "5"], "--critic-warmup fits the critic of an --init-from policy"),
-    (["--critic-warmup", "0"], "must be >= 1, got 0"),
+    (["--critic-warmup", "-1"], "--critic-warmup must be >= 0, got -1"),
     (["--critic-warmup", "1", "--init-from", "research/algos/checkpoints/global_sym_explore.pt"],
      "--critic-warmup 1 leaves the actor no iteration of the 1"),
 ])

@@ -2,9 +2,7 @@
 worked example, and gait metrics from the contacts where the controller keeps no gait phase."""
 
 import json
-import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,12 +13,11 @@ from research.analysis.impact import Escalation
 from research.analysis.walking import ContactGait, run_walk
 from research.control.core import CoreController, load_params
 from research.control.custom import CustomControllerError, NotSteerableError, load_factory, make_custom, parse_spec
-from research.control.hip_assist import HipAssist
+from research.examples.hip_assist import HipAssist
 from research.envs.exo_env import CONTROL_DT, EnvConfig, ExoBipedEnv
 from research.envs.mjcf import JOINT_NAMES, SIDES
 
-ROOT = Path(__file__).resolve().parents[2]
-EXAMPLE = "research.control.hip_assist:make"
+EXAMPLE = "research.examples.hip_assist:make"
 
 USER_MODULE = '''
 import torch
@@ -186,14 +183,14 @@ def test_bad_factories_are_one_line_errors(user_module):
 def test_keyword_arguments_reach_the_factory():
     assert parse_spec("pkg.mod:make(assist_nm=20, name='a', pair=(1, 2))") == (
         "pkg.mod", "make", {"assist_nm": 20, "name": "a", "pair": (1, 2)})
-    ctrl = make_custom("research.control.hip_assist:make(assist_nm=2.5)", [1.8])
+    ctrl = make_custom("research.examples.hip_assist:make(assist_nm=2.5)", [1.8])
     assert ctrl.ctrl.assist_nm == 2.5
     for spec, message in (("pkg.mod:make(20)", "only keyword arguments"), ("pkg.mod:make(x=open('f'))", "not a literal"),
                           ("pkg.mod:make(**d)", "no \\*\\*kwargs"), ("pkg.mod:make(x=1", "cannot read")):
         with pytest.raises(CustomControllerError, match=message):
             parse_spec(spec)
     with pytest.raises(CustomControllerError, match="the factory failed: TypeError"):
-        make_custom("research.control.hip_assist:make(gain=3)", [1.8])
+        make_custom("research.examples.hip_assist:make(gain=3)", [1.8])
 
 
 @pytest.mark.parametrize("fault, message", [("missing", "lacks kd"), ("shape", r"must be a \(2, 12\) tensor"),
@@ -250,22 +247,17 @@ def test_a_user_controller_runs_the_impact_scan(user_module, tmp_path):
     assert r["directions"][0]["eq14_engaged_fraction"] is None  # the controller reports no cone
 
 
-def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "research.cli", *args], cwd=ROOT, capture_output=True, text=True,
-                          timeout=300)
-
-
-def test_the_cli_walks_the_example_and_rejects_bad_specs(tmp_path):
-    r = _cli("walk", "--controller", EXAMPLE, "--seconds", "3", "--seeds", "2", "--json")
+def test_the_cli_walks_the_example_and_rejects_bad_specs(cli, tmp_path):
+    r = cli("walk", "--controller", EXAMPLE, "--seconds", "3", "--seeds", "2", "--json")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert out["controller"] == EXAMPLE and out["falls"] == 0
     for spec, message in (("no_such_module_xyz:make", "cannot import no_such_module_xyz"),
-                          ("research.control.hip_assist:absent", "has no callable 'absent'")):
-        r = _cli("impact-scan", "--controller", spec, "--out", str(tmp_path / "x.csv"))
+                          ("research.examples.hip_assist:absent", "has no callable 'absent'")):
+        r = cli("impact-scan", "--controller", spec, "--out", str(tmp_path / "x.csv"))
         assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "x.csv").exists()
-    r = _cli("walk", "--controller", EXAMPLE, "--checkpoint", "x.pt", "--seconds", "1")
+    r = cli("walk", "--controller", EXAMPLE, "--checkpoint", "x.pt", "--seconds", "1")
     assert r.returncode == 2 and "--checkpoint is for a learned controller" in r.stderr
 
 
@@ -292,7 +284,7 @@ def test_a_gym_policy_runs_as_a_trial_controller(user_module):
         run_walk(f"{user_module}:gym_wrong", seconds=1.0, seeds=2, settle_s=0.5, progress=False)
 
 
-def test_errors_in_user_code_are_one_line_errors(user_module, tmp_path):
+def test_errors_in_user_code_are_one_line_errors(cli, user_module, tmp_path):
     env, obs = _obs()
     with pytest.raises(CustomControllerError, match="initial_state failed: RuntimeError: calibration missing"):
         make_custom(f"{user_module}:no_start", [1.8, 1.8]).initial_state(obs)
@@ -305,9 +297,7 @@ def test_errors_in_user_code_are_one_line_errors(user_module, tmp_path):
         waypoints.waypoints(f"{user_module}:hidden", paths=["step"], seeds=1, steer=True, progress=False)
     # on the command line: a tick that raises later in the trial exits 2 with one line, and writes nothing
     log = tmp_path / "log.csv"
-    r = subprocess.run([sys.executable, "-m", "research.cli", "walk", "--controller", f"{user_module}:late_fail",
-                        "--seconds", "2", "--seeds", "1", "--log", str(log)], cwd=ROOT, capture_output=True,
-                       text=True, timeout=120, env={**__import__("os").environ, "PYTHONPATH": str(tmp_path)})
+    r = cli("walk", "--controller", f"{user_module}:late_fail", "--seconds", "2", "--seeds", "1", "--log", str(log))
     assert r.returncode == 2 and "tick 3 failed: KeyError" in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert not log.exists()
 

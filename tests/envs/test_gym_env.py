@@ -2,7 +2,7 @@ import gymnasium
 import numpy as np
 from gymnasium.utils.env_checker import check_env
 
-import research.envs  # noqa: F401  (registers ExoBiped-v0)
+import research.envs.gym_env  # noqa: F401  (registers ExoBiped-v0)
 
 
 def test_gymnasium_make_and_env_checker():

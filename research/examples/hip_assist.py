@@ -2,9 +2,9 @@
 core controller with a swing-phase hip-flexion assist, the kind of device torque profile an
 exoskeleton study tries first.
 
-    research walk --controller research.control.hip_assist:make --seconds 20 --seeds 4
-    research walk --controller "research.control.hip_assist:make(assist_nm=20)" --seconds 20 --seeds 4
-    research impact-scan --controller research.control.hip_assist:make --out hip_assist.csv
+    research walk --controller research.examples.hip_assist:make --seconds 20 --seeds 4
+    research walk --controller "research.examples.hip_assist:make(assist_nm=20)" --seconds 20 --seeds 4
+    research impact-scan --controller research.examples.hip_assist:make --out hip_assist.csv
 
 Through single support the swing leg's hip gets ``assist_nm`` of flexion torque on top of
 the core's command, shaped by ``sin(pi s)`` over the swing (s: the swing's elapsed fraction),
@@ -20,7 +20,8 @@ import math
 
 import torch
 
-from research.control.core import HIP_Y, CoreController, load_params
+from research.analysis.controllers import make_controller
+from research.control.core import HIP_Y
 from research.control.gait import SINGLE
 
 JOINTS_PER_LEG = 6
@@ -38,14 +39,9 @@ class HipAssist:
     """
 
     def __init__(self, heights_m, assist_nm: float = DEFAULT_ASSIST_NM, base: str = "core-clipped"):
-        if base == "core-clipped":
-            self.base = CoreController(heights_m, load_params("core-clipped"))
-        elif base == "global":
-            from research.algos.policy import load_policy
-
-            self.base = load_policy(heights_m, None, "global")
-        else:
+        if base not in ("core-clipped", "global"):
             raise ValueError(f"base must be core-clipped or global, got {base!r}")
+        self.base = make_controller(base, heights_m)
         self.assist_nm = float(assist_nm)
 
     @property
@@ -70,7 +66,7 @@ class HipAssist:
 
 
 def make(heights_m, assist_nm: float = DEFAULT_ASSIST_NM, base: str = "core-clipped") -> HipAssist:
-    """The factory that ``--controller research.control.hip_assist:make`` calls
+    """The factory that ``--controller research.examples.hip_assist:make`` calls
     (``...:make(assist_nm=20)`` for another peak torque, ``...:make(base='global')`` under
     the committed policy)."""
     return HipAssist(heights_m, assist_nm, base)

@@ -1,0 +1,411 @@
+"""The settings of a training run, as frozen dataclasses: ``TrainConfig`` with the exo env's
+``EnvConfig`` and the PPO settings ``PPOConfig`` nested in it, the residuals' bounds, and the
+one ``validate`` that every rule of a run request goes through.
+
+Stdlib only (torch is imported inside the two methods that build tensors), so that
+``research train`` builds its flags from these fields (``research.configs.add_flags``) and
+refuses a bad request before it imports torch. The PPO presets' reading of the paper's Table 2
+is in ``research.algos.ppo``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
+
+from research.configs import ConfigError, flag_name, from_dict
+from research.envs.body import NOMINAL_HEIGHT_M, HeightOutOfRangeError, check_height
+from research.envs.commands import LAUNCH_SPEED_MPS
+from research.envs.config import EnvConfig
+from research.envs.rewards import REWARD_PRESETS
+
+METHODS = ("global", "local")
+ACTION_SPACES = ("paper", "extended", "push-off", "sagittal")
+"""The residual's action spaces (``ResidualBounds``: the paper's, and its named variants)."""
+CORE_CONTROLLERS = ("core-clipped", "raw-core")
+"""The cores a residual trains on (``control.core.CONTROLLERS``)."""
+ACTION_SIZE = 6
+"""The paper's action space: foot placement (x, y, z) and stance joint velocities (hip-y,
+hip-x, knee). The extended one (``ResidualBounds.extended``) adds the swing duration and
+the stance ankle's torque: 8."""
+STEER_RATE_RAD_S = 0.5
+"""``control.steering.MAX_TURN_RATE_RAD_S``: the steering rate a bare ``steer`` of old runs meant."""
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PPO settings (see the module docstring for the presets' reading of Table 2)."""
+
+    num_envs: int = 256
+    """Envs collected in parallel (one batched env)."""
+    steps_per_env: int = 20
+    """Control steps per env per iteration; an iteration collects num_envs x steps_per_env."""
+    minibatch_size: int = 512
+    """Samples per minibatch (Table 2)."""
+    minibatches_per_iteration: int = 100
+    """Minibatch updates per iteration (Table 2; 10 epochs of the paper preset's 5,120 samples)."""
+    actor_lr: float = 1e-5
+    """Adam learning rate of the actor (Table 2)."""
+    critic_lr: float = 1e-4
+    """Adam learning rate of the critic (Table 2)."""
+    gamma: float = 0.995
+    """Discount (Table 2)."""
+    lmbda: float = 0.95
+    """GAE lambda (Table 2)."""
+    clip_epsilon: float = 0.2
+    """Clipped-surrogate epsilon (Table 2)."""
+    entropy_coeff: float = 0.0
+    """Entropy bonus weight (none in the paper)."""
+    critic_loss: str = field(default="l1", metadata={"choices": ("l1", "l2", "smooth_l1")})
+    """``l1``, ``l2`` or ``smooth_l1``."""
+    critic_coeff: float = 1.0
+    """Value-loss weight."""
+    max_grad_norm: float = 1.0
+    """Gradient-norm clip, applied to each network separately."""
+    hidden: tuple[int, ...] = (400, 400, 400)
+    """Hidden layer widths of actor and critic (Table 2: 3 x 400)."""
+    activation: str = field(default="leaky_relu", metadata={"choices": ("leaky_relu", "tanh", "relu")})
+    """Hidden activation (Table 2: Leaky ReLU)."""
+    init_std: float = 0.1
+    """Initial standard deviation of the Gaussian actor (action units)."""
+    bf16_update: bool = False
+    """Run the update's forward and backward passes of both networks under CPU autocast to
+    bfloat16 (the matrix products on the CPU's AMX units where it has them); the weights, the
+    gradients' accumulation, Adam and the losses stay float32 (``networks._float32_output``).
+    Collection and GAE are float32 either way. Off in every preset (the committed policies
+    were trained without it); ``research train --bf16-update``."""
+
+    @property
+    def frames_per_iteration(self) -> int:
+        return self.num_envs * self.steps_per_env
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+PRESETS = {
+    "paper": PPOConfig(),
+    "paper_fast_actor": PPOConfig(actor_lr=1e-4),
+    "gym_mujoco": PPOConfig(num_envs=1, steps_per_env=2048, minibatch_size=64, minibatches_per_iteration=320,
+                            actor_lr=3e-4, critic_lr=3e-4, gamma=0.99, critic_loss="l2", critic_coeff=0.5,
+                            max_grad_norm=0.5, hidden=(64, 64), activation="tanh", init_std=1.0),
+}
+
+
+def preset(name: str, **overrides) -> PPOConfig:
+    if name not in PRESETS:
+        raise ValueError(f"unknown PPO preset {name!r}; choose one of {', '.join(PRESETS)}")
+    return replace(PRESETS[name], **overrides)
+
+
+@dataclass(frozen=True)
+class ResidualBounds:
+    """Largest residual per component; the policy's action in [-1, 1] scales to these."""
+
+    foot_m: tuple[float, float, float] = (0.15, 0.10, 0.05)
+    """Swing-foot target residual, forward / left / up (m). The core's own forward target sits
+    at the COM; 0.15 m lets a policy place the foot as far ahead as a 300 N push needs
+    (0.32-0.36 m from Eq. 17 at full leg reach, see paper_figures/results.md)."""
+    stance_qd_rad_s: tuple[float, float, float] = (1.0, 1.0, 0.5)
+    """Stance hip-y, hip-x and knee velocity targets (rad/s): with the committed damping
+    (hip 43 N m s/rad, knee 75) at most about 43 N m at the hips and 38 N m at the knee."""
+
+    swing_s: float = 0.0
+    """Swing-duration residual (s), every tick; > 0 (with ``stance_ankle_nm``) makes the
+    action space the extended one (8 components)."""
+    stance_ankle_nm: float = 0.0
+    """Stance ankle-y torque residual (N m), every tick (the extended action space)."""
+
+    @staticmethod
+    def extended() -> "ResidualBounds":
+        """The extended action space of the ablation: the paper's six plus the swing duration
+        (+-0.08 s of the core's 0.32 s) and the stance ankle's pitch torque (+-40 N m, a fifth
+        of the ankle's 200 N m limit)."""
+        return ResidualBounds(swing_s=0.08, stance_ankle_nm=40.0)
+
+    @staticmethod
+    def push_off() -> "ResidualBounds":
+        """The extended action space with the stance ankle's torque up to +-120 N m: enough for
+        an ankle push-off late in stance (the core's own push-off experiment added 143 N m and
+        walked 1.11 m/s at the 1.3 m/s command; paper_figures/results.md)."""
+        return ResidualBounds(swing_s=0.08, stance_ankle_nm=120.0)
+
+    @staticmethod
+    def sagittal() -> "ResidualBounds":
+        """The paper's action space without the lateral foot-placement residual: the core's
+        Eq. 17 sets the step width alone. (The committed global policy narrows the step after a
+        lateral push: it lands the foot 0.08-0.13 m out where Eq. 17 asks for 0.19-0.21 m.)"""
+        return ResidualBounds(foot_m=(0.15, 0.0, 0.05))
+
+    @property
+    def is_extended(self) -> bool:
+        return self.swing_s > 0 or self.stance_ankle_nm > 0
+
+    @property
+    def action_size(self) -> int:
+        return ACTION_SIZE + 2 if self.is_extended else ACTION_SIZE
+
+    def scale(self):
+        """(action_size,) float32 tensor of the bounds."""
+        import torch
+
+        extra = (self.swing_s, self.stance_ankle_nm) if self.is_extended else ()
+        return torch.tensor([*self.foot_m, *self.stance_qd_rad_s, *extra], dtype=torch.float32)
+
+
+@dataclass(frozen=True)
+class LocalBounds:
+    """Largest residual per component; each net's action in [-1, 1] scales to these."""
+
+    step_angle_rad: float = 0.15
+    """Swing-leg angle beyond the core's placement: at the 1.8 m model's 0.886 m leg, +-0.13 m
+    of forward placement, about the global method's 0.15 m foot bound."""
+    step_duration_s: float = 0.08
+    """Swing duration change, of the core's 0.32 s."""
+    knee_timing: float = 0.2
+    """Shift of the clearance peak (the knee's turn from flexion to extension), fraction of
+    the swing, around the core's 0.5."""
+    stance_qd_rad_s: tuple[float, float] = (1.0, 1.0)
+    """Stance hip-y and hip-x velocity targets (rad/s), as the global method's."""
+
+    def step_scale(self):
+        import torch
+
+        return torch.tensor([self.step_angle_rad, self.step_duration_s, self.knee_timing], dtype=torch.float32)
+
+    def stance_scale(self):
+        import torch
+
+        return torch.tensor(self.stance_qd_rad_s, dtype=torch.float32)
+
+
+def training_env() -> EnvConfig:
+    """The exo env of a residual run before ``exo_env_config`` sizes it: random targets, a
+    target speed drawn again with every new target, launched as the walking trials are, never
+    ended by distance; Eq. 28 with the speed term as an absolute error."""
+    return EnvConfig(reward="eq28_tracking", resample_speed_with_target=True,
+                     init_forward_speed_mps=(LAUNCH_SPEED_MPS, LAUNCH_SPEED_MPS), max_forward_m=1e9)
+
+
+ENV_FLAGS_EXCLUDED = ("num_envs", "threads", "target_speeds_mps", "path", "path_lookahead_m")
+"""EnvConfig fields a run derives (``exo_env_config``) or does not train with: no flags."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run."""
+
+    method: str | None = field(default="global", metadata={"choices": METHODS})
+    """Residual method on the core controller: global (one net) or local (foot-placement and
+    stance nets, trained alternately; one stature, one speed); None with ``gym`` set."""
+    gym: str | None = field(default=None, metadata={"metavar": "NAME"})
+    """A gymnasium task (e.g. Hopper-v5) trained with PPO alone, without the residual layer."""
+    controller: str = field(default="core-clipped", metadata={"choices": CORE_CONTROLLERS})
+    """The core under the residual."""
+    preset: str = field(default="paper", metadata={"choices": ("paper", "paper_fast_actor", "gym_mujoco")})
+    """PPO preset (``ppo.PRESETS``): paper with a method, gym_mujoco with a gym task, unless given;
+    the PPO flags below override single settings of it."""
+    env: EnvConfig = field(default_factory=training_env)
+    """The exo env of training (its size and threads are derived: ``exo_env_config``)."""
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    """The resolved PPO settings (the preset with overrides)."""
+    bounds: ResidualBounds = field(default_factory=ResidualBounds, metadata={"cli": False})
+    """The residual's bounds (``--action-space`` picks a named set)."""
+    seed: int = 0
+    """Training seed (torch, numpy, the env's reset draws)."""
+    iterations: int = 100
+    """Train to this many iterations."""
+    save_every: int = 25
+    """Keep a copy of the policy every this many iterations (policies/iter_K.pt)."""
+    compile: bool = False
+    """Compile the core controller's tick (about a minute first; faster after)."""
+    threads: int = 2
+    """CPU threads of the physics and of torch (1 lets two runs share a 2-core machine
+    without their thread pools contending)."""
+    steer: float = field(default=0.0, metadata={"metavar": "RATE"})
+    """> 0: turn the core's walking heading towards the target at most this fast (rad/s;
+    control.steering), in training and in every evaluation of the policy; 0: no steering."""
+    symmetric: bool = False
+    """A left-right symmetric policy: its input mirrored while the right leg stands, its action
+    mirrored back (algos.residual.mirror_input)."""
+    init_from: str | None = field(default=None, metadata={"metavar": "CHECKPOINT"})
+    """Start from another run's networks: a checkpoint.pt (actor, critic, normaliser) or a
+    policy.pt (actor and normaliser; the critic starts fresh). The optimiser, iteration count
+    and env start fresh: a fine-tuning run (e.g. on another reward)."""
+    restart_std: float | None = field(default=None, metadata={"metavar": "STD"})
+    """With --init-from: set the actor's exploration std to this (action units) instead of
+    keeping the source's (about 0.1 for the committed policies)."""
+    critic_warmup_iterations: int = field(default=0, metadata={"flag": "--critic-warmup", "metavar": "K"})
+    """With --init-from: the first K iterations update the critic alone, the actor frozen (a
+    policy.pt brings no critic); they count in --iterations."""
+    schedule_block: int = 25
+    """Local method: iterations per phase of the alternation (foot-placement net first)."""
+    local_bounds: LocalBounds = field(default_factory=LocalBounds, metadata={"cli": False})
+    """Local method: the two nets' residual bounds."""
+
+    @property
+    def task(self) -> str:
+        return f"gym:{self.gym}" if self.gym else f"exo_{self.method}"
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @staticmethod
+    def from_dict(d: dict) -> "TrainConfig":
+        """A config from ``to_dict`` output, also one written before the env's settings were
+        nested (``config.json`` of older runs and the committed policies)."""
+        return from_dict(TrainConfig, migrate(d))
+
+
+LEGACY_ENV_FIELDS = {"heights_m": "heights_m", "reward": "reward", "speed_range_mps": "target_speed_range_mps",
+                     "max_episode_steps": "max_episode_steps", "random_pushes_per_s": "random_pushes_per_s",
+                     "random_push_range_n": "random_push_range_n", "push_curriculum": "random_push_curriculum",
+                     "random_push_sector": "random_push_sector", "random_push_sector_share": "random_push_sector_share",
+                     "random_push_mass_scaled": "random_push_mass_scaled"}
+"""TrainConfig fields of runs before 2026-12-21 -> the nested EnvConfig field they became."""
+
+
+def migrate(d: dict) -> dict:
+    """A config dict of any earlier layout in today's: the flat env settings nested under
+    ``env``, ``env: "gym:NAME"`` as ``gym: "NAME"``, a bare ``steer: true`` as its 0.5 rad/s."""
+    d = dict(d)
+    if not isinstance(d.get("env"), dict):
+        gym = d.pop("env", None)
+        if gym:
+            d["gym"] = gym.removeprefix("gym:")
+        env = asdict(training_env())
+        for old, new in LEGACY_ENV_FIELDS.items():
+            if old in d:
+                env[new] = d.pop(old)
+        d["env"] = env
+    if d.get("steer") is True:  # runs of 2026-12-16 stored a flag for the 0.5 rad/s default
+        d["steer"] = STEER_RATE_RAD_S
+    return d
+
+
+def _flag(cls, name: str) -> str:
+    return flag_name(next(f for f in fields(cls) if f.name == name))
+
+
+def validate(cfg: TrainConfig) -> TrainConfig:
+    """Every rule of a run request; a ``ConfigError`` naming the flags of the first one broken."""
+    env, p = cfg.env, cfg.ppo
+    if cfg.gym is not None:
+        if cfg.method is not None:
+            raise ConfigError("give one of --method global|local or --gym NAME")
+        if not cfg.gym or cfg.gym.startswith("gym:"):
+            raise ConfigError(f"--gym takes a gymnasium id such as Hopper-v5, got {cfg.gym!r}")
+        if cfg.symmetric:
+            raise ConfigError("--symmetric mirrors the exo-biped's residual policy; a gym task has none")
+    elif cfg.method not in METHODS:
+        raise ConfigError(f"unknown method {cfg.method!r}; choose one of {', '.join(METHODS)}")
+    if cfg.method == "local":
+        given = [name for name, on in (("--steer", cfg.steer), ("--init-from", cfg.init_from),
+                                         ("--symmetric", cfg.symmetric), ("--critic-warmup", cfg.critic_warmup_iterations),
+                                         ("--action-space", cfg.bounds != ResidualBounds())) if on]
+        if given:
+            raise ConfigError(f"the local method takes no {', '.join(given)}")
+    for name in ("num_envs", "steps_per_env", "minibatch_size", "minibatches_per_iteration"):
+        if getattr(p, name) < 1:
+            raise ConfigError(f"{_flag(PPOConfig, name)} must be >= 1, got {getattr(p, name)}")
+    for name in ("actor_lr", "critic_lr", "init_std", "max_grad_norm"):
+        if not getattr(p, name) > 0:
+            raise ConfigError(f"{_flag(PPOConfig, name)} must be > 0, got {getattr(p, name)}")
+    if not (0 < p.gamma <= 1 and 0 <= p.lmbda <= 1 and 0 < p.clip_epsilon < 1):
+        raise ConfigError("need 0 < --gamma <= 1, 0 <= --lmbda <= 1 and 0 < --clip-epsilon < 1")
+    if not p.hidden or min(p.hidden) < 1:
+        raise ConfigError(f"--hidden takes layer widths >= 1, got {p.hidden}")
+    for name in ("iterations", "save_every", "threads", "schedule_block"):
+        if getattr(cfg, name) < 1:
+            raise ConfigError(f"{_flag(TrainConfig, name)} must be >= 1, got {getattr(cfg, name)}")
+    if cfg.steer < 0:
+        raise ConfigError(f"--steer is a turn rate >= 0 rad/s, got {cfg.steer}")
+    if cfg.restart_std is not None:
+        if not cfg.init_from:
+            raise ConfigError("--restart-std resets the std of an --init-from policy; a new run takes the preset's")
+        if not cfg.restart_std > 0:
+            raise ConfigError(f"--restart-std must be > 0, got {cfg.restart_std}")
+    if cfg.critic_warmup_iterations < 0:
+        raise ConfigError(f"--critic-warmup must be >= 0, got {cfg.critic_warmup_iterations}")
+    if cfg.critic_warmup_iterations:
+        if not cfg.init_from:
+            raise ConfigError("--critic-warmup fits the critic of an --init-from policy before its actor moves; "
+                              "a new run has no policy to hold")
+        if not 0 < cfg.critic_warmup_iterations < cfg.iterations:
+            raise ConfigError(f"--critic-warmup {cfg.critic_warmup_iterations} leaves the actor no iteration of "
+                              f"the {cfg.iterations}")
+    _validate_env(env)
+    return cfg
+
+
+def _validate_env(env: EnvConfig) -> None:
+    if not env.heights_m:
+        raise ConfigError("--height takes at least one stature")
+    for h in env.heights_m:
+        try:
+            check_height(h)
+        except HeightOutOfRangeError as e:
+            raise ConfigError(f"--height: {e}") from None
+    if env.reward not in REWARD_PRESETS:
+        raise ConfigError(f"unknown reward preset {env.reward!r}; choose one of {', '.join(REWARD_PRESETS)}")
+    lo, hi = env.target_speed_range_mps
+    if not 0 < lo <= hi < 3:
+        raise ConfigError(f"--target-speeds: need 0 < LOW <= HIGH < 3 m/s, got {lo}:{hi}")
+    if env.max_episode_steps < 1:
+        raise ConfigError(f"--max-episode-steps must be >= 1, got {env.max_episode_steps}")
+    rate, (low, high) = env.random_pushes_per_s, env.random_push_range_n
+    if rate < 0 or not 0 <= low <= high:
+        raise ConfigError(f"need --pushes >= 0 per s and --push-range 0 <= LOW <= HIGH N, got {rate} and {low}:{high}")
+    if rate == 0 and (env.random_push_curriculum or env.random_push_mass_scaled or env.random_push_sector_share):
+        needs = [f for f, on in (("--push-curriculum", env.random_push_curriculum),
+                                 ("--push-mass-scaled", env.random_push_mass_scaled),
+                                 ("--push-sector-share", env.random_push_sector_share)) if on]
+        raise ConfigError(f"{', '.join(needs)} needs random pushes: give --pushes RATE --push-range LOW:HIGH")
+    if env.random_push_sector_share:
+        a, b = env.random_push_sector
+        if not (-2 * math.pi <= a < b <= 2 * math.pi and 0 < env.random_push_sector_share <= 1):
+            raise ConfigError(f"need --push-sector LOW:HIGH with -2 pi <= LOW < HIGH <= 2 pi rad and "
+                              f"0 < --push-sector-share <= 1, got {a}:{b} and {env.random_push_sector_share}")
+        if env.random_push_curriculum:
+            raise ConfigError("--push-sector-share draws uniform pushes in a sector; the --push-curriculum draws "
+                              "its own")
+
+
+def bounds_for(action_space: str | None) -> ResidualBounds:
+    """The named action space's bounds (``ACTION_SPACES``)."""
+    if action_space not in (None, *ACTION_SPACES):
+        raise ConfigError(f"unknown action space {action_space!r}; choose one of {', '.join(ACTION_SPACES)}")
+    if action_space in (None, "paper"):
+        return ResidualBounds()
+    return getattr(ResidualBounds, action_space.replace("-", "_"))()
+
+
+def resolve(method: str | None = "global", gym: str | None = None, preset: str | None = None,
+            action_space: str | None = None, **overrides) -> TrainConfig:
+    """A TrainConfig from a method or a gym task (``"Hopper-v5"``; ``"gym:Hopper-v5"`` too), a
+    PPO preset (default: ``paper`` for a residual method, ``gym_mujoco`` for a gym task), an
+    action space and overrides by field name: of TrainConfig, of its EnvConfig (or the names
+    earlier runs used, ``LEGACY_ENV_FIELDS``) or of PPOConfig. None means "not given". The
+    local method defaults to one stature (1.8 m) and one speed (1.0 m/s)."""
+    overrides = {k: v for k, v in overrides.items() if v is not None}
+    if gym is not None:
+        gym, method = gym.removeprefix("gym:"), None
+    preset = preset or ("gym_mujoco" if gym else "paper")
+    if preset not in PRESETS:
+        raise ConfigError(f"unknown PPO preset {preset!r}; choose one of {', '.join(PRESETS)}")
+    env_names = {f.name for f in fields(EnvConfig)}
+    ppo_names = {f.name for f in fields(PPOConfig)}
+    env_changes = {LEGACY_ENV_FIELDS.get(k, k): overrides.pop(k) for k in list(overrides)
+                   if k in LEGACY_ENV_FIELDS or (k in env_names and k not in ("threads", "num_envs"))}
+    ppo_changes = {k: overrides.pop(k) for k in list(overrides) if k in ppo_names}
+    if method == "local":
+        env_changes.setdefault("heights_m", (NOMINAL_HEIGHT_M,))
+        env_changes.setdefault("target_speed_range_mps", (1.0, 1.0))
+    unknown = sorted(set(overrides) - {f.name for f in fields(TrainConfig)})
+    if unknown:
+        raise ConfigError(f"TrainConfig has no field {', '.join(unknown)}")
+    env = replace(overrides.pop("env", training_env()), **{k: tuple(v) if isinstance(v, list) else v
+                                                           for k, v in env_changes.items()})
+    return validate(TrainConfig(method=method, gym=gym, preset=preset, env=env,
+                                ppo=replace(PRESETS[preset], **ppo_changes),
+                                bounds=overrides.pop("bounds", bounds_for(action_space)), **overrides))

@@ -1,0 +1,186 @@
+"""A training run's bookkeeping, shared by both trainers (``train.Trainer``, the global method
+and gym tasks; ``local_train.LocalTrainer``): the exo env a run derives from its config, the
+progress CSV, atomic checkpoint files, the git record and the offline wandb run, and the loop
+that iterates, saves and logs.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import subprocess
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from research.algos.config import TrainConfig
+from research.configs import ConfigError
+
+
+CSV_COLUMNS = ("iteration", "env_steps", "wall_s", "mean_step_reward", "mean_episode_reward", "mean_episode_length",
+               "episodes", "falls", "unstable", "mean_speed_error_mps", "mean_target_error_m", "policy_loss",
+               "value_loss", "approx_kl", "clip_fraction", "entropy", "collect_s", "update_s")
+EPISODE_WINDOW = 100
+"""Completed episodes averaged for ``mean_episode_reward`` and ``mean_episode_length``."""
+
+
+class RunError(ConfigError):
+    """A bad run request that the run itself finds (an occupied run dir, no run to resume, a
+    checkpoint that does not load, an unknown gym task): exit 2."""
+
+
+def exo_env_config(cfg: TrainConfig):
+    """The exo env of a residual run, derived from ``cfg.env`` in this one place: one env per
+    collected trajectory (``ppo.num_envs``), cycling through the training statures, stepped on
+    the run's threads."""
+    n, heights = cfg.ppo.num_envs, cfg.env.heights_m
+    return replace(cfg.env, num_envs=n, heights_m=tuple(heights[i % len(heights)] for i in range(n)),
+                   threads=cfg.threads)
+
+
+def make_exo_env(cfg: TrainConfig, seed: int):
+    """The bare exo env of a residual run (the local method drives the core itself)."""
+    from research.envs.exo_env import ExoBipedEnv  # noqa: PLC0415  (the env is built only when a run starts)
+
+    return ExoBipedEnv(exo_env_config(cfg), seed=seed)
+
+
+class RunBase:
+    """What both trainers share: train to an iteration, summarise, close. A subclass holds
+    ``cfg``, ``run_dir``, ``progress``, ``iteration``, ``env_steps``, ``wall_s``, ``env``,
+    ``wandb`` and ``episodes`` and defines ``iterate`` and ``save``."""
+
+    def run(self, until: int) -> dict:
+        return run_iterations(self, until)
+
+    def summary(self) -> dict:
+        rows = read_progress(self.run_dir / "progress.csv")
+        tail = rows[-max(1, len(rows) // 10):] if rows else []
+        finals = [r["mean_episode_reward"] for r in tail if not math.isnan(r["mean_episode_reward"])]
+        return {"task": self.cfg.task, "iterations": self.iteration, "env_steps": self.env_steps,
+                "wall_s": round(self.wall_s, 2),
+                "final_mean_return": round(float(np.mean(finals)), 4) if finals else None,
+                "final_mean_step_reward": round(float(np.mean([r["mean_step_reward"] for r in tail])), 5)
+                if tail else None,
+                "checkpoint": str(self.run_dir / "checkpoint.pt"), "policy": str(self.run_dir / "policy.pt"),
+                "run_dir": str(self.run_dir), "peak_rss_mb": round(peak_rss_mb(), 1)}
+
+    def close(self) -> None:
+        if self.wandb is not None:
+            self.wandb.finish()
+        self.env.close()
+
+
+def iteration_row(trainer, stats: dict, losses: dict, collect_s: float, update_s: float, **extra) -> dict:
+    """One progress.csv row (``CSV_COLUMNS``, then ``extra``) after an iteration of ``trainer``."""
+    eps = list(trainer.episodes)
+    mean = lambda xs: float(np.mean(xs)) if xs else math.nan  # noqa: E731
+    return {
+        "iteration": trainer.iteration, "env_steps": trainer.env_steps, "wall_s": round(trainer.wall_s, 3),
+        "mean_step_reward": mean(stats["reward"]), "mean_episode_reward": mean([r for r, _ in eps]),
+        "mean_episode_length": mean([n for _, n in eps]), "episodes": len(eps), "falls": stats["falls"],
+        "unstable": stats["unstable"], "mean_speed_error_mps": mean(stats["speed_err"]),
+        "mean_target_error_m": mean(stats.get("target_err", [])), "policy_loss": losses.get("loss_objective", math.nan),
+        "value_loss": losses.get("loss_critic", math.nan), "approx_kl": losses.get("kl_approx", math.nan),
+        "clip_fraction": losses.get("clip_fraction", math.nan), "entropy": losses.get("entropy", math.nan),
+        "collect_s": round(collect_s, 4), "update_s": round(update_s, 4), **extra,
+    }
+
+
+def run_iterations(trainer, until: int) -> dict:
+    """Train ``trainer`` to ``until`` iterations: iterate, save, a CSV row and a wandb log each."""
+    csv_path = trainer.run_dir / "progress.csv"
+    _truncate_csv(csv_path, trainer.iteration)
+    bar = tqdm(total=until, initial=trainer.iteration, desc=f"train {trainer.cfg.task}", disable=not trainer.progress,
+               mininterval=2.0)
+    while trainer.iteration < until:
+        row = trainer.iterate()
+        trainer.save()
+        _append_csv(csv_path, row)
+        if trainer.wandb is not None:
+            trainer.wandb.log({f"charts/{k}": v for k, v in row.items() if isinstance(v, (int, float))
+                               and k != "iteration"}, step=row["iteration"])
+        bar.update(1)
+        bar.set_postfix(reward=f"{row['mean_step_reward']:.3f}", **({"phase": row["phase"]} if "phase" in row else {}),
+                        steps_per_s=f"{row['env_steps'] / max(row['wall_s'], 1e-9):.0f}")
+    bar.close()
+    return trainer.summary()
+
+
+def read_progress(path: str | Path) -> list[dict]:
+    path = Path(path)
+    if not path.exists():
+        return []
+    with path.open() as f:
+        return [{k: _parse(k, v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def _parse(key: str, value: str):
+    if key in ("iteration", "env_steps", "episodes", "falls", "unstable", "decisions"):
+        return int(value)
+    try:
+        return float(value)
+    except ValueError:  # the local method's phase
+        return value
+
+
+def peak_rss_mb() -> float:
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+# ---- files --------------------------------------------------------------------------------------
+def _atomic_save(obj, path: Path) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def _append_csv(path: Path, row: dict) -> None:
+    new = not path.exists()
+    with path.open("a", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=[*CSV_COLUMNS, *(k for k in row if k not in CSV_COLUMNS)])
+        if new:
+            w.writeheader()
+        w.writerow(row)
+
+
+def _truncate_csv(path: Path, iteration: int) -> None:
+    """Drop rows past ``iteration`` (a run killed between its CSV row and its checkpoint)."""
+    rows = [r for r in read_progress(path) if r["iteration"] <= iteration]
+    if path.exists():
+        path.unlink()
+    for r in rows:
+        _append_csv(path, r)
+
+
+def _git_info() -> str:
+    root = Path(__file__).resolve().parents[2]
+    try:
+        sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True).stdout.strip()
+        diff = subprocess.run(["git", "diff", "HEAD"], cwd=root, capture_output=True, text=True).stdout
+    except OSError:
+        return "git unavailable\n"
+    return f"sha {sha or 'unknown'}\n\n{diff}"
+
+
+def _wandb_run(cfg: TrainConfig, run_dir: Path, mode: str):
+    """An offline wandb run under ``run_dir/wandb`` (None when disabled). Never the network."""
+    if mode == "disabled":
+        return None
+    os.environ["WANDB_MODE"] = "offline"
+    os.environ.setdefault("WANDB_SILENT", "true")
+    import wandb
+
+    name = f"{cfg.task}__{cfg.preset}__{cfg.seed}__{int(time.time())}"
+    run = wandb.init(project="exo-biped", name=name, dir=str(run_dir), mode="offline", config=cfg.to_dict(),
+                     reinit="create_new")
+    (run_dir / "wandb").mkdir(exist_ok=True)
+    run.config.update({"git": _git_info()[:20000]}, allow_val_change=True)
+    return run
