@@ -5,10 +5,20 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
 
 import research  # noqa: F401  (selects the offscreen GL backend before anything imports mujoco)
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    """Every test starts with torch on one thread (a trainer sets its config's ``threads`` for
+    its run). The tests' tensors are small, a few envs: on 2 cores that other processes share,
+    a second intra-op thread makes a 400-wide layer on a batch of 2 take 3-40 times as long
+    (waiting for a core), and one thread as long as two on idle cores."""
+    torch.set_num_threads(1)
 
 
 class CliResult(subprocess.CompletedProcess):

@@ -123,7 +123,8 @@ def test_the_frozen_net_does_not_change_in_the_others_phase(tmp_path):
 def test_tiny_local_run_end_to_end_through_the_cli(cli, small_ppo_updates, tmp_path):
     run_dir = tmp_path / "local"
     r = cli("train", "--method", "local", "--num-envs", "4", "--iterations", "2", "--schedule-block", "1",
-                "--seed", "1", "--run-dir", str(run_dir), "--wandb", "disabled", "--no-progress", "--json")
+            "--seed", "1", "--threads", "1", "--run-dir", str(run_dir), "--wandb", "disabled", "--no-progress",
+            "--json")
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["iterations"] == 2
     rows = read_progress(run_dir / "progress.csv")
@@ -131,7 +132,7 @@ def test_tiny_local_run_end_to_end_through_the_cli(cli, small_ppo_updates, tmp_p
     r = cli("train", "--resume", str(run_dir), "--iterations", "3", "--no-progress", "--json")
     assert r.returncode == 0, r.stderr
     assert [row["phase"] for row in read_progress(run_dir / "progress.csv")] == ["step", "stance", "step"]
-    r = cli("walk", "--controller", "local", "--checkpoint", str(run_dir / "policy.pt"), "--seconds", "2",
+    r = cli("walk", "--controller", "local", "--checkpoint", str(run_dir / "policy.pt"), "--seconds", "1",
             "--seeds", "2", "--json")
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["controller"] == "local"

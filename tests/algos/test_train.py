@@ -15,7 +15,7 @@ from research.algos.train import (CSV_COLUMNS, RunError, TrainConfig, exo_env_co
 from research.configs import ConfigError
 from research.envs.exo_env import EnvConfig, ExoBipedEnv
 
-TINY = dict(num_envs=4, steps_per_env=6, minibatches_per_iteration=3, minibatch_size=8)
+TINY = dict(num_envs=4, steps_per_env=6, minibatches_per_iteration=3, minibatch_size=8, threads=1)
 
 
 @pytest.fixture(scope="module")
@@ -30,8 +30,8 @@ def tiny_run(tmp_path_factory):
 def test_tiny_train_end_to_end_through_the_cli(cli, small_ppo_updates, tmp_path):
     run_dir = tmp_path / "run"
     r = cli("train", "--method", "global", "--height", "1.8", "--num-envs", "4", "--iterations", "2",
-            "--seed", "3", "--target-speeds", "1.1:1.3", "--run-dir", str(run_dir), "--wandb", "disabled",
-            "--no-progress", "--json")
+            "--seed", "3", "--threads", "1", "--target-speeds", "1.1:1.3", "--run-dir", str(run_dir), "--wandb",
+            "disabled", "--no-progress", "--json")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert out["iterations"] == 2 and out["env_steps"] == 2 * 4 * 20

@@ -1,5 +1,7 @@
 """Ablations: arms of runs measured alike, tidy rows, per-arm summaries, clear errors."""
 
+import functools
+
 import pytest
 
 from research.algos.train import resolve, train
@@ -18,8 +20,8 @@ def local_run(tmp_path_factory):
 def test_an_ablation_measures_every_run_and_writes_tidy_rows(local_run, tmp_path, monkeypatch):
     two_directions = {k: ablations.PUSH_DIRECTIONS[k] for k in ("forward", "rearward")}  # of the four
     for name, value in (("WALK_S", 6.0), ("WALK_SEEDS", 2), ("PUSH_SEEDS", 1), ("PUSH_AFTER_S", 0.2),
-                        ("PUSH_DIRECTIONS", two_directions)):
-        monkeypatch.setattr(ablations, name, value)
+                        ("PUSH_DIRECTIONS", two_directions), ("Push", functools.partial(ablations.Push, start_s=2.0))):
+        monkeypatch.setattr(ablations, name, value)  # the push after 2 s of walking, not 6
     rows = run_ablation("local-vs-global", {"local": [local_run]}, progress=False)
     metrics = {r["metric"]: r["value"] for r in rows}
     assert {"iterations", "env_steps", "milestone_iteration", "walk_falls", "walk_speed_mps", "push_survived",

@@ -1,36 +1,41 @@
 """``research report``: one controller through the protocols, beside the committed ones."""
 
-import functools
+import dataclasses
 import json
 from pathlib import Path
 
 import pytest
 
 from research.analysis import report
-from research.analysis.impact import Escalation
-from research.analysis.persistent import PersistentForce
+from research.analysis.configs import Escalation, PersistentForce
 from research.analysis.report import ReportError, compare, headline, run_report
 
 ROOT = Path(__file__).resolve().parents[2]
-TINY = dict(directions_rad=(1.5708,), impact_repeats=1, speeds=(1.0,), speed_seeds=1, speed_seconds=7.0,
+TINY = dict(directions_rad=(1.5708,), impact_repeats=1, speeds=(1.0,), speed_seeds=1, speed_seconds=2.5,
             forces_n=(20.0,), force_repeats=1, paths=("step",), path_seeds=1, statures_m=())
 """One forward direction (the core falls at about 100 N), one speed, one force, one path, no
 stature scan."""
 SHORT = {
-    "impact_scan": dict(esc=Escalation(first_n=150.0, step_n=150.0, settle_s=2.0, timeout_s=3.0)),
-    "persistent_force": dict(protocol=PersistentForce(settle_s=4.0, force_s=2.0, after_s=1.0)),
-    "waypoints": dict(max_seconds=10.0),
+    "impact": dict(escalation=Escalation(first_n=300.0, step_n=300.0, max_n=300.0, settle_s=2.0, timeout_s=2.0)),
+    "speed": dict(settle_s=1.0),
+    "persistent": dict(protocol=PersistentForce(settle_s=4.0, force_s=1.0, after_s=0.5)),
+    "waypoints": dict(max_seconds=4.0),
 }
-"""The protocols' trials shortened (a report preset sets their counts, not their lengths): the
-first forward impact is one the core does not survive, the constant force lasts 2 s, the step
-path is walked for 10 s (past its step at 5 m)."""
+"""The protocols' trials shortened (a report preset sets their counts, not their lengths): one
+forward impact of 300 N after 2 s of walking, the speed measured over 1.5 s after 1 s, the
+constant force for 1 s, the step path walked for 4 s."""
 
 
 @pytest.fixture
 def tiny(monkeypatch):
     monkeypatch.setitem(report.PRESETS, "tiny", TINY)
-    for module, (name, kwargs) in zip((report.impact, report.persistent, report.waypoints), SHORT.items()):
-        monkeypatch.setattr(module, name, functools.partial(getattr(module, name), **kwargs))
+    configs = report.protocol_configs
+
+    def short_configs(*args, **kwargs):
+        return [(name, protocol, dataclasses.replace(config, **SHORT.get(name, {})))
+                for name, protocol, config in configs(*args, **kwargs)]
+
+    monkeypatch.setattr(report, "protocol_configs", short_configs)
     return "tiny"
 
 

@@ -55,6 +55,16 @@ def test_a_generation_walks_in_one_batch_and_scores_each_candidate():
     assert _cost(two, 10.0, 1.0, landing_weight=4.0) == pytest.approx(-0.75 + 4.0 * UNMEASURED_LANDING_ERROR_M)
 
 
+def test_a_push_trial_is_scored_by_its_falls_not_by_the_walking_cost():
+    import math
+
+    from research.analysis.walking import Push
+
+    score, res = evaluate(CoreParams(), seconds=0.4, seeds=2, push=Push(300.0, math.pi / 2, start_s=0.1))
+    assert res["force_n"] == 300.0 and score == res["falls"] / 2  # the walking cost of 0.4 s would be < 0
+
+
+@pytest.mark.slow  # two 8 s walks (~30 s): the push comes in the settled gait, after 6 s
 def test_a_push_trial_scores_the_fraction_of_seeds_that_fell():
     from research.analysis.walking import Push
 

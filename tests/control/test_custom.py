@@ -222,6 +222,7 @@ def test_contact_gait_counts_a_bouncing_landing_once():
     assert td.tolist() == [True, True] and stance.tolist() == [1, 1]
 
 
+@pytest.mark.slow  # two 10 s walks (~45 s): the cadence agrees within a step over 6 s of settled gait
 def test_gait_metrics_from_contacts_agree_with_the_cores_phase(user_module):
     """The core walked twice on the same seeds: once showing its gait phase, once behind a
     state that hides it, so that the steps come from the contacts."""

@@ -39,6 +39,15 @@ def test_with_heading_reaches_the_core_state_inside_a_layer_state():
     env.close()
 
 
+def test_a_steered_trial_wraps_the_core_and_an_unsteered_one_does_not():
+    for steer in (False, True):
+        env, ctrl, obs = start_trials("core-clipped", [1.8], [1.0], path="step", lookahead_m=3.0, steer=steer)
+        assert isinstance(ctrl, SteerToTarget) == steer
+        trial_loop(env, ctrl, obs, 2, lambda k, o, s, r: None, progress=False)
+        env.close()
+
+
+@pytest.mark.slow  # two 8 s walks (~30 s): the step is 5 m down the path
 def test_the_steered_core_walks_towards_a_step_in_the_path():
     ys = {}
     for steer in (False, True):
