@@ -23,7 +23,9 @@ reaction on the torso (the paper neglects it, assumption 3) and the gravity mome
 upper body's off-axis COM; optionally (``heading_hold``) the stance hip-z holds the walking
 heading within the sole's torsional friction; the stance knee bears the body's weight by
 a Jacobian-transpose feedforward (``stance_knee_support``); the swing leg gets an
-inverse-dynamics feedforward (``swing_inertia_ff``). Experiments that did not earn their
+inverse-dynamics feedforward (``swing_inertia_ff``); the core regulates its speed beyond
+Eq. 17 (``speed.py``: a stance-leg virtual force, a cadence, the stance hip-y damping and the
+torso lean by speed, off in the committed file). Experiments that did not earn their
 place (push-off, an ankle spring, SIMBICON-like forward terms) are retired (``RETIRED``).
 
 Every float parameter may differ per env (``CoreController(heights, [params, ...])``), so
@@ -43,6 +45,7 @@ from tensordict import TensorDict
 from research.control import foot_placement as fp
 from research.control import gait
 from research.control import pendulum as pm
+from research.control import speed as sp
 from research.control import stance as st
 from research.control import swing as sw
 from research.control.pendulum_terms import single_threaded
@@ -78,6 +81,10 @@ class CoreParams:
 
     gait: gait.GaitParams = field(default_factory=gait.GaitParams)
     """Phase timing."""
+    speed: sp.SpeedParams = field(default_factory=sp.SpeedParams)
+    """Correction (off: every term at its neutral default, as in the committed file): speed
+    regulation beyond Eq. 17 (``speed.py``): a reference speed ramping to the command, a
+    stance-leg virtual force, a cadence, and the stance hip-y damping and torso lean by speed."""
     clip: bool = True
     """core-clipped (Eq. 14 decay loop enforcing Eq. 11) if True, raw-core if False."""
     friction_mu: float = 0.8
@@ -200,6 +207,8 @@ class CoreParams:
             raise ValueError(f"unknown core parameters: {sorted(unknown)}")
         if "gait" in d:
             d["gait"] = gait.GaitParams(**_without_retired(d["gait"], gait.RETIRED))
+        if "speed" in d:
+            d["speed"] = sp.SpeedParams(**d["speed"])
         return CoreParams(**d)
 
 
@@ -248,9 +257,10 @@ def _per_env_params(per_env: Sequence[CoreParams], dtype) -> CoreParams:
     for name in UNIFORM_FIELDS:
         if any(getattr(o, name) != getattr(first, name) for o in per_env):
             raise ValueError(f"core parameter {name!r} must be the same for every env")
-    floats = [f.name for f in fields(CoreParams) if f.name not in UNIFORM_FIELDS and f.name != "gait"]
+    floats = [f.name for f in fields(CoreParams) if f.name not in UNIFORM_FIELDS and f.name not in ("gait", "speed")]
     gait_params = gait.GaitParams(**stack([o.gait for o in per_env], [f.name for f in fields(gait.GaitParams)]))
-    return replace(first, gait=gait_params, **stack(per_env, floats))
+    speed_params = sp.SpeedParams(**stack([o.speed for o in per_env], sp.FLOAT_FIELDS))
+    return replace(first, gait=gait_params, speed=speed_params, **stack(per_env, floats))
 
 
 @dataclass(frozen=True)
@@ -301,6 +311,9 @@ class ControllerState:
     foot's yaw target. Set at reset to the world +x (0); a path follower may steer it."""
     step: torch.Tensor | None = None
     """(B, 3) the step decision held since the last lift-off (``Residual.step``); zeros."""
+    speed_ref: torch.Tensor | None = None
+    """(B,) the speed regulation's reference speed (``speed.reference``), m/s: the forward COM
+    speed at reset (within [0, command]), ramping to the command where regulation is on."""
 
 
 def _held(state: ControllerState, batch: int, dtype) -> torch.Tensor:
@@ -398,6 +411,8 @@ class _Frame:
     """(B, 3) COM position, m."""
     axes_w: torch.Tensor | None = None
     """(B, 12, 3) joint axes in the world."""
+    speed_ref: torch.Tensor | None = None
+    """(B,) the speed regulation's reference speed, m/s (``speed.reference``; None: regulation off)."""
 
 
 class CoreController:
@@ -453,6 +468,9 @@ class CoreController:
         self._lean = bool(any((getattr(p, k) != 0).any() for k in
                               ("torso_lean_rad", "torso_lean_per_mps", "torso_lean_per_speed_error")))
         """Whether any env leans its torso (the parameters are fixed)."""
+        self._speed = p.speed.terms()
+        """Which speed-regulation terms act in any env (``speed.SpeedParams.terms``)."""
+        self._lean = self._lean or self._speed["lean"]
         self._lateral_speedup = bool((p.lateral_swing_speedup_s_per_mps > 0).any())
         """Whether any env shortens its swing with lateral speed (the parameters are fixed)."""
         self.compiled = compile
@@ -462,8 +480,10 @@ class CoreController:
     def initial_state(self, obs: TensorDict) -> ControllerState:
         q = obs["joint_pos"].to(self.dtype)
         z3 = torch.zeros(self.batch, 3, dtype=self.dtype)
+        forward_speed = (obs["com_vel"] + obs["torso_linvel"])[:, 0].to(self.dtype)  # the heading is world +x
         return ControllerState(gait=gait.GaitState.initial(self.batch), q_des=q.clone(), liftoff_xf=z3,
-                               heading=torch.zeros(self.batch, dtype=self.dtype), step=z3.clone())
+                               heading=torch.zeros(self.batch, dtype=self.dtype), step=z3.clone(),
+                               speed_ref=sp.launch_reference(forward_speed, obs["target_speed"][:, 0].to(self.dtype)))
 
     def reset_where(self, state: ControllerState, mask: torch.Tensor, obs: TensorDict) -> ControllerState:
         """Fresh state for the envs in ``mask`` (B,) bool, e.g. after the env reset them."""
@@ -475,6 +495,7 @@ class CoreController:
             liftoff_xf=torch.where(m[:, None], fresh.liftoff_xf, state.liftoff_xf),
             heading=torch.where(m, fresh.heading, state.heading),
             step=torch.where(m[:, None], fresh.step, _held(state, self.batch, self.dtype)),
+            speed_ref=fresh.speed_ref if state.speed_ref is None else torch.where(m, fresh.speed_ref, state.speed_ref),
         )
 
     # ---- the tick -----------------------------------------------------------------------------
@@ -495,7 +516,8 @@ class CoreController:
                      "stance_ankle": "stance_ankle", "step": "step"}
             r = {arg: getattr(residual, f).to(self.dtype) for f, arg in names.items() if getattr(residual, f) is not None}
         action, new_state, raw = self._tick_fn(inputs, gait_state, state.q_des, state.liftoff_xf, state.heading,
-                                               held_step=_held(state, self.batch, self.dtype), **r)
+                                               held_step=_held(state, self.batch, self.dtype),
+                                               speed_ref=state.speed_ref, **r)
         new_state = ControllerState(gait=gait.GaitState(**new_state.pop("gait")), **new_state)
         return TensorDict(action, batch_size=[self.batch]), new_state, raw
 
@@ -503,7 +525,7 @@ class CoreController:
               liftoff_xf: torch.Tensor, heading: torch.Tensor, foot_residual: torch.Tensor | None = None,
               stance_qd_residual: torch.Tensor | None = None, held_step: torch.Tensor | None = None,
               swing_s_residual: torch.Tensor | None = None, stance_ankle: torch.Tensor | None = None,
-              step: torch.Tensor | None = None):
+              step: torch.Tensor | None = None, speed_ref: torch.Tensor | None = None):
         """The tick on plain tensors: the observations ``_OBS_KEYS`` (and ``contact_force``
         with ``heading_hold``), the state's fields and the residual's (None: none); returns the
         action's, the new state's (``gait`` a dict of the GaitState's fields) and the raw
@@ -519,6 +541,8 @@ class CoreController:
         state = ControllerState(gait=gait.GaitState(**gait_state), q_des=q_des, liftoff_xf=liftoff_xf,
                                 heading=heading, step=held_step)
         f = self._measure(obs, state)
+        if any(self._speed.values()):  # the regulation's reference, this tick (``speed.py``)
+            f = replace(f, speed_ref=sp.reference(speed_ref, f.speed_cmd, self.p.speed, self.dt))
         g_state, swing_s, held_step = self._phase(f, state, swing_s_residual, held_step, step)
         f = self._with_kinematics(f, state, g_state)
         stance, swing_side, single = g_state.stance, g_state.swing, g_state.swinging()
@@ -537,7 +561,8 @@ class CoreController:
         q_des = torch.where(g_state.touchdown[:, None], f.q, q_des)  # freeze the landing pose for DS
         new_state = dict(gait={name: getattr(g_state, name) for name in _GAIT_FIELDS}, q_des=q_des,
                          liftoff_xf=torch.where(g_state.liftoff[:, None], xf_now, state.liftoff_xf),
-                         heading=state.heading, step=held_step)
+                         heading=state.heading, step=held_step,
+                         speed_ref=speed_ref if f.speed_ref is None else f.speed_ref)
         f32 = torch.float32
         action = {
             "q_target": cmd["q"].clamp(self.q_low, self.q_high).to(f32),
@@ -580,6 +605,8 @@ class CoreController:
             v_lat = -f.sy * f.com_vel[:, 0] + f.cy * f.com_vel[:, 1]
             toward_swing = torch.where(state.gait.swing == gait.LEFT, v_lat, -v_lat)
             swing_s = swing_s - p.lateral_swing_speedup_s_per_mps * (toward_swing - p.lateral_swing_speed_mps).clamp(min=0)
+        if self._speed["cadence"]:
+            swing_s = swing_s - sp.swing_shortening(f.speed_ref, p.speed)
         if swing_s_residual is not None:
             swing_s = swing_s + swing_s_residual
         base_swing_s = swing_s
@@ -631,6 +658,8 @@ class CoreController:
             forward_speed = f.cy * f.com_vel[:, 0] + f.sy * f.com_vel[:, 1]
             lean = (p.torso_lean_rad + p.torso_lean_per_mps * f.speed_cmd
                     + p.torso_lean_per_speed_error * (f.speed_cmd - forward_speed))
+            if self._speed["lean"]:
+                lean = lean + sp.torso_lean(f.speed_ref, p.speed)
             lean = lean.clamp(-MAX_TORSO_LEAN_RAD, MAX_TORSO_LEAN_RAD)
             tilt_ref = torch.sin(lean)[:, None] * torch.stack([f.cy, f.sy], -1)
         if self.compiled:
@@ -668,6 +697,8 @@ class CoreController:
         st_kp, st_kd = zeros6.clone(), zeros6.clone()
         st_tau[:, HIP_Y], st_tau[:, HIP_X] = hip_tau[:, 1], hip_tau[:, 2]
         st_kd[:, HIP_Y] = st_kd[:, HIP_X] = p.stance_hip_kd
+        if self._speed["hip_y"]:
+            st_kd[:, HIP_Y] = sp.stance_hip_y_kd(p.stance_hip_kd, f.speed_ref, p.speed)
         if stance_qd_residual is not None:  # velocity targets through the joints' damping (Residual)
             st_qd[:, [HIP_Y, HIP_X, KNEE]] = stance_qd_residual
         if p.heading_hold:
@@ -694,6 +725,9 @@ class CoreController:
         st_kd[:, ANKLE_Y:] = p.ankle_level_kd[:, None]
         if stance_ankle is not None:
             st_tau[:, ANKLE_Y] = st_tau[:, ANKLE_Y] + stance_ankle
+        if self._speed["force"]:  # the virtual force at the hip, by the knee and ankle (``speed.py``)
+            st_tau = st_tau + sp.stance_force_torques(kin, R, stance, single, f.speed_ref, f.com_vel, f.cy, f.sy,
+                                                      p.speed)[0]
         return {"q": st_q, "qd": st_qd, "tau": st_tau, "kp": st_kp, "kd": st_kd}, hip_tau
 
     def _trailing_hold(self, f: "_Frame", state, side):

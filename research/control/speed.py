@@ -1,0 +1,184 @@
+"""Speed regulation of the core (issue 29): what lets the core walk faster than about 1 m/s.
+
+The paper's core regulates speed only through Eq. 17's foot placement, and the committed core
+walks about 0.96 m/s whatever the command from 1.0 m/s up (the stance knee's extension is
+the gait's only energy source; the ankle rests at its stop). Four terms, each off at its
+neutral value (``SpeedParams``' defaults, and the committed ``params/core_1.8m.json``),
+read a reference speed ``v_ref`` that ramps towards the command:
+
+* **Reference** (the start): ``v_ref`` begins at the forward COM speed measured at the first
+  tick (the launch, ``commands.LAUNCH_SPEED_MPS``, clamped to [0, command]) and moves
+  towards the command by at most ``ramp_mps2 * dt`` per tick (a rate limit, not a time gate:
+  a command that changes mid-trial is followed the same way). ``ramp_mps2`` 0: ``v_ref`` is
+  the command.
+* **Virtual force** on the body at the stance hip (velocity tuning, Coros, Beaudoin & van de
+  Panne 2010, "Generalized biped walking control", Sec. 4.3; Pratt et al. 2001, "Virtual
+  model control", the Jacobian-transpose map). Along the walking heading h (world, unit,
+  horizontal)::
+
+      F = clip(k(v_ref) (v_ref - v_fwd), -F_max, F_max) h                       (N, world)
+      k(v) = k0 clamp((v - v_k0) / (v_k1 - v_k0), floor, 1)                     (N s/m)
+      tau_j = J_hip,j^T F_t,  J_hip,j = d x_hip / d q_j = -a_j x (x_hip - p_j)   (foot fixed)
+
+  with v_fwd the COM's forward speed (m/s), F_t = R^T F the force in the torso frame, and
+  a_j, p_j, x_hip the stance leg's joint axes, joint points and hip (hip-z joint point),
+  torso frame, m. Only the stance knee, ankle-y and ankle-x get these torques (N m); the
+  hip torques stay the torso stabiliser's (Eqs. 9-14), Pratt's split of a virtual force
+  between the leg and the body. In single support only (in double support the trailing
+  leg's load would be unknown).
+* **Cadence from the command**: the nominal swing (Sec. 5.1) shortened by
+  ``clamp(c (v_ref - v_fast0), 0, max_swing_shortening_s)`` (s; c in s per m/s), i.e. only
+  above ``fast_from_mps``, where the faster body must step sooner.
+* **Above ``fast_from_mps``** a blend ``b = clamp((v_ref - v_fast0) / (v_fast1 - v_fast0), 0, 1)``
+  (0 at and below ``fast_from_mps``, 1 from ``fast_full_mps``):
+
+  - the stance hip-y damping (``CoreParams.stance_hip_kd``, on the leg-torso joint rate)
+    scaled by ``1 - b (1 - fast_hip_y_kd_scale)``: on the joint rate it drags the torso
+    forward as the stance leg rotates over the foot, which pitches the torso at speed;
+    hip-x keeps the full damping (without it seeds fall);
+  - Eq. 9's torso angle reference leaned forward by ``b fast_torso_lean_rad`` (rad): the
+    lean that the hip-y damping gave by dragging, now explicit and steady.
+
+The equations' measurements (``shared/probes/speed_ceiling``) and this module's, against the
+committed core, are in paper_figures/results.md and the README's corrections table.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import torch
+
+KNEE, ANKLE_Y, ANKLE_X = 3, 4, 5
+"""Indices within a leg's 6 joints (``mjcf.JOINTS`` order; ``core`` names them all)."""
+LEG_JOINTS = 6
+HIP_Z = 0
+
+
+@dataclass(frozen=True)
+class SpeedParams:
+    """Speed regulation (module docstring); each term off at its default. Floats, or (B,)
+    tensors for one value per env (``core._per_env_params``)."""
+
+    ramp_mps2: float = 0.0
+    """Rate at which the reference speed moves towards the command (m/s^2); 0: the reference
+    is the command."""
+    force_gain_n_s_per_m: float = 0.0
+    """k0: virtual force per m/s of speed error (N s/m); 0: no virtual force."""
+    force_max_n: float = 250.0
+    """F_max: clip of the virtual force (N)."""
+    force_gain_floor: float = 0.3
+    """The gain's fraction at references at and below ``force_gain_from_mps``."""
+    force_gain_from_mps: float = 0.7
+    """v_k0: the gain is at its floor at and below this reference (m/s)."""
+    force_gain_full_mps: float = 1.0
+    """v_k1: the gain is k0 from this reference up (m/s)."""
+    fast_from_mps: float = 1.0
+    """v_fast0: the cadence, hip-damping and lean terms start above this reference (m/s)."""
+    fast_full_mps: float = 1.3
+    """v_fast1: the hip-damping and lean terms are at full strength from this reference (m/s)."""
+    swing_shortening_s_per_mps: float = 0.0
+    """c: the swing is shorter by this per m/s of reference above ``fast_from_mps`` (s s/m); 0: off."""
+    max_swing_shortening_s: float = 0.1
+    """Bound on that shortening (s)."""
+    fast_hip_y_kd_scale: float = 1.0
+    """The stance hip-y damping's fraction at full blend (1: unchanged, off; 0: none)."""
+    fast_torso_lean_rad: float = 0.0
+    """Eq. 9's forward torso lean at full blend (rad); 0: off."""
+
+    def terms(self) -> dict[str, bool]:
+        """Which terms act in any env (the parameters are fixed): force, cadence, hip_y, lean."""
+        on = lambda name, neutral: bool(torch.as_tensor(getattr(self, name) != neutral).any())  # noqa: E731
+        return {"force": on("force_gain_n_s_per_m", 0.0), "cadence": on("swing_shortening_s_per_mps", 0.0),
+                "hip_y": on("fast_hip_y_kd_scale", 1.0), "lean": on("fast_torso_lean_rad", 0.0)}
+
+
+FLOAT_FIELDS = tuple(f.name for f in fields(SpeedParams))
+
+
+def launch_reference(forward_speed: torch.Tensor, command: torch.Tensor) -> torch.Tensor:
+    """(B,) the reference at the first tick: the measured forward COM speed ``forward_speed``
+    (B,) m/s within [0, ``command`` (B,) m/s]."""
+    return torch.minimum(forward_speed.clamp(min=0.0), command)
+
+
+def reference(previous: torch.Tensor | None, command: torch.Tensor, p: SpeedParams, dt: float) -> torch.Tensor:
+    """(B,) this tick's reference speed (m/s): ``previous`` (B,) moved towards ``command`` (B,)
+    by at most ``ramp_mps2 * dt``; the command where ``ramp_mps2`` is 0 or there is no
+    previous reference (a state from before the field existed)."""
+    if previous is None:
+        return command
+    step = torch.as_tensor(p.ramp_mps2, dtype=command.dtype) * dt
+    ramped = previous + (command - previous).clamp(-step, step)
+    return torch.where(step > 0, ramped, command)
+
+
+def _ramp(v: torch.Tensor, lo, hi, floor=0.0) -> torch.Tensor:
+    """(B,) clamp((v - lo) / (hi - lo), floor, 1); the bounds floats or (B,) tensors."""
+    x = (v - lo) / (hi - lo)
+    return torch.minimum(torch.maximum(x, torch.as_tensor(floor, dtype=x.dtype)), torch.ones_like(x))
+
+
+def fast_blend(v_ref: torch.Tensor, p: SpeedParams) -> torch.Tensor:
+    """(B,) b of the module docstring: 0 at and below ``fast_from_mps``, 1 from ``fast_full_mps``."""
+    return _ramp(v_ref, p.fast_from_mps, p.fast_full_mps)
+
+
+def force_gain(v_ref: torch.Tensor, p: SpeedParams) -> torch.Tensor:
+    """(B,) k(v_ref) (N s/m): k0 at and above ``force_gain_full_mps``, its floor fraction at and
+    below ``force_gain_from_mps``, linear between."""
+    return p.force_gain_n_s_per_m * _ramp(v_ref, p.force_gain_from_mps, p.force_gain_full_mps, p.force_gain_floor)
+
+
+def forward_force(v_ref: torch.Tensor, v_fwd: torch.Tensor, p: SpeedParams) -> torch.Tensor:
+    """(B,) the virtual force along the heading (N): clip(k(v_ref) (v_ref - v_fwd), +-F_max)."""
+    f = force_gain(v_ref, p) * (v_ref - v_fwd)
+    return torch.maximum(torch.minimum(f, torch.as_tensor(p.force_max_n, dtype=f.dtype)),
+                         -torch.as_tensor(p.force_max_n, dtype=f.dtype))
+
+
+def hip_jacobian(kin, stance: torch.Tensor) -> torch.Tensor:
+    """(B, 6, 3) d x_hip / d q_j of the stance leg's joints with its foot fixed, torso frame
+    (m/rad): -a_j x (x_hip - p_j), ``kin`` the measured pose's ``KinematicsOutput``, ``stance``
+    (B,) 0 left / 1 right. The hip point is the hip-z joint's (the leg's first joint)."""
+    rows = torch.arange(stance.shape[0])[:, None]
+    idx = stance[:, None].long() * LEG_JOINTS + torch.arange(LEG_JOINTS)[None]
+    p, a = kin.joint_pos[rows, idx], kin.joint_axis[rows, idx]  # (B, 6, 3)
+    return -torch.linalg.cross(a, p[:, HIP_Z:HIP_Z + 1] - p, dim=-1)
+
+
+def virtual_force_torques(kin, R: torch.Tensor, stance: torch.Tensor, force_world: torch.Tensor) -> torch.Tensor:
+    """(B, 6) stance-leg joint torques (N m) that push the hip with ``force_world`` (B, 3) N
+    (world), the foot fixed: J_hip^T R^T F on the knee, ankle-y and ankle-x, zero on the hips.
+    ``R`` (B, 3, 3) torso-to-world."""
+    force_torso = (R.transpose(1, 2) @ force_world[..., None])[..., 0]
+    tau = (hip_jacobian(kin, stance) * force_torso[:, None, :]).sum(-1)
+    leg_only = torch.zeros(LEG_JOINTS, dtype=tau.dtype)
+    leg_only[[KNEE, ANKLE_Y, ANKLE_X]] = 1.0
+    return tau * leg_only
+
+
+def stance_force_torques(kin, R, stance, single, v_ref, com_vel, cy, sy, p: SpeedParams):
+    """(B, 6) the stance leg's virtual-force torques (N m) and (B,) the force along the heading
+    (N): ``single`` (B,) bool single support (zero elsewhere), ``com_vel`` (B, 3) world m/s,
+    ``cy``, ``sy`` (B,) the heading's cosine and sine."""
+    v_fwd = cy * com_vel[:, 0] + sy * com_vel[:, 1]
+    f = forward_force(v_ref, v_fwd, p) * single.to(v_ref.dtype)
+    force_world = torch.stack([cy * f, sy * f, torch.zeros_like(f)], -1)
+    return virtual_force_torques(kin, R, stance, force_world), f
+
+
+def swing_shortening(v_ref: torch.Tensor, p: SpeedParams) -> torch.Tensor:
+    """(B,) s by which the nominal swing shortens: clamp(c (v_ref - v_fast0), 0, max)."""
+    s = p.swing_shortening_s_per_mps * (v_ref - p.fast_from_mps)
+    return torch.minimum(s.clamp(min=0.0), torch.as_tensor(p.max_swing_shortening_s, dtype=s.dtype))
+
+
+def stance_hip_y_kd(kd, v_ref: torch.Tensor, p: SpeedParams) -> torch.Tensor:
+    """(B,) the stance hip-y damping (N m s/rad): ``kd`` scaled by 1 - b (1 - fast_hip_y_kd_scale)."""
+    return kd * (1.0 - fast_blend(v_ref, p) * (1.0 - p.fast_hip_y_kd_scale))
+
+
+def torso_lean(v_ref: torch.Tensor, p: SpeedParams) -> torch.Tensor:
+    """(B,) Eq. 9's added forward lean (rad): b fast_torso_lean_rad."""
+    return fast_blend(v_ref, p) * p.fast_torso_lean_rad

@@ -1,0 +1,190 @@
+"""Speed regulation (control/speed.py): off it is the core of today bitwise; the virtual force is
+J^T F; the cadence shortens the swing as specified; the reference ramps to the command."""
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from research.control import speed as sp
+from research.control.core import ANKLE_X, ANKLE_Y, KNEE, CoreController, load_params
+from research.control.gait import SINGLE
+from research.envs.exo_env import CONTROL_DT, EnvConfig, ExoBipedEnv
+
+KEYS = ("q_target", "qd_target", "tau_ff", "kp", "kd")
+REFERENCE = Path(__file__).with_name("data") / "core_actions_46ee243.npz"
+"""The actions of the core before speed regulation existed (commit 46ee243, ``record()``)."""
+PROBE_BEST = sp.SpeedParams(ramp_mps2=0.3, force_gain_n_s_per_m=1000.0, force_max_n=250.0,
+                            swing_shortening_s_per_mps=0.30, fast_hip_y_kd_scale=0.0, fast_torso_lean_rad=0.078)
+"""The settings of ``shared/probes/speed_ceiling``'s best (probe_ctrl_v2), with a ramp instead of its time gate."""
+
+
+def record(ctrl=None, ticks: int = 40) -> dict[str, np.ndarray]:
+    """(ticks, 3, 12) actions of ``ctrl`` (default: the committed core-clipped) walking 3 statures
+    at 0.7 / 1.0 / 1.3 m/s from a 0.2 m/s launch, seed 7."""
+    env = ExoBipedEnv(EnvConfig(num_envs=3, heights_m=(1.6, 1.8, 2.0), target_speeds_mps=(0.7, 1.0, 1.3),
+                                init_forward_speed_mps=(0.2, 0.2)), seed=7)
+    ctrl = ctrl or CoreController([1.6, 1.8, 2.0], load_params("core-clipped"))
+    obs = env.reset()
+    state = ctrl.initial_state(obs)
+    out = {k: [] for k in KEYS}
+    for _ in range(ticks):
+        action, state, _ = ctrl(obs, state)
+        for k in KEYS:
+            out[k].append(action[k].numpy().copy())
+        obs = env.step(obs.update(action))["next"]
+    env.close()
+    return {k: np.stack(v) for k, v in out.items()}
+
+
+def test_regulation_off_is_the_core_of_today_bitwise(monkeypatch):
+    """The committed parameters (every term off) give the recorded actions of the core before
+    this module, to the bit, and never call it."""
+    assert not any(load_params().speed.terms().values())
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("speed regulation called while off")
+
+    for name in ("reference", "stance_force_torques", "swing_shortening", "stance_hip_y_kd", "torso_lean"):
+        monkeypatch.setattr(sp, name, forbidden)
+    got, want = record(), np.load(REFERENCE)
+    for k in KEYS:
+        assert np.array_equal(got[k], want[k]), k
+
+
+def test_terms_at_zero_strength_leave_the_actions_bitwise():
+    """Every term computed (switched on) at a strength that adds nothing: the same actions, so
+    where the terms enter the tick leaves the core's arithmetic alone."""
+    idle = sp.SpeedParams(ramp_mps2=0.5, force_gain_n_s_per_m=1000.0, force_max_n=0.0,
+                          swing_shortening_s_per_mps=1e-9, max_swing_shortening_s=0.0,
+                          fast_hip_y_kd_scale=1.0 - 1e-9, fast_full_mps=1e9, fast_torso_lean_rad=1e-30)
+    params = replace(load_params("core-clipped"), speed=idle)
+    assert all(params.speed.terms().values())
+    got, want = record(CoreController([1.6, 1.8, 2.0], params), ticks=25), np.load(REFERENCE)
+    for k in KEYS:
+        assert np.array_equal(got[k], want[k][:25]), k
+
+
+def _bent_leg(stance: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """A stance leg with every joint off zero (float64) and a torso pitched and rolled."""
+    q = torch.zeros(1, 12, dtype=torch.float64)
+    q[0, 6 * stance:6 * stance + 6] = torch.tensor([0.05, -0.3, 0.08, 0.5, 0.15, -0.06], dtype=torch.float64)
+    a, b = 0.2, -0.1
+    pitch = torch.tensor([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]], dtype=torch.float64)
+    roll = torch.tensor([[1, 0, 0], [0, np.cos(b), -np.sin(b)], [0, np.sin(b), np.cos(b)]], dtype=torch.float64)
+    return q, (pitch @ roll)[None]
+
+
+@pytest.mark.parametrize("stance", [0, 1])
+def test_virtual_force_torques_are_j_transpose_f_of_the_hip_with_the_foot_fixed(stance):
+    """tau_j = F . d x_hip / d q_j, the derivative by central differences of the hip's world
+    position with the stance foot held fixed in the world (``Kinematics``: the hip relative to
+    the sole in the foot's frame, turned to the world by the foot's orientation at q), on the
+    knee and ankle only."""
+    ctrl = CoreController([1.8], load_params(), dtype=torch.float64)
+    q, R = _bent_leg(stance)
+    force = torch.tensor([[180.0, -40.0, 25.0]], dtype=torch.float64)
+    tau = sp.virtual_force_torques(ctrl.kin(q), R, torch.tensor([stance]), force)[0]
+
+    def hip_from_foot(qq):  # the hip in the stance foot's frame, m
+        k = ctrl.kin(qq)
+        return k.foot_rot[0, stance].T @ (k.joint_pos[0, 6 * stance] - k.sole_pos[0, stance])
+
+    foot_to_world = R[0] @ ctrl.kin(q).foot_rot[0, stance]
+    h = 1e-6
+    for j in range(6):
+        dq = torch.zeros_like(q)
+        dq[0, 6 * stance + j] = h
+        column = foot_to_world @ (hip_from_foot(q + dq) - hip_from_foot(q - dq)) / (2 * h)  # world, m/rad
+        expected = float(force[0] @ column) if j in (KNEE, ANKLE_Y, ANKLE_X) else 0.0
+        assert float(tau[j]) == pytest.approx(expected, abs=1e-6), j
+    assert abs(float(tau[KNEE])) > 10 and abs(float(tau[ANKLE_Y])) > 10  # the check has something to check
+
+
+def test_forward_force_is_clipped_and_scheduled_with_the_reference():
+    p = sp.SpeedParams(force_gain_n_s_per_m=1000.0, force_max_n=250.0)
+    v_ref = torch.tensor([0.5, 0.85, 1.3, 1.3, 1.3])
+    v_fwd = torch.tensor([0.4, 0.8, 1.25, 0.9, 1.6])
+    f = sp.forward_force(v_ref, v_fwd, p)
+    # gains: 1000 x 0.3 (floor, below 0.7), x 0.5 (midway 0.7-1.0), x 1 (from 1.0)
+    assert f.tolist() == pytest.approx([30.0, 25.0, 50.0, 250.0, -250.0], abs=1e-4)
+
+
+def _single_support(speed_mps: float, params):
+    """A controller with ``params``, an observation in single support at ``speed_mps`` and its state."""
+    env = ExoBipedEnv(EnvConfig(num_envs=1, target_speeds_mps=(speed_mps,), init_forward_speed_mps=(0.8, 0.8)), seed=4)
+    ctrl = CoreController([1.8], params)
+    obs = env.reset()
+    state = ctrl.initial_state(obs)
+    for _ in range(40):
+        action, state, _ = ctrl(obs, state)
+        obs = env.step(obs.update(action))["next"]
+        if int(state.gait.phase[0]) == SINGLE and float(state.gait.t_phase[0]) > 0.1:
+            break
+    env.close()
+    assert int(state.gait.phase[0]) == SINGLE
+    obs["contact"][0, int(state.gait.swing[0])] = 0.0  # no touchdown at the next tick
+    return ctrl, obs, state
+
+
+@pytest.mark.parametrize("speed_mps, shorter_s", [(0.7, 0.0), (1.0, 0.0), (1.2, 0.06), (1.3, 0.09), (1.8, 0.1)])
+def test_the_cadence_schedule_shortens_the_swing_above_the_fast_speed(speed_mps, shorter_s):
+    """0.3 s per m/s of command above 1.0 m/s, at most 0.1 s: the tick's swing duration and its
+    trajectory are those of a core whose nominal swing is that much shorter."""
+    base = load_params("core-clipped")
+    cadence = replace(base, speed=sp.SpeedParams(swing_shortening_s_per_mps=0.3, max_swing_shortening_s=0.1))
+    ctrl, obs, state = _single_support(speed_mps, cadence)
+    obs["target_speed"][:] = speed_mps
+    state = replace(state, speed_ref=torch.tensor([speed_mps]))
+    _, _, raw = ctrl(obs, state)
+    nominal = base.gait.swing_s
+    assert float(raw["swing_s"][0]) == pytest.approx(nominal - shorter_s, abs=1e-6)
+    shorter = replace(base, gait=replace(base.gait, swing_s=nominal - shorter_s))
+    _, _, ref = CoreController([1.8], shorter)(obs, state)
+    assert torch.allclose(raw["swing_foot_traj"], ref["swing_foot_traj"], atol=1e-6)
+
+
+def test_the_reference_ramps_from_the_launch_to_the_command_and_follows_a_change():
+    p = sp.SpeedParams(ramp_mps2=0.5)
+    command = torch.tensor([1.3, 0.7, 0.1])
+    v = sp.launch_reference(torch.tensor([0.2, 0.25, 0.2]), command)
+    assert v.tolist() == pytest.approx([0.2, 0.25, 0.1])  # the launch, or the command if lower
+    seen = []
+    for _ in range(int(round(3.0 / CONTROL_DT))):
+        v = sp.reference(v, command, p, CONTROL_DT)
+        seen.append(v)
+    seen = torch.stack(seen)
+    t = CONTROL_DT * torch.arange(1, len(seen) + 1, dtype=seen.dtype)
+    assert torch.allclose(seen[:, 0], torch.clamp(0.2 + 0.5 * t, max=1.3), atol=1e-5)  # 1.3 after 2.2 s
+    assert torch.allclose(seen[:, 1], torch.clamp(0.25 + 0.5 * t, max=0.7), atol=1e-5)
+    assert (seen[:, 2] == 0.1).all()
+    down = sp.reference(torch.tensor([1.3]), torch.tensor([1.0]), p, CONTROL_DT)
+    assert float(down[0]) == pytest.approx(1.3 - 0.5 * CONTROL_DT)
+    no_ramp = sp.reference(torch.tensor([0.2]), torch.tensor([1.3]), sp.SpeedParams(), CONTROL_DT)
+    assert torch.equal(no_ramp, torch.tensor([1.3]))  # ramp 0: the command
+
+
+def test_the_controller_carries_the_ramp_and_the_terms_follow_it():
+    """In the tick: the state's reference starts at the launch speed and reaches the command at
+    the ramp's rate; the hip-y damping and the lean follow it in, the hip-x damping stays."""
+    params = replace(load_params("core-clipped"), speed=replace(PROBE_BEST, ramp_mps2=1.0))
+    env = ExoBipedEnv(EnvConfig(num_envs=1, target_speeds_mps=(1.3,), init_forward_speed_mps=(0.2, 0.2)), seed=5)
+    ctrl = CoreController([1.8], params)
+    obs = env.reset()
+    state = ctrl.initial_state(obs)
+    start = float(state.speed_ref[0])
+    com_x_speed = float(obs["com_vel"][0, 0] + obs["torso_linvel"][0, 0])
+    assert start == pytest.approx(com_x_speed) and 0.1 < start < 0.2  # the COM's launch (the torso: 0.2 m/s)
+    hip_y_kd = []
+    for k in range(70):
+        action, state, raw = ctrl(obs, state)
+        want = min(1.3, start + 1.0 * CONTROL_DT * (k + 1))
+        assert float(state.speed_ref[0]) == pytest.approx(want, abs=1e-5)
+        st = 6 * int(state.gait.stance[0])
+        hip_y_kd.append(float(action["kd"][0, st + 1]))
+        assert float(action["kd"][0, st + 2]) == pytest.approx(params.stance_hip_kd, rel=1e-6)  # hip-x
+        obs = env.step(obs.update(action))["next"]
+    env.close()
+    assert hip_y_kd[0] == pytest.approx(params.stance_hip_kd, rel=1e-6) and hip_y_kd[-1] == 0.0
