@@ -20,9 +20,10 @@ and with it no numpy, torch or MuJoCo.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field, fields
 
-from research.analysis.controllers import LEARNED, check_controller
+from research.analysis.controllers import CORE, LEARNED, check_controller
 from research.envs.body import check_height
 
 PATH_LOOKAHEAD_M = 3.0
@@ -147,6 +148,16 @@ def _common(config) -> None:
         raise ValueError(f"--checkpoint is for a learned controller ({', '.join(LEARNED)}), not {config.controller}")
 
 
+def _core_params(config) -> None:
+    """``config.params``: a core controller's parameter file that exists, or None."""
+    if config.params is None:
+        return
+    if config.controller not in CORE:
+        raise ValueError(f"--params is for a core controller ({', '.join(CORE)}), not {config.controller}")
+    if not os.path.isfile(config.params):
+        raise ValueError(f"--params: no such file {config.params!r}")
+
+
 def from_arguments(cls, order: tuple[str, ...], args: tuple, kwargs: dict, renames: dict | None = None,
                    progress: bool = True):
     """``(config, progress)`` from a protocol's arguments as its signature took them before its
@@ -203,6 +214,9 @@ class WalkConfig:
     """first seed"""
     checkpoint: str | None = None
     """policy file of a learned controller (default: the committed one)"""
+    params: str | None = None
+    """parameter file of a core controller, CoreParams JSON (default: the committed
+    research/control/params/core_1.8m.json)"""
     path: str | None = field(default=None, metadata={"choices": ("straight",)})
     """straight: walk along the line y = 0 (the protocols' path), not towards random targets"""
     log: str | None = None
@@ -221,6 +235,7 @@ class WalkConfig:
         _count(self, "seeds", 1)
         if self.path not in (None, "straight"):
             raise ValueError(f"--path must be straight (or absent), got {self.path!r}")
+        _core_params(self)
 
 
 @dataclass(frozen=True)

@@ -403,7 +403,7 @@ def walk(cfg: WalkConfig, progress: bool = True):
     """``research walk``: the gait metrics of ``cfg``'s trial (``run_walk``)."""
     cfg.validate()
     trial = Trial(cfg.controller, _one_or_list(cfg.height_m), _one_or_list(cfg.speed_mps), cfg.seconds, cfg.seeds,
-                  seed0=cfg.seed0, checkpoint=cfg.checkpoint, path=cfg.path)
+                  seed0=cfg.seed0, checkpoint=cfg.checkpoint, path=cfg.path, params_path=cfg.params)
     return run_walk(trial, progress=progress, log_path=cfg.log, video_path=cfg.video)
 
 
