@@ -117,3 +117,74 @@ def touchdown_errors(errors) -> dict[str, float] | None:
         return None
     return {"distance": float(np.median(np.linalg.norm(e, axis=-1))), "forward": float(np.median(e[:, 0])),
             "lateral": float(np.median(e[:, 1]))}
+
+
+# ---- what explains the speed (issue 29): the stance leg's knee and ankle, the ground's push ----
+ANKLE_STOP_TOLERANCE_RAD = 0.01
+"""An ankle within this of its dorsiflexion stop, or past it (the soft limit), is at the stop (rad)."""
+
+
+def _seed_events(touchdown) -> list[np.ndarray]:
+    """Per seed, the instants (indices into T) of its touchdowns; ``touchdown`` (T, N) bool."""
+    td = np.asarray(touchdown, bool)
+    return [np.nonzero(td[:, i])[0] for i in range(td.shape[1])]
+
+
+def knee_at_touchdown(knee_angle, touchdown) -> float | None:
+    """Mean knee angle (rad, 0 straight, flexion positive) of the landing leg at its touchdown,
+    over every touchdown of every seed; ``knee_angle`` (T, N) the stance leg's knee (the landed
+    one at a touchdown instant), ``touchdown`` (T, N) bool."""
+    a = np.asarray(knee_angle, float)[np.asarray(touchdown, bool)]
+    return float(a.mean()) if a.size else None
+
+
+def stance_knee_work_per_step(knee_work, touchdown) -> float | None:
+    """Mean work (J) the stance knee does per step: ``knee_work`` (T, N) the stance leg's knee
+    torque times its angle change over each instant's control period (J, positive: the knee
+    gives energy), summed from one touchdown to the next (the instants after a touchdown up
+    to and including the next one's), over every complete step of every seed."""
+    w = np.asarray(knee_work, float)
+    steps = [w[a + 1:b + 1, i].sum() for i, ev in enumerate(_seed_events(touchdown)) for a, b in zip(ev[:-1], ev[1:])]
+    return float(np.mean(steps)) if steps else None
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(start, end) index pairs, end exclusive, of the runs of True in a 1-D bool array that
+    begin and end inside it (a run cut by either end is dropped)."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    starts, ends = np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]
+    return [(s, e) for s, e in zip(starts, ends) if s > 0 and e < mask.size]
+
+
+def forward_impulse_quarters(forward_force, single, dt: float) -> list[float] | None:
+    """Mean forward ground impulse (N s) on the stance foot in each quarter of single support:
+    ``forward_force`` (T, N) the ground's force on the stance foot along the walking heading
+    (N), ``single`` (T, N) bool single support, ``dt`` the period of an instant (s). Each
+    complete single-support phase of K instants is cut into quarters by instant (instant k in
+    quarter floor(4 k / K)); a quarter's impulse is its forces times ``dt``, summed; the four
+    are averaged over phases. None without a phase of at least four instants."""
+    f, s = np.asarray(forward_force, float), np.asarray(single, bool)
+    sums = []
+    for i in range(f.shape[1]):
+        for a, b in _runs(s[:, i]):
+            if b - a >= 4:
+                quarter = (4 * np.arange(b - a)) // (b - a)
+                sums.append(np.bincount(quarter, weights=f[a:b, i], minlength=4) * dt)
+    return [float(v) for v in np.mean(sums, axis=0)] if sums else None
+
+
+def ankle_at_stop_fraction(ankle_angle, single, stop_rad: float, tolerance_rad: float = ANKLE_STOP_TOLERANCE_RAD
+                           ) -> float | None:
+    """The fraction of single-support instants at which the stance ankle is at its
+    dorsiflexion stop: ``ankle_angle`` (T, N) the stance ankle-y angle (rad, dorsiflexion
+    positive) >= ``stop_rad - tolerance_rad``; ``single`` (T, N) bool."""
+    a = np.asarray(ankle_angle, float)[np.asarray(single, bool)]
+    return float((a >= stop_rad - tolerance_rad).mean()) if a.size else None
+
+
+def trailing_load(trailing_force, double) -> float | None:
+    """Mean normal force (N) on the trailing foot in double support: ``trailing_force`` (T, N)
+    the normal force on the foot behind (the leg that is not the stance leg), ``double``
+    (T, N) bool double support."""
+    f = np.asarray(trailing_force, float)[np.asarray(double, bool)]
+    return float(f.mean()) if f.size else None

@@ -70,3 +70,47 @@ def test_survival_needs_the_height_band_a_recent_contact_and_a_bounded_speed():
     low, high = survival.height_band([1.4, 1.8, 2.2])  # standing torso heights 0.968, 1.245, 1.522 m
     np.testing.assert_allclose(low, 0.6 * np.array([0.9683, 1.245, 1.5217]), atol=1e-3)
     np.testing.assert_allclose(high, 1.15 * np.array([0.9683, 1.245, 1.5217]), atol=1e-3)
+
+
+def test_knee_at_touchdown_is_the_mean_over_touchdown_instants():
+    knee = np.array([[0.3, 0.1], [0.8, 0.2], [0.4, 0.7], [0.2, 0.5]])
+    td = np.array([[0, 0], [1, 0], [0, 1], [0, 1]], bool)
+    assert metrics.knee_at_touchdown(knee, td) == pytest.approx((0.8 + 0.7 + 0.5) / 3)
+    assert metrics.knee_at_touchdown(knee, np.zeros_like(td)) is None
+
+
+def test_stance_knee_work_sums_each_complete_step():
+    # seed 0: touchdowns at 1, 4, 6 -> steps (2..4) and (5..6); seed 1: one touchdown, no complete step
+    work = np.array([[9.0, 1.0], [1.0, 1.0], [2.0, 1.0], [3.0, 1.0], [-1.0, 1.0], [0.5, 1.0], [0.5, 1.0], [7.0, 1.0]])
+    td = np.zeros((8, 2), bool)
+    td[[1, 4, 6], 0] = True
+    td[3, 1] = True
+    assert metrics.stance_knee_work_per_step(work, td) == pytest.approx(((2 + 3 - 1) + (0.5 + 0.5)) / 2)
+    assert metrics.stance_knee_work_per_step(work, td[:, 1:]) is None
+
+
+def test_forward_impulse_is_split_into_quarters_of_each_complete_single_support():
+    dt = 0.02
+    single = np.array([1, 0, 1, 1, 1, 1, 1, 1, 1, 1, 0, 1, 1, 1, 1, 0, 1], bool)[:, None]
+    force = np.arange(17, dtype=float)[:, None]
+    # complete phases: instants 2-9 (8: two per quarter) and 11-14 (4: one each); both ends' runs are cut
+    first = np.array([2 + 3, 4 + 5, 6 + 7, 8 + 9]) * dt
+    second = np.array([11, 12, 13, 14]) * dt
+    got = metrics.forward_impulse_quarters(force, single, dt)
+    assert got == pytest.approx(list((first + second) / 2))
+    assert metrics.forward_impulse_quarters(force, np.zeros_like(single), dt) is None
+
+
+def test_ankle_at_stop_counts_single_support_instants_at_or_past_the_stop():
+    stop = np.radians(20)
+    ankle = np.array([[0.40, 0.10], [stop - 0.005, 0.45], [0.2, 0.5]])
+    single = np.array([[1, 1], [1, 0], [1, 1]], bool)
+    assert metrics.ankle_at_stop_fraction(ankle, single, stop) == pytest.approx(3 / 5)
+    assert metrics.ankle_at_stop_fraction(ankle, np.zeros_like(single), stop) is None
+
+
+def test_trailing_load_is_the_mean_over_double_support():
+    force = np.array([[0.0, 50.0], [120.0, 10.0], [30.0, 300.0]])
+    double = np.array([[1, 0], [1, 1], [0, 0]], bool)
+    assert metrics.trailing_load(force, double) == pytest.approx((0 + 120 + 10) / 3)
+    assert metrics.trailing_load(force, np.zeros_like(double)) is None
