@@ -36,7 +36,14 @@ the metrics, each a pure function of the recorded arrays (``metrics``):
   residual: the swing-foot target relative to the COM at the tick before touchdown, against
   the landed sole relative to the COM at the touchdown tick), with its signed forward and
   lateral medians ``touchdown_error_forward_m`` / ``touchdown_error_lateral_m`` (sole minus
-  target, heading frame; lateral positive to the left).
+  target, heading frame; lateral positive to the left);
+* what explains the speed (issue 29), over the measured window: ``knee_at_touchdown_rad``, the
+  landing knee's angle; ``stance_knee_work_j``, the stance knee's work per step (the command's
+  knee torque at each tick times the knee's angle change over it); ``forward_impulse_quarters_n_s``,
+  the ground's forward impulse on the stance foot in each quarter of single support;
+  ``ankle_at_stop_fraction``, the single-support ticks with the stance ankle at its 20 degree
+  dorsiflexion stop; ``trailing_load_n``, the mean normal force on the trailing foot in
+  double support (``metrics``).
 
 ``walk`` and ``push`` run the ``research walk`` and ``research push`` commands from their
 configs (``configs.WalkConfig``, ``configs.PushConfig``).
@@ -61,6 +68,14 @@ from research.control.custom import CustomControllerError, NotSteerableError, is
 from research.control.gait import SINGLE, GaitState
 from research.envs.commands import LAUNCH_SPEED_MPS
 from research.envs.exo_env import CONTROL_DT, EnvConfig, ExoBipedEnv, yaw
+from research.envs.mjcf import JOINTS
+
+KNEE_INDEX, ANKLE_Y_INDEX = 3, 4
+"""Within a leg's six joints (``mjcf.JOINTS`` order)."""
+KNEES = [KNEE_INDEX, 6 + KNEE_INDEX]
+KNEE_LIMIT_NM = JOINTS[KNEE_INDEX].torque_limit_nm
+ANKLE_STOP_RAD = JOINTS[ANKLE_Y_INDEX].range_rad[1]
+"""The ankle's dorsiflexion stop (rad, 20 degrees)."""
 
 __all__ = ["CONTROLLERS", "LAUNCH_SPEED_MPS", "LEARNED", "PATH_LOOKAHEAD_M", "PLACEMENT_SATURATED_M", "Push",
            "Trial", "make_controller", "push", "run_walk", "start_trials", "trial_loop", "walk"]
@@ -169,14 +184,18 @@ def still_up(obs, fall_h) -> np.ndarray:
     return (obs["torso_pos"][:, 2].numpy() >= fall_h) & ~obs["unstable"].numpy().reshape(-1)
 
 
-def trial_loop(env, controller, obs, steps: int, on_step, desc: str = "trial", progress: bool = True, stop=None):
+def trial_loop(env, controller, obs, steps: int, on_step, desc: str = "trial", progress: bool = True, stop=None,
+               on_action=None):
     """The one trial loop for any controller ``(obs, state) -> (action, state, raw)``: ``steps``
     control steps of the batched ``env`` from its reset observations ``obs``;
-    ``on_step(k, obs, state, raw)`` sees every step's result, and the loop ends early when
-    ``stop()`` is true."""
+    ``on_step(k, obs, state, raw)`` sees every step's result, ``on_action(obs, action)`` (if
+    given) each step's observation and the command computed from it, before the step, and the
+    loop ends early when ``stop()`` is true."""
     state = controller.initial_state(obs)
     for k in tqdm(range(steps), desc=desc, disable=not progress, mininterval=2.0):
         action, state, raw = controller(obs, state)
+        if on_action is not None:
+            on_action(obs, action)
         obs = env.step(obs.update(action))["next"]
         on_step(k, obs, state, raw)
         if stop is not None and stop():
@@ -235,6 +254,20 @@ class GaitRecorder:
         self.prev_sole_rel = np.zeros((n, 2, 2))  # both soles minus the COM at the last observation, heading frame
         self.rows = [] if log else None
         self.contact_gait = None
+        self.knee_tau = self.knee_before = None  # (n, 2) each leg's knee torque and angle at the last command
+        self.touchdown, self.stance_knee, self.knee_work, self.stance_ankle = [], [], [], []
+        self.forward_grf, self.trailing_force = [], []
+
+    def command(self, obs, action) -> None:
+        """The knees' torques of the command ``action`` given at ``obs`` (N m; its PD at the
+        measured state plus the feedforward, clamped to the torque limit as the joint's
+        actuator force range clamps it: the control tick's estimate, the substeps' PD differ)
+        and their angles then."""
+        q, qd = obs["joint_pos"].numpy(), obs["joint_vel"].numpy()
+        tau = (action["kp"].numpy() * (action["q_target"].numpy() - q)
+               + action["kd"].numpy() * (action["qd_target"].numpy() - qd) + action["tau_ff"].numpy())
+        self.knee_tau = np.clip(tau[:, KNEES], -KNEE_LIMIT_NM, KNEE_LIMIT_NM)
+        self.knee_before = q[:, KNEES]
 
     def _gait(self, obs, state):
         """(single, swing, touchdown, stance), each (n,): the controller's phase, or the contacts'."""
@@ -281,11 +314,27 @@ class GaitRecorder:
         self.angle.append(angle.copy())
         self.single.append(np.asarray(single, bool).copy())
         self.yaw_err.append(metrics.yaw_error(yaw(obs["torso_quat"].numpy()), heading))
+        self._stance_leg(obs, single, td, stance, heading)
         if self.rows is not None:
             contact = obs["contact"].numpy()
             for i in range(n):
                 self.rows.append((self.seed0 + i, round(t, 4), *pos[i], *com[i], int(contact[i, 0]),
                                   int(contact[i, 1]), float(angle[i]), int(single[i]), int(stance[i])))
+
+    def _stance_leg(self, obs, single, td, stance, heading) -> None:
+        """The series of the stance leg's metrics (``metrics.knee_at_touchdown`` ...), this instant."""
+        rows = np.arange(self.n)
+        q = obs["joint_pos"].numpy()
+        knees = q[:, KNEES]
+        self.touchdown.append(np.asarray(td, bool).copy())
+        self.stance_knee.append(knees[rows, stance])
+        work = np.full(self.n, np.nan) if self.knee_tau is None else \
+            (self.knee_tau * (knees - self.knee_before))[rows, stance]
+        self.knee_work.append(work)
+        self.stance_ankle.append(q[rows, 6 * stance + ANKLE_Y_INDEX])
+        grf = obs["sole_grf"].numpy().reshape(self.n, 2, 3)[rows, stance, :2]
+        self.forward_grf.append(_heading_frame(grf, heading)[:, 0])
+        self.trailing_force.append(obs["contact_force"].numpy()[rows, 1 - stance])
 
     def summary(self, envs: slice, start_y: np.ndarray, measured_s: float) -> dict:
         """The survival and metrics of the envs ``envs`` (a slice: one group of seeds), the gait
@@ -320,10 +369,19 @@ class GaitRecorder:
             "touchdown_target_error_m": (landing and landing["distance"], 4),
             "touchdown_error_forward_m": (landing and landing["forward"], 4),
             "touchdown_error_lateral_m": (landing and landing["lateral"], 4),
+            "knee_at_touchdown_rad": (metrics.knee_at_touchdown(measured(self.stance_knee), measured(self.touchdown)), 4),
+            "stance_knee_work_j": (metrics.stance_knee_work_per_step(measured(self.knee_work),
+                                                                     measured(self.touchdown)), 2),
+            "ankle_at_stop_fraction": (metrics.ankle_at_stop_fraction(measured(self.stance_ankle), measured(self.single),
+                                                                      ANKLE_STOP_RAD), 4),
+            "trailing_load_n": (metrics.trailing_load(measured(self.trailing_force), ~measured(self.single)), 2),
         }
+        quarters = metrics.forward_impulse_quarters(measured(self.forward_grf), measured(self.single), CONTROL_DT)
+        found["forward_impulse_quarters_n_s"] = (quarters, 3)
         optional = ("placement_forward_m", "placement_saturated_fraction", "touchdown_target_error_m",
                     "touchdown_error_forward_m", "touchdown_error_lateral_m")  # absent without a foot target
-        res.update({k: None if v is None else round(v, digits) for k, (v, digits) in found.items()
+        rounded = lambda v, digits: [round(x, digits) for x in v] if isinstance(v, list) else round(v, digits)  # noqa: E731
+        res.update({k: None if v is None else rounded(v, digits) for k, (v, digits) in found.items()
                     if v is not None or k not in optional})
         return res
 
@@ -372,7 +430,7 @@ def run_walk(trial: Trial | None = None, *fields_, progress: bool = True, log_pa
     desc = (f"walk {trial.controller} {trial.height_m} m {trial.speed_mps} m/s" if not groups
             else f"walk {trial.controller} x{groups} groups")
     trial_loop(env, ctrl, obs, int(round(trial.seconds / CONTROL_DT)), on_step, desc,
-               progress, stop=(lambda: not rec.alive().any()) if stop_when_all_fell else None)
+               progress, stop=(lambda: not rec.alive().any()) if stop_when_all_fell else None, on_action=rec.command)
     env.close()
     if rec.rows is not None:
         _write_csv(log_path, rec.rows)

@@ -75,3 +75,17 @@ def test_per_env_target_speeds_and_their_length_check():
     assert np.allclose(env.reset()["target_speed"][:, 0].numpy(), [0.7, 1.0, 1.3])
     with pytest.raises(ValueError, match="target_speeds_mps has 2 entries"):
         ExoBipedEnv(EnvConfig(num_envs=3, target_speeds_mps=(0.7, 1.0)))
+
+
+def test_the_stance_legs_gait_measurements_are_reported():
+    """The committed core's trace (shared/probes/speed_ceiling): the knee lands bent, the stance
+    ankle rests at its stop, the trailing foot carries little in double support, and the
+    ground pushes the stance foot forward early in single support."""
+    res = run_walk(Trial("core-clipped", 1.8, 1.0, seconds=6.0, seeds=2, settle_s=2.0, path="straight"),
+                   progress=False)
+    assert 0.5 < res["knee_at_touchdown_rad"] < 1.0  # the target is 0.30
+    assert res["ankle_at_stop_fraction"] > 0.9
+    assert 0.0 <= res["trailing_load_n"] < 100.0  # of about 900 N
+    first, second, third, fourth = res["forward_impulse_quarters_n_s"]
+    assert first > 0 and second > 0 and fourth < second
+    assert -50.0 < res["stance_knee_work_j"] < 50.0
