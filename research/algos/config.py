@@ -187,7 +187,7 @@ def training_env() -> EnvConfig:
                      init_forward_speed_mps=(LAUNCH_SPEED_MPS, LAUNCH_SPEED_MPS), max_forward_m=1e9)
 
 
-ENV_FLAGS_EXCLUDED = ("num_envs", "threads", "target_speeds_mps", "path", "path_lookahead_m")
+ENV_FLAGS_EXCLUDED = ("num_envs", "threads", "target_speeds_mps", "path", "path_lookahead_m", "payload_kg")
 """EnvConfig fields a run derives (``exo_env_config``) or does not train with: no flags."""
 
 

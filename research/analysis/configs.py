@@ -24,7 +24,7 @@ import os
 from dataclasses import dataclass, field, fields
 
 from research.analysis.controllers import CORE, LEARNED, check_controller
-from research.envs.body import check_height
+from research.envs.body import MAX_PAYLOAD_KG, check_height
 
 PATH_LOOKAHEAD_M = 3.0
 """On a path, the target is the first waypoint this far ahead (m; training drew targets 3-6 m)."""
@@ -217,6 +217,9 @@ class WalkConfig:
     params: str | None = None
     """parameter file of a core controller, CoreParams JSON (default: the committed
     research/control/params/core_1.8m.json)"""
+    payload_kg: float = 0.0
+    """mass added to the backpack, kg, 0-50: the same body for every controller, which does not
+    model it"""
     path: str | None = field(default=None, metadata={"choices": ("straight",)})
     """straight: walk along the line y = 0 (the protocols' path), not towards random targets"""
     log: str | None = None
@@ -236,6 +239,7 @@ class WalkConfig:
         if self.path not in (None, "straight"):
             raise ValueError(f"--path must be straight (or absent), got {self.path!r}")
         _core_params(self)
+        _number(self, "payload_kg", 0.0, MAX_PAYLOAD_KG, "kg")
 
 
 @dataclass(frozen=True)
@@ -265,6 +269,9 @@ class PushConfig:
     """push duration, s"""
     after_s: float = field(default=5.0, metadata={"flag": "--after"})
     """walking time after the last push, s"""
+    payload_kg: float = 0.0
+    """mass added to the backpack, kg, 0-50: the same body for every controller, which does not
+    model it"""
     video: str | None = None
     """MP4 of seed 0"""
 
@@ -290,6 +297,7 @@ class PushConfig:
         _number(self, "direction_rad", -math.inf, unit="rad")
         _number(self, "duration_s", 0.0, 1.0, "s", low_open=True)
         _number(self, "after_s", 0.0, unit="s", low_open=True)
+        _number(self, "payload_kg", 0.0, MAX_PAYLOAD_KG, "kg")
 
 
 @dataclass(frozen=True)

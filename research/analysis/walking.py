@@ -118,6 +118,8 @@ class Trial:
     """core controllers: the parameter file (default: the committed one)"""
     launch_speed_mps: float | None = LAUNCH_SPEED_MPS
     """initial forward torso speed, m/s, or the command if lower; None: the command"""
+    payload_kg: float = 0.0
+    """mass added to every env's backpack, kg (``EnvConfig.payload_kg``)"""
 
     def groups(self) -> int | None:
         """K, the number of groups, or None for a trial of one."""
@@ -134,14 +136,14 @@ class Trial:
 
 def start_trials(controller: str, heights, speeds, seed0: int = 0, checkpoint=None, params_path=None, params=None,
                  launch_speed_mps: float | None = LAUNCH_SPEED_MPS, path: str | None = None,
-                 lookahead_m: float = 0.0, steer: bool = False):
+                 lookahead_m: float = 0.0, steer: bool = False, payload_kg: float = 0.0):
     """One batched env with an env per trial (``heights`` and ``speeds``: one stature and target
     speed per env), the controller for it and the reset observations: ``env, ctrl, obs``.
     Launch as the module docstring says; ``path``: None for random targets (as in training),
     or a waypoint path of ``commands.ALL_PATHS`` with its target ``lookahead_m`` ahead;
     ``steer``: the controller's walking heading turned towards the target
     (``control.steering.SteerToTarget``; a policy trained on the steered core steers at its
-    training's rate whether asked or not)."""
+    training's rate whether asked or not); ``payload_kg``: added to every env's backpack."""
     heights, speeds = list(heights), list(speeds)
     if len(heights) != len(speeds):
         raise ValueError(f"one stature and one speed per trial: got {len(heights)} and {len(speeds)}")
@@ -149,7 +151,7 @@ def start_trials(controller: str, heights, speeds, seed0: int = 0, checkpoint=No
     launch = min(speeds) if launch_speed_mps is None else min(min(speeds), launch_speed_mps)
     cfg = EnvConfig(num_envs=len(heights), heights_m=tuple(heights), target_speeds_mps=tuple(speeds),
                     init_forward_speed_mps=(launch, launch), max_forward_m=1e6, max_episode_steps=10**9,
-                    path=path, path_lookahead_m=lookahead_m)
+                    path=path, path_lookahead_m=lookahead_m, payload_kg=payload_kg)
     env = ExoBipedEnv(cfg, seed=seed0)
     obs = env.reset()
     if steer and not getattr(ctrl, "steers", False):  # a policy trained on the steered core steers itself
@@ -412,7 +414,7 @@ def run_walk(trial: Trial | None = None, *fields_, progress: bool = True, log_pa
     speeds = [v for v in group_speeds for _ in range(seeds)]
     env, ctrl, obs = start_trials(trial.controller, heights, speeds, trial.seed0, trial.checkpoint, trial.params_path,
                                   params, trial.launch_speed_mps, path=trial.path,
-                                  lookahead_m=PATH_LOOKAHEAD_M if trial.path else 0.0)
+                                  lookahead_m=PATH_LOOKAHEAD_M if trial.path else 0.0, payload_kg=trial.payload_kg)
     launch = env.config.init_forward_speed_mps[0]
     push = trial.push
     if push is not None:
@@ -441,7 +443,7 @@ def run_walk(trial: Trial | None = None, *fields_, progress: bool = True, log_pa
         got = rec.summary(slice(g * seeds, (g + 1) * seeds), start_y, trial.seconds - trial.settle_s)
         res = {"controller": trial.controller, "height_m": height_m, "speed_cmd_mps": speed_mps,
                "seconds": trial.seconds, "seeds": seeds, "seed0": trial.seed0, "falls": got.pop("falls"),
-               "fell_at_s": got.pop("fell_at_s")}
+               "fell_at_s": got.pop("fell_at_s"), "payload_kg": trial.payload_kg}
         if push is not None:
             res.update(force_n=push.force_n, direction_rad=push.direction_rad, duration_s=push.duration_s,
                        survived=seeds - res["falls"])
@@ -461,7 +463,8 @@ def walk(cfg: WalkConfig, progress: bool = True):
     """``research walk``: the gait metrics of ``cfg``'s trial (``run_walk``)."""
     cfg.validate()
     trial = Trial(cfg.controller, _one_or_list(cfg.height_m), _one_or_list(cfg.speed_mps), cfg.seconds, cfg.seeds,
-                  seed0=cfg.seed0, checkpoint=cfg.checkpoint, path=cfg.path, params_path=cfg.params)
+                  seed0=cfg.seed0, checkpoint=cfg.checkpoint, path=cfg.path, params_path=cfg.params,
+                  payload_kg=cfg.payload_kg)
     return run_walk(trial, progress=progress, log_path=cfg.log, video_path=cfg.video)
 
 
@@ -475,7 +478,8 @@ def push(cfg: PushConfig, progress: bool = True):
     to the trial's end (``survival``), per group."""
     cfg.validate()
     trial = Trial(cfg.controller, _one_or_list(cfg.height_m), _one_or_list(cfg.speed_mps), cfg.seconds(), cfg.seeds,
-                  push=cfg.push(), seed0=cfg.seed0, checkpoint=cfg.checkpoint, path=cfg.path)
+                  push=cfg.push(), seed0=cfg.seed0, checkpoint=cfg.checkpoint, path=cfg.path,
+                  payload_kg=cfg.payload_kg)
     result = run_walk(trial, progress=progress, video_path=cfg.video)
     pick = lambda r: {k: r[k] for k in PUSH_KEYS}  # noqa: E731
     return [pick(r) for r in result] if isinstance(result, list) else pick(result)

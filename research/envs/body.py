@@ -79,6 +79,19 @@ def paper_size_to_model(size: tuple[float, float, float]) -> tuple[float, float,
     return (size[1], size[0], size[2])
 
 
+MAX_PAYLOAD_KG = 50.0
+"""The heaviest payload a trial may add to the backpack (kg): a heavy bag, about two thirds of
+the person's mass at 1.8 m."""
+
+
+def check_payload(payload_kg: float) -> float:
+    """Return ``payload_kg`` as float, or raise ValueError (one line) naming the supported range."""
+    m = float(payload_kg)
+    if not (0.0 <= m <= MAX_PAYLOAD_KG):  # also rejects NaN
+        raise ValueError(f"payload {m:g} kg is outside the supported range [0, {MAX_PAYLOAD_KG:g}] kg")
+    return m
+
+
 def check_height(height_m: float) -> float:
     """Return ``height_m`` as float, or raise HeightOutOfRangeError naming the supported range."""
     h = float(height_m)

@@ -73,3 +73,6 @@ class EnvConfig:
     the same newtons at every stature, as the stress tests push."""
     threads: int = 2
     """Threads stepping the physics."""
+    payload_kg: float = 0.0
+    """Mass added to every env's backpack (kg, 0-50, ``body.check_payload``): a load the
+    controllers do not model (the paper's backpack claim)."""

@@ -48,7 +48,7 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from research.envs import commands, rewards
-from research.envs.body import NOMINAL_HEIGHT_M, body_spec, check_height
+from research.envs.body import NOMINAL_HEIGHT_M, body_spec, check_height, check_payload
 from research.envs.config import CONTROL_HZ, EnvConfig  # noqa: F401  (EnvConfig: imported from here too)
 from research.envs.mjcf import JOINTS, MAX_KD, MAX_KP, TIMESTEP_S, actuator_controls, default_gains
 from research.envs.perturbations import Perturbations
@@ -88,6 +88,7 @@ def _validate(config: EnvConfig) -> np.ndarray:
         raise ValueError(f"heights_m has {heights.size} entries; give 1 or num_envs={config.num_envs}")
     for h in heights:
         check_height(h)
+    check_payload(config.payload_kg)
     if config.reward not in rewards.REWARD_PRESETS:
         raise ValueError(f"unknown reward preset {config.reward!r}; choose one of {', '.join(rewards.REWARD_PRESETS)}")
     if config.path is not None:
@@ -141,8 +142,8 @@ class ExoBipedEnv(EnvBase):
         super().__init__(device=device, batch_size=torch.Size([config.num_envs]))
         self.config = config
         self.physics = BatchedMujoco(
-            heights, substeps=substeps(config, TIMESTEP_S), threads=min(config.threads, config.num_envs)
-        )
+            heights, substeps=substeps(config, TIMESTEP_S), threads=min(config.threads, config.num_envs),
+            payload_kg=config.payload_kg)
         self.heights = heights
         self.scale = heights / NOMINAL_HEIGHT_M
         self.perturbations = Perturbations(config.num_envs)

@@ -51,7 +51,7 @@ import mujoco
 import numpy as np
 import torch
 
-from research.envs.body import BodySpec, body_spec
+from research.envs.body import BodySpec, body_spec, check_payload
 
 TIMESTEP_S = 0.002
 """Physics timestep (s)."""
@@ -254,13 +254,16 @@ def _sensors() -> str:
     <subtreelinvel name="com_vel" body="torso"/>"""
 
 
-def build_mjcf(spec: BodySpec | float, free_joint: bool = True) -> str:
+def build_mjcf(spec: BodySpec | float, free_joint: bool = True, payload_kg: float = 0.0) -> str:
     """MJCF text of the exo-biped.
 
     Args:
         spec: a BodySpec, or a stature in metres.
         free_joint: True for simulation (torso floats, ground and actuators present);
             False for the kinematic chain rooted at the torso centre (pytorch-kinematics).
+        payload_kg: mass added to the backpack's box (kg; its inertia grows with it, the box's
+            size and place unchanged): a load the controllers do not model (their kinematics
+            is built without it).
     """
     if not isinstance(spec, BodySpec):
         spec = body_spec(spec)
@@ -284,7 +287,7 @@ def build_mjcf(spec: BodySpec | float, free_joint: bool = True) -> str:
       <site name="torso_center" pos="0 0 0" size="0.02" rgba="0 0 1 1"/>
       <site name="imu" pos="0 0 0" size="0.01"/>
       <body name="backpack" pos="{_v(pack.offset_m)}">
-        {_box("backpack", pack.size_m, (0, 0, 0), pack.mass_kg, PACK, 8, 1)}
+        {_box("backpack", pack.size_m, (0, 0, 0), pack.mass_kg + check_payload(payload_kg), PACK, 8, 1)}
       </body>
       {_leg(spec, "left")}
       {_leg(spec, "right")}
@@ -322,6 +325,6 @@ def build_mjcf(spec: BodySpec | float, free_joint: bool = True) -> str:
 """
 
 
-def load_model(height_m: float) -> mujoco.MjModel:
-    """Compiled simulation model at a stature (m)."""
-    return mujoco.MjModel.from_xml_string(build_mjcf(height_m))
+def load_model(height_m: float, payload_kg: float = 0.0) -> mujoco.MjModel:
+    """Compiled simulation model at a stature (m), with ``payload_kg`` added to the backpack."""
+    return mujoco.MjModel.from_xml_string(build_mjcf(height_m, payload_kg=payload_kg))

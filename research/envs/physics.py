@@ -41,9 +41,9 @@ FEET_AT_REST_DAMPING = 0.02
 
 
 @lru_cache(maxsize=32)
-def cached_model(height_m: float) -> mujoco.MjModel:
-    """One compiled model per stature, shared by every env of that stature (read-only use)."""
-    return load_model(height_m)
+def cached_model(height_m: float, payload_kg: float = 0.0) -> mujoco.MjModel:
+    """One compiled model per stature and payload, shared by every env of that stature (read-only use)."""
+    return load_model(height_m, payload_kg)
 
 
 @dataclass(frozen=True)
@@ -64,11 +64,12 @@ class BatchedMujoco:
         heights_m: (N,) statures (m).
         substeps: physics steps per control step.
         threads: worker threads for ``mujoco.rollout``.
+        payload_kg: mass added to every env's backpack (kg, ``mjcf.build_mjcf``).
     """
 
-    def __init__(self, heights_m, substeps: int, threads: int = 2):
+    def __init__(self, heights_m, substeps: int, threads: int = 2, payload_kg: float = 0.0):
         self.heights = np.asarray(heights_m, dtype=np.float64).reshape(-1)
-        self.models = [cached_model(float(h)) for h in self.heights]
+        self.models = [cached_model(float(h), float(payload_kg)) for h in self.heights]
         m = self.models[0]
         self.num_envs, self.substeps, self.threads = len(self.models), int(substeps), int(threads)
         self.nq, self.nv, self.nu, self.nbody = m.nq, m.nv, m.nu, m.nbody

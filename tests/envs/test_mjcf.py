@@ -103,3 +103,24 @@ def test_exoskeleton_boxes_touch_the_other_leg_but_not_the_ground():
         assert exo.contype & leg.conaffinity or leg.contype & exo.conaffinity
         foot = model.geom(f"{side}_foot")
         assert foot.contype & floor.conaffinity or floor.contype & foot.conaffinity
+
+
+def test_a_payload_adds_exactly_its_mass_to_the_backpack_of_the_simulated_model():
+    import math
+
+    from research.envs.exo_env import EnvConfig, ExoBipedEnv
+
+    def masses(model):
+        return float(model.body_subtreemass[0]), float(model.body("backpack").mass[0])
+
+    for payload in (10.0, 17.25, 50.0):
+        (total, pack), (loaded_total, loaded_pack) = masses(load_model(1.8)), masses(load_model(1.8, payload))
+        assert loaded_total - total == pytest.approx(payload, abs=1e-9)
+        assert loaded_pack - pack == pytest.approx(payload, abs=1e-9)
+    env = ExoBipedEnv(EnvConfig(num_envs=2, heights_m=(1.6, 2.0), payload_kg=20.0))
+    for h, model in zip((1.6, 2.0), env.physics.models):
+        assert masses(model)[0] - masses(load_model(h))[0] == pytest.approx(20.0, abs=1e-9)
+    env.close()
+    for bad in (-1.0, math.nan, 50.01):
+        with pytest.raises(ValueError, match=r"^payload .* kg is outside the supported range \[0, 50\] kg$"):
+            ExoBipedEnv(EnvConfig(num_envs=1, payload_kg=bad))
