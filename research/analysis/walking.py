@@ -70,7 +70,7 @@ from research.envs.commands import LAUNCH_SPEED_MPS
 from research.envs.exo_env import CONTROL_DT, EnvConfig, ExoBipedEnv, yaw
 from research.envs.mjcf import JOINTS
 
-KNEE_INDEX, ANKLE_Y_INDEX = 3, 4
+KNEE_INDEX, ANKLE_Y_INDEX = ([j.name for j in JOINTS].index(n) for n in ("knee", "ankle_y"))
 """Within a leg's six joints (``mjcf.JOINTS`` order)."""
 KNEES = [KNEE_INDEX, 6 + KNEE_INDEX]
 KNEE_LIMIT_NM = JOINTS[KNEE_INDEX].torque_limit_nm

@@ -39,8 +39,8 @@ read a reference speed ``v_ref`` that ramps towards the command:
   - Eq. 9's torso angle reference leaned forward by ``b fast_torso_lean_rad`` (rad): the
     lean that the hip-y damping gave by dragging, now explicit and steady.
 
-The equations' measurements (``shared/probes/speed_ceiling``) and this module's, against the
-committed core, are in paper_figures/results.md and the README's corrections table.
+Measured against the committed core: paper_figures/results.md (corrections to the paper's
+structure, speed regulation).
 """
 
 from __future__ import annotations
@@ -49,10 +49,11 @@ from dataclasses import dataclass, fields
 
 import torch
 
-KNEE, ANKLE_Y, ANKLE_X = 3, 4, 5
-"""Indices within a leg's 6 joints (``mjcf.JOINTS`` order; ``core`` names them all)."""
-LEG_JOINTS = 6
-HIP_Z = 0
+from research.envs.mjcf import JOINTS
+
+LEG_JOINTS = len(JOINTS)
+HIP_Z, KNEE, ANKLE_Y, ANKLE_X = ([j.name for j in JOINTS].index(n) for n in ("hip_z", "knee", "ankle_y", "ankle_x"))
+"""Indices within a leg's joints (``mjcf.JOINTS`` order)."""
 
 
 @dataclass(frozen=True)
