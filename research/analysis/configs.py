@@ -158,6 +158,10 @@ def _core_params(config) -> None:
         raise ValueError(f"--params: no such file {config.params!r}")
 
 
+def _payload(config) -> None:
+    _number(config, "payload_kg", 0.0, MAX_PAYLOAD_KG, "kg")
+
+
 def from_arguments(cls, order: tuple[str, ...], args: tuple, kwargs: dict, renames: dict | None = None,
                    progress: bool = True):
     """``(config, progress)`` from a protocol's arguments as its signature took them before its
@@ -239,7 +243,7 @@ class WalkConfig:
         if self.path not in (None, "straight"):
             raise ValueError(f"--path must be straight (or absent), got {self.path!r}")
         _core_params(self)
-        _number(self, "payload_kg", 0.0, MAX_PAYLOAD_KG, "kg")
+        _payload(self)
 
 
 @dataclass(frozen=True)
@@ -297,7 +301,7 @@ class PushConfig:
         _number(self, "direction_rad", -math.inf, unit="rad")
         _number(self, "duration_s", 0.0, 1.0, "s", low_open=True)
         _number(self, "after_s", 0.0, unit="s", low_open=True)
-        _number(self, "payload_kg", 0.0, MAX_PAYLOAD_KG, "kg")
+        _payload(self)
 
 
 @dataclass(frozen=True)
@@ -374,8 +378,13 @@ class ImpactScanConfig:
     escalation: Escalation = Escalation()
     """the escalation protocol"""
 
+    payload_kg: float = 0.0
+    """mass added to the backpack, kg, 0-50: the same body for every controller, which does not
+    model it"""
+
     def validate(self) -> None:
         _common(self)
+        _payload(self)
         _statures(self, "height_m")
         _speeds(self, "speed_mps")
         for d in _items(self, "directions_rad"):
@@ -407,8 +416,13 @@ class StatureScanConfig:
     escalation: Escalation = Escalation()
     """the escalation protocol"""
 
+    payload_kg: float = 0.0
+    """mass added to the backpack, kg, 0-50: the same body for every controller, which does not
+    model it"""
+
     def validate(self) -> None:
         _common(self)
+        _payload(self)
         _statures(self, "heights_m")
         _speeds(self, "speed_mps")
         _count(self, "repeats", 1)
@@ -465,8 +479,13 @@ class PersistentForceConfig:
     protocol: PersistentForce = PersistentForce()
     """the protocol's timing and recovery criterion"""
 
+    payload_kg: float = 0.0
+    """mass added to the backpack, kg, 0-50: the same body for every controller, which does not
+    model it"""
+
     def validate(self) -> None:
         _common(self)
+        _payload(self)
         _statures(self, "height_m")
         _speeds(self, "speed_mps")
         for f in _items(self, "forces_n"):
@@ -508,8 +527,13 @@ class WaypointsConfig:
     steer: bool = False
     """turn the core's walking heading towards the target (control.steering)"""
 
+    payload_kg: float = 0.0
+    """mass added to the backpack, kg, 0-50: the same body for every controller, which does not
+    model it"""
+
     def validate(self) -> None:
         _common(self)
+        _payload(self)
         _statures(self, "height_m")
         _speeds(self, "speed_mps")
         if self.paths is not None:
@@ -549,8 +573,13 @@ class SpeedRangeConfig:
     settle_s: float = 5.0
     """the walked speed is measured after this, s"""
 
+    payload_kg: float = 0.0
+    """mass added to the backpack, kg, 0-50: the same body for every controller, which does not
+    model it"""
+
     def validate(self) -> None:
         _common(self)
+        _payload(self)
         _statures(self, "height_m")
         _speeds(self, "speeds_mps")
         _count(self, "seeds", 1)

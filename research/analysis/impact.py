@@ -137,15 +137,16 @@ class _Escalator:
 
 def run_escalation(controller: str, heights, directions, repeats_idx, esc: Escalation = Escalation(),
                    speed_mps: float = 1.0, seed0: int = 0, checkpoint=None, progress: bool = True,
-                   desc: str = "impact scan") -> dict[str, np.ndarray]:
+                   desc: str = "impact scan", payload_kg: float = 0.0) -> dict[str, np.ndarray]:
     """Escalate every trial (one env each: ``heights``, ``directions``, ``repeats_idx`` per trial)
-    until its end; returns per-trial arrays (the module docstring's quantities)."""
+    until its end, ``payload_kg`` on every backpack; returns per-trial arrays (the module
+    docstring's quantities)."""
     esc.validate()
     n = len(heights)
     if not (len(directions) == len(repeats_idx) == n) or n == 0:
         raise ValueError("give one stature, direction and repeat index per trial (at least one trial)")
     env, ctrl, obs = start_trials(controller, heights, [speed_mps] * n, seed0, checkpoint, path="straight",
-                                  lookahead_m=PATH_LOOKAHEAD_M)
+                                  lookahead_m=PATH_LOOKAHEAD_M, payload_kg=payload_kg)
     esc_state = _Escalator(env, heights, directions, repeats_idx, esc, seed0)
     steps = int(math.ceil(esc.max_seconds(int(np.max(repeats_idx)) + 1) / CONTROL_DT))
     trial_loop(env, ctrl, obs, steps, esc_state, desc, progress, stop=lambda: bool(esc_state.done.all()))
@@ -192,7 +193,7 @@ def impact_scan(cfg: ImpactScanConfig | str | None = None, *args, progress: bool
     reps = np.tile(np.arange(repeats), len(directions))
     heights = np.full(dirs.size, cfg.height_m)
     res = run_escalation(cfg.controller, heights, dirs, reps, esc, cfg.speed_mps, cfg.seed0, cfg.checkpoint, progress,
-                         f"impact scan {cfg.controller} {cfg.height_m} m")
+                         f"impact scan {cfg.controller} {cfg.height_m} m", cfg.payload_kg)
     rows = _rows(cfg.controller, heights, dirs, [""] * dirs.size, reps, res)
     if cfg.out is not None:
         write_csv(cfg.out, IMPACT_COLUMNS, [[r[c] for c in IMPACT_COLUMNS] for r in rows])
@@ -225,7 +226,7 @@ def stature_scan(cfg: StatureScanConfig | str | None = None, *args, progress: bo
     dirs = np.array([STATURE_DIRECTIONS[c] for c in dnames])
     reps = np.array([c[2] for c in combos])
     res = run_escalation(cfg.controller, heights, dirs, reps, esc, cfg.speed_mps, cfg.seed0, cfg.checkpoint, progress,
-                         f"stature scan {cfg.controller}")
+                         f"stature scan {cfg.controller}", cfg.payload_kg)
     rows = _rows(cfg.controller, heights, dirs, dnames, reps, res)
     if cfg.out is not None:
         write_csv(cfg.out, IMPACT_COLUMNS, [[r[c] for c in IMPACT_COLUMNS] for r in rows])

@@ -35,7 +35,7 @@ def speed_range(cfg: SpeedRangeConfig | str | None = None, *args, progress: bool
     cmd = np.repeat(speeds, seeds)
     n = cmd.size
     env, ctrl, obs = start_trials(controller, [height_m] * n, cmd.tolist(), seed0, cfg.checkpoint, path="straight",
-                                  lookahead_m=PATH_LOOKAHEAD_M)
+                                  lookahead_m=PATH_LOOKAHEAD_M, payload_kg=cfg.payload_kg)
     survival = Survival([height_m] * n)
     steps = int(round(seconds / CONTROL_DT))
     settle_k = int(round(settle_s / CONTROL_DT)) - 1

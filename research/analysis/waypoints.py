@@ -93,7 +93,7 @@ def waypoints(cfg: WaypointsConfig | str | None = None, *args, progress: bool = 
     rows, results = [], []
     for name in paths:
         env, ctrl, obs = start_trials(controller, [height_m] * seeds, [cfg.speed_mps] * seeds, seed0, cfg.checkpoint,
-                                      path=name, lookahead_m=cfg.lookahead_m, steer=steer)
+                                      path=name, lookahead_m=cfg.lookahead_m, steer=steer, payload_kg=cfg.payload_kg)
         survival = Survival([height_m] * seeds)
         x_end = float(env.path[-1, 0])
         trace, targets = [], []

@@ -72,6 +72,8 @@ def test_the_configs_keep_the_command_lines_flags():
     (WalkConfig(payload_kg=-1.0), r"^--payload-kg must be a finite number in \[0, 50\] kg, got -1.0$"),
     (WalkConfig(payload_kg=math.nan), r"^--payload-kg must be a finite number in \[0, 50\] kg, got nan$"),
     (PushConfig(payload_kg=50.5), r"^--payload-kg must be a finite number in \[0, 50\] kg, got 50.5$"),
+    (ImpactScanConfig(payload_kg=-0.1), r"^--payload-kg must be a finite number in \[0, 50\] kg"),
+    (SpeedRangeConfig(payload_kg=math.inf), r"^--payload-kg must be a finite number in \[0, 50\] kg"),
     (ImpactScanConfig(escalation=Escalation(max_n=3000.0)), r"--max-force must be a finite number in \[50, 2000\]"),
     (ImpactScanConfig(escalation=Escalation(first_n=0.0)), "--first must be a finite number in \\(0, 2000\\]"),
     (ImpactScanConfig(directions_rad=()), "--directions must be a non-empty list"),

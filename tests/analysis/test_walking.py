@@ -1,5 +1,8 @@
 """Behaviour: the tuned core controller walks (a short trial that fails if the biped falls)."""
 
+import pytest
+import torch
+
 from research.analysis.walking import Push, Trial, run_walk
 
 
@@ -89,3 +92,15 @@ def test_the_stance_legs_gait_measurements_are_reported():
     first, second, third, fourth = res["forward_impulse_quarters_n_s"]
     assert first > 0 and second > 0 and fourth < second
     assert -50.0 < res["stance_knee_work_j"] < 50.0
+
+
+def test_start_trials_puts_the_payload_on_every_envs_backpack_not_in_the_controller():
+    from research.analysis.walking import start_trials
+    from research.envs.mjcf import load_model
+
+    env, ctrl, _ = start_trials("core-clipped", [1.6, 1.8], [1.0, 1.0], payload_kg=12.0)
+    for h, model in zip((1.6, 1.8), env.physics.models):
+        assert float(model.body_subtreemass[0] - load_model(h).body_subtreemass[0]) == pytest.approx(12.0, abs=1e-9)
+    env.close()
+    _, bare, _ = start_trials("core-clipped", [1.6, 1.8], [1.0, 1.0])
+    assert torch.equal(ctrl.kin.total_mass, bare.kin.total_mass)  # the controller's model is the same
