@@ -188,3 +188,35 @@ def test_the_controller_carries_the_ramp_and_the_terms_follow_it():
         obs = env.step(obs.update(action))["next"]
     env.close()
     assert hip_y_kd[0] == pytest.approx(params.stance_hip_kd, rel=1e-6) and hip_y_kd[-1] == 0.0
+
+
+def test_the_virtual_force_enters_only_the_stance_knee_and_ankle_in_single_support():
+    """The tick with the force on against the same tick with it off: the feedforward torques
+    differ by J^T F (``stance_force_torques`` at the tick's kinematics) on the stance knee and
+    ankle alone, and not at all in double support (a force small enough that no torque reaches
+    its limit)."""
+    from research.control.core import quat_to_mat
+
+    base = load_params("core-clipped")
+    forced = replace(base, speed=sp.SpeedParams(force_gain_n_s_per_m=1000.0, force_max_n=60.0))
+    ctrl, obs, state = _single_support(1.3, forced)
+    obs["target_speed"][:] = 1.3
+    on, _, _ = ctrl(obs, state)
+    off, _, _ = CoreController([1.8], base)(obs, state)
+    stance = int(state.gait.stance[0])
+    diff = (on["tau_ff"] - off["tau_ff"])[0]
+    legs = {6 * stance + j for j in (KNEE, ANKLE_Y, ANKLE_X)}
+    assert all(float(diff[i]) == 0.0 for i in range(12) if i not in legs)
+    kin = ctrl.kin(obs["joint_pos"].to(torch.float32))
+    com_vel = obs["com_vel"] + obs["torso_linvel"]
+    c, s = torch.cos(state.heading), torch.sin(state.heading)
+    want, force = sp.stance_force_torques(kin, quat_to_mat(obs["torso_quat"]), state.gait.stance, torch.tensor([True]),
+                                          torch.tensor([1.3]), com_vel, c, s, forced.speed)
+    assert float(force[0]) == pytest.approx(60.0)  # slower than 1.3 m/s: a forward push, clipped
+    for j in (KNEE, ANKLE_Y, ANKLE_X):
+        assert float(diff[6 * stance + j]) == pytest.approx(float(want[0, j]), abs=1e-3)
+    assert max(abs(float(diff[i])) for i in legs) > 10.0
+    double = replace(state, gait=replace(state.gait, phase=torch.ones_like(state.gait.phase), t_phase=torch.zeros(1)))
+    on, _, _ = ctrl(obs, double)
+    off, _, _ = CoreController([1.8], base)(obs, double)
+    assert torch.equal(on["tau_ff"], off["tau_ff"])
