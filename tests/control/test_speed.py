@@ -1,6 +1,7 @@
 """Speed regulation (control/speed.py): off it is the core of today bitwise; the virtual force is
 J^T F; the cadence shortens the swing as specified; the reference ramps to the command."""
 
+import os
 from dataclasses import replace
 from pathlib import Path
 
@@ -220,3 +221,25 @@ def test_the_virtual_force_enters_only_the_stance_knee_and_ankle_in_single_suppo
     on, _, _ = ctrl(obs, double)
     off, _, _ = CoreController([1.8], base)(obs, double)
     assert torch.equal(on["tau_ff"], off["tau_ff"])
+
+
+@pytest.mark.skipif(not os.environ.get("RESEARCH_TEST_COMPILE"),
+                    reason="torch.compile takes about a minute; set RESEARCH_TEST_COMPILE=1")
+def test_the_compiled_tick_with_regulation_equals_the_eager_one():
+    """compile=True with every term on (the ramp reaching 1.3 m/s within the walk): the eager
+    tick's commands and reference, to float32 round-off (the tolerances of test_core's)."""
+    params = replace(load_params("core-clipped"), speed=replace(PROBE_BEST, ramp_mps2=2.0))
+    env = ExoBipedEnv(EnvConfig(num_envs=2, target_speeds_mps=(1.0, 1.3), init_forward_speed_mps=(0.2, 0.2)), seed=3)
+    eager, compiled = CoreController(env.heights, params), CoreController(env.heights, params, compile=True)
+    obs = env.reset()
+    state = eager.initial_state(obs)
+    for _ in range(40):
+        action, next_state, _ = eager(obs, state)
+        a_c, s_c, _ = compiled(obs, state)
+        for key, atol in (("q_target", 1e-3), ("kp", 1e-3), ("kd", 1e-3), ("qd_target", 0.03), ("tau_ff", 0.5)):
+            torch.testing.assert_close(a_c[key], action[key], rtol=0, atol=atol)
+        torch.testing.assert_close(s_c.speed_ref, next_state.speed_ref, rtol=0, atol=1e-6)
+        state = next_state
+        obs = env.step(obs.update(action))["next"]
+    env.close()
+    assert float(state.speed_ref[1]) == pytest.approx(1.3)
