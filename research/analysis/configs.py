@@ -20,10 +20,11 @@ and with it no numpy, torch or MuJoCo.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field, fields
 
-from research.analysis.controllers import LEARNED, check_controller
-from research.envs.body import check_height
+from research.analysis.controllers import CORE, LEARNED, check_controller
+from research.envs.body import MAX_PAYLOAD_KG, check_height
 
 PATH_LOOKAHEAD_M = 3.0
 """On a path, the target is the first waypoint this far ahead (m; training drew targets 3-6 m)."""
@@ -147,6 +148,20 @@ def _common(config) -> None:
         raise ValueError(f"--checkpoint is for a learned controller ({', '.join(LEARNED)}), not {config.controller}")
 
 
+def _core_params(config) -> None:
+    """``config.params``: a core controller's parameter file that exists, or None."""
+    if config.params is None:
+        return
+    if config.controller not in CORE:
+        raise ValueError(f"--params is for a core controller ({', '.join(CORE)}), not {config.controller}")
+    if not os.path.isfile(config.params):
+        raise ValueError(f"--params: no such file {config.params!r}")
+
+
+def _payload(config) -> None:
+    _number(config, "payload_kg", 0.0, MAX_PAYLOAD_KG, "kg")
+
+
 def from_arguments(cls, order: tuple[str, ...], args: tuple, kwargs: dict, renames: dict | None = None,
                    progress: bool = True):
     """``(config, progress)`` from a protocol's arguments as its signature took them before its
@@ -203,6 +218,12 @@ class WalkConfig:
     """first seed"""
     checkpoint: str | None = None
     """policy file of a learned controller (default: the committed one)"""
+    params: str | None = None
+    """parameter file of a core controller, CoreParams JSON (default: the committed
+    research/control/params/core_1.8m.json)"""
+    payload_kg: float = 0.0
+    """mass added to the backpack, kg, 0-50: the same body for every controller, which does not
+    model it"""
     path: str | None = field(default=None, metadata={"choices": ("straight",)})
     """straight: walk along the line y = 0 (the protocols' path), not towards random targets"""
     log: str | None = None
@@ -221,6 +242,8 @@ class WalkConfig:
         _count(self, "seeds", 1)
         if self.path not in (None, "straight"):
             raise ValueError(f"--path must be straight (or absent), got {self.path!r}")
+        _core_params(self)
+        _payload(self)
 
 
 @dataclass(frozen=True)
@@ -250,6 +273,9 @@ class PushConfig:
     """push duration, s"""
     after_s: float = field(default=5.0, metadata={"flag": "--after"})
     """walking time after the last push, s"""
+    payload_kg: float = 0.0
+    """mass added to the backpack, kg, 0-50: the same body for every controller, which does not
+    model it"""
     video: str | None = None
     """MP4 of seed 0"""
 
@@ -275,6 +301,7 @@ class PushConfig:
         _number(self, "direction_rad", -math.inf, unit="rad")
         _number(self, "duration_s", 0.0, 1.0, "s", low_open=True)
         _number(self, "after_s", 0.0, unit="s", low_open=True)
+        _payload(self)
 
 
 @dataclass(frozen=True)
@@ -351,8 +378,13 @@ class ImpactScanConfig:
     escalation: Escalation = Escalation()
     """the escalation protocol"""
 
+    payload_kg: float = 0.0
+    """mass added to the backpack, kg, 0-50: the same body for every controller, which does not
+    model it"""
+
     def validate(self) -> None:
         _common(self)
+        _payload(self)
         _statures(self, "height_m")
         _speeds(self, "speed_mps")
         for d in _items(self, "directions_rad"):
@@ -384,8 +416,13 @@ class StatureScanConfig:
     escalation: Escalation = Escalation()
     """the escalation protocol"""
 
+    payload_kg: float = 0.0
+    """mass added to the backpack, kg, 0-50: the same body for every controller, which does not
+    model it"""
+
     def validate(self) -> None:
         _common(self)
+        _payload(self)
         _statures(self, "heights_m")
         _speeds(self, "speed_mps")
         _count(self, "repeats", 1)
@@ -442,8 +479,13 @@ class PersistentForceConfig:
     protocol: PersistentForce = PersistentForce()
     """the protocol's timing and recovery criterion"""
 
+    payload_kg: float = 0.0
+    """mass added to the backpack, kg, 0-50: the same body for every controller, which does not
+    model it"""
+
     def validate(self) -> None:
         _common(self)
+        _payload(self)
         _statures(self, "height_m")
         _speeds(self, "speed_mps")
         for f in _items(self, "forces_n"):
@@ -485,8 +527,13 @@ class WaypointsConfig:
     steer: bool = False
     """turn the core's walking heading towards the target (control.steering)"""
 
+    payload_kg: float = 0.0
+    """mass added to the backpack, kg, 0-50: the same body for every controller, which does not
+    model it"""
+
     def validate(self) -> None:
         _common(self)
+        _payload(self)
         _statures(self, "height_m")
         _speeds(self, "speed_mps")
         if self.paths is not None:
@@ -526,8 +573,13 @@ class SpeedRangeConfig:
     settle_s: float = 5.0
     """the walked speed is measured after this, s"""
 
+    payload_kg: float = 0.0
+    """mass added to the backpack, kg, 0-50: the same body for every controller, which does not
+    model it"""
+
     def validate(self) -> None:
         _common(self)
+        _payload(self)
         _statures(self, "height_m")
         _speeds(self, "speeds_mps")
         _count(self, "seeds", 1)

@@ -17,6 +17,7 @@ def local_run(tmp_path_factory):
     return d
 
 
+@pytest.mark.slow  # walks and pushes every arm's policy (33 s); the bad-arm and table tests stay in the default tier
 def test_an_ablation_measures_every_run_and_writes_tidy_rows(local_run, tmp_path, monkeypatch):
     two_directions = {k: ablations.PUSH_DIRECTIONS[k] for k in ("forward", "rearward")}  # of the four
     for name, value in (("WALK_S", 6.0), ("WALK_SEEDS", 2), ("PUSH_SEEDS", 1), ("PUSH_AFTER_S", 0.2),

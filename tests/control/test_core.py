@@ -382,6 +382,7 @@ def _mean_forward_tilt(params, ticks=200, after=75):
     return torch.stack(forward).mean(0)
 
 
+@pytest.mark.slow  # two 1.8 m walks of several seconds (21 s); the lean's entry is also in test_speed.py
 def test_torso_lean_tilts_the_walking_torso_forward_by_about_the_lean():
     """``torso_lean_rad`` is Eq. 9's reference along the heading: forward, about its size."""
     from dataclasses import replace
