@@ -39,6 +39,7 @@ def tiny(monkeypatch):
     return "tiny"
 
 
+@pytest.mark.slow  # four protocols end to end (45 s); a failing protocol, the headline and the folder rules stay in the default tier
 def test_a_report_writes_every_output_beside_the_committed_numbers(tiny, tmp_path):
     out = tmp_path / "rep"
     r = run_report("core-clipped", out, tiny, progress=False)
