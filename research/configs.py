@@ -42,6 +42,11 @@ def flag_name(f: dataclasses.Field) -> str:
     return f.metadata.get("flag", "--" + f.name.replace("_", "-"))
 
 
+def field_flag(cls, name: str) -> str:
+    """The command-line spelling of ``cls``'s field ``name`` (``flag_name``)."""
+    return flag_name(next(f for f in dataclasses.fields(cls) if f.name == name))
+
+
 @cache
 def field_docs(cls) -> dict[str, str]:
     """The docstring under each field of a dataclass (its class body read with ``ast``)."""
@@ -58,10 +63,6 @@ def field_docs(cls) -> dict[str, str]:
                     and isinstance(nxt.value, ast.Constant) and isinstance(nxt.value.value, str)):
                 docs[node.target.id] = " ".join(nxt.value.value.split())
     return docs
-
-
-def _hints(cls) -> dict[str, typing.Any]:
-    return typing.get_type_hints(cls)
 
 
 def _strip_optional(tp):
@@ -137,7 +138,7 @@ def add_flags(parser: argparse.ArgumentParser, cls, exclude: typing.Iterable[str
     instance whose values the help shows (default: ``cls()``)."""
     exclude = set(exclude)
     defaults = cls() if defaults is None else defaults
-    docs, hints = field_docs(cls), _hints(cls)
+    docs, hints = field_docs(cls), typing.get_type_hints(cls)
     for f in dataclasses.fields(cls):
         if f.name in exclude or f.metadata.get("cli") is False:
             continue
@@ -170,7 +171,7 @@ def add_flags(parser: argparse.ArgumentParser, cls, exclude: typing.Iterable[str
 def given_flags(cls, namespace: argparse.Namespace, exclude: typing.Iterable[str] = ()) -> dict:
     """The fields of ``cls`` (nested ones as nested dicts) whose flags were given."""
     out: dict = {}
-    hints = _hints(cls)
+    hints = typing.get_type_hints(cls)
     for f in dataclasses.fields(cls):
         if f.name in exclude:
             continue
@@ -221,5 +222,5 @@ def from_dict(cls, data: dict):
     unknown = sorted(set(data) - names)
     if unknown:
         raise ConfigError(f"{cls.__name__} has no field {', '.join(unknown)}")
-    hints = _hints(cls)
+    hints = typing.get_type_hints(cls)
     return cls(**{k: _convert(hints[k], v) for k, v in data.items()})

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field, fields, replace
 
-from research.configs import ConfigError, flag_name, from_dict
+from research.configs import ConfigError, field_flag, from_dict
 from research.envs.body import NOMINAL_HEIGHT_M, HeightOutOfRangeError, check_height
 from research.envs.commands import LAUNCH_SPEED_MPS
 from research.envs.config import EnvConfig
@@ -283,10 +283,6 @@ def migrate(d: dict) -> dict:
     return d
 
 
-def _flag(cls, name: str) -> str:
-    return flag_name(next(f for f in fields(cls) if f.name == name))
-
-
 def validate(cfg: TrainConfig) -> TrainConfig:
     """Every rule of a run request; a ``ConfigError`` naming the flags of the first one broken."""
     env, p = cfg.env, cfg.ppo
@@ -307,17 +303,17 @@ def validate(cfg: TrainConfig) -> TrainConfig:
             raise ConfigError(f"the local method takes no {', '.join(given)}")
     for name in ("num_envs", "steps_per_env", "minibatch_size", "minibatches_per_iteration"):
         if getattr(p, name) < 1:
-            raise ConfigError(f"{_flag(PPOConfig, name)} must be >= 1, got {getattr(p, name)}")
+            raise ConfigError(f"{field_flag(PPOConfig, name)} must be >= 1, got {getattr(p, name)}")
     for name in ("actor_lr", "critic_lr", "init_std", "max_grad_norm"):
         if not getattr(p, name) > 0:
-            raise ConfigError(f"{_flag(PPOConfig, name)} must be > 0, got {getattr(p, name)}")
+            raise ConfigError(f"{field_flag(PPOConfig, name)} must be > 0, got {getattr(p, name)}")
     if not (0 < p.gamma <= 1 and 0 <= p.lmbda <= 1 and 0 < p.clip_epsilon < 1):
         raise ConfigError("need 0 < --gamma <= 1, 0 <= --lmbda <= 1 and 0 < --clip-epsilon < 1")
     if not p.hidden or min(p.hidden) < 1:
         raise ConfigError(f"--hidden takes layer widths >= 1, got {p.hidden}")
     for name in ("iterations", "save_every", "threads", "schedule_block"):
         if getattr(cfg, name) < 1:
-            raise ConfigError(f"{_flag(TrainConfig, name)} must be >= 1, got {getattr(cfg, name)}")
+            raise ConfigError(f"{field_flag(TrainConfig, name)} must be >= 1, got {getattr(cfg, name)}")
     if cfg.steer < 0:
         raise ConfigError(f"--steer is a turn rate >= 0 rad/s, got {cfg.steer}")
     if cfg.restart_std is not None:

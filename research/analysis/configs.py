@@ -21,9 +21,10 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 from research.analysis.controllers import CORE, LEARNED, check_controller
+from research.configs import field_flag
 from research.envs.body import MAX_PAYLOAD_KG, check_height
 
 PATH_LOOKAHEAD_M = 3.0
@@ -84,12 +85,6 @@ def parse_speeds(text: str) -> tuple[float, ...]:
                                          f"speeds in m/s, got {text!r} ({e})") from None
 
 
-def _flag(config, name: str) -> str:
-    """The command-line spelling of ``config``'s field ``name``."""
-    f = next(f for f in fields(config) if f.name == name)
-    return f.metadata.get("flag", "--" + name.replace("_", "-"))
-
-
 def _number(config, name: str, low: float, high: float = math.inf, unit: str = "", low_open: bool = False,
             value=...) -> None:
     """``config.name`` (or ``value``, an item of it) a finite number within the range."""
@@ -103,19 +98,19 @@ def _number(config, name: str, low: float, high: float = math.inf, unit: str = "
         span = f" > {low:g}" if low_open else f" >= {low:g}"
     else:
         span = f" in {'(' if low_open else '['}{low:g}, {high:g}]"
-    raise ValueError(f"{_flag(config, name)} must be a finite number{span}{' ' + unit if unit else ''}, got {v!r}")
+    raise ValueError(f"{field_flag(config, name)} must be a finite number{span}{' ' + unit if unit else ''}, got {v!r}")
 
 
 def _count(config, name: str, low: int) -> None:
     v = getattr(config, name)
     if isinstance(v, bool) or not isinstance(v, int) or v < low:
-        raise ValueError(f"{_flag(config, name)} must be an integer >= {low}, got {v!r}")
+        raise ValueError(f"{field_flag(config, name)} must be an integer >= {low}, got {v!r}")
 
 
 def _items(config, name: str) -> tuple:
     v = getattr(config, name)
     if isinstance(v, (str, bytes)) or not hasattr(v, "__len__") or len(v) == 0:
-        raise ValueError(f"{_flag(config, name)} must be a non-empty list, got {v!r}")
+        raise ValueError(f"{field_flag(config, name)} must be a non-empty list, got {v!r}")
     return tuple(v)
 
 
@@ -131,7 +126,7 @@ def _statures(config, name: str) -> None:
         try:
             check_height(h)
         except (TypeError, ValueError) as e:
-            raise ValueError(f"{_flag(config, name)}: {e}") from None
+            raise ValueError(f"{field_flag(config, name)}: {e}") from None
 
 
 def _speeds(config, name: str) -> None:
