@@ -7,16 +7,17 @@ tuned their reflex controller). Nothing is tuned per test or per stature.
 Objective of a candidate (lower is better), from ``seeds`` walking trials of ``seconds`` at
 the commanded speed, launched at ``commands.LAUNCH_SPEED_MPS`` (or the command, if lower):
 
-    cost = -mean(time before falling) / seconds + 0.5 * |mean speed - command|
+    cost = -mean(time before falling) / seconds + speed_weight * |mean speed - command|
            + max(0, 0.45 m - step length) + max(0, step length - 0.85 m)
-           + max(0, cadence - 140 / min) / 100 + 0.05 * max(0, lateral drift - 1 m) / m
+           + max(0, cadence - max_cadence) / 100 + 0.05 * max(0, lateral drift - 1 m) / m
            + placement_weight * (fraction of touchdowns with Eq. 17's forward target clamped)
            + fall_weight * (fraction of seeds that fell)
            + torso_weight * max(0, max torso angle in single support - 0.15 rad) / rad
            + landing_weight * (median distance of the landed sole from the commanded target) / m
 
 (the four weights are 0 unless ``--placement-weight``, ``--fall-weight``, ``--torso-weight``
-or ``--landing-weight`` is given: the survival term alone barely tells a fall at 14 s of 15 from
+or ``--landing-weight`` is given; ``speed_weight`` is 0.5 and ``max_cadence`` 140 steps/min
+unless ``--speed-weight`` or ``--max-cadence`` is given: the survival term alone barely tells a fall at 14 s of 15 from
 none, and the torso angle is one of the walking criteria; the landing error,
 ``walking.run_walk``'s ``touchdown_target_error_m``, says whether Eq. 17 places the foot)
 
@@ -48,7 +49,6 @@ import numpy as np
 from research.analysis.walking import Push, Trial, run_walk
 from research.control.core import PARAMS_DIR, CoreParams, load_params
 
-# name: (low, high, log-scale). ``gait.x`` entries live in CoreParams.gait.
 SEARCH_SPACE = {
     "torso_freq_hz": (0.5, 3.0, False),
     "torso_damping": (0.7, 2.0, False),
@@ -78,13 +78,24 @@ SEARCH_SPACE = {
     "torso_lean_rad": (-0.05, 0.15, False),
     "torso_lean_per_mps": (0.0, 0.15, False),
     "torso_lean_per_speed_error": (0.0, 0.4, False),
+    "speed.ramp_mps2": (0.05, 1.0, False),
+    "speed.force_gain_n_s_per_m": (0.0, 3000.0, False),
+    "speed.force_max_n": (50.0, 400.0, False),
+    "speed.force_gain_floor": (0.0, 1.0, False),
+    "speed.swing_shortening_s_per_mps": (0.0, 0.6, False),
+    "speed.max_swing_shortening_s": (0.02, 0.15, False),
+    "speed.fast_hip_y_kd_scale": (0.0, 1.0, False),
+    "speed.fast_torso_lean_rad": (0.0, 0.15, False),
 }
+"""name: (low, high, log-scale). ``gait.x`` entries live in ``CoreParams.gait``, ``speed.x``
+ones in ``CoreParams.speed`` (the speed regulation, ``control/speed.py``)."""
+NESTED = ("gait", "speed")
 
 
 MIN_STEP_LENGTH_M, MAX_STEP_LENGTH_M = 0.45, 0.85
 """Steps outside this range are penalized (m)."""
 MAX_CADENCE_PER_MIN = 140.0
-"""Cadences above this are penalized (steps/min)."""
+"""Cadences above this are penalized (steps/min), unless ``max_cadence`` says otherwise."""
 MAX_TORSO_ANGLE_RAD = 0.15
 """Torso angles in single support above this are penalized with ``torso_weight`` (rad)."""
 PUSH_START_S = 4.0
@@ -95,9 +106,8 @@ SETTLE_S = 3.0
 
 
 def _get(params: CoreParams, name: str) -> float:
-    if name.startswith("gait."):
-        return getattr(params.gait, name[5:])
-    return getattr(params, name)
+    group, _, field = name.rpartition(".")
+    return float(getattr(getattr(params, group) if group else params, field))
 
 
 def _space(names=None) -> dict:
@@ -125,11 +135,13 @@ def encode(params: CoreParams, names=None) -> np.ndarray:
 def decode(x: np.ndarray, base: CoreParams, names=None) -> CoreParams:
     """Unit cube -> parameters (values outside [0, 1] are clipped to the bounds); the ones not
     searched keep ``base``'s values."""
-    top, gait = {}, {}
+    values = {group: {} for group in ("", *NESTED)}
     for xi, (name, (lo, hi, log)) in zip(np.clip(x, 0.0, 1.0), _space(names).items()):
         v = math.exp(math.log(lo) + xi * (math.log(hi) - math.log(lo))) if log else lo + xi * (hi - lo)
-        (gait if name.startswith("gait.") else top)[name.removeprefix("gait.")] = float(v)
-    return replace(base, gait=replace(base.gait, **gait), **top)
+        group, _, field = name.rpartition(".")
+        values[group][field] = float(v)
+    nested = {group: replace(getattr(base, group), **values[group]) for group in NESTED}
+    return replace(base, **nested, **values[""])
 
 
 UNMEASURED_LANDING_ERROR_M = 0.3
@@ -138,7 +150,7 @@ UNMEASURED_LANDING_ERROR_M = 0.3
 
 def evaluate(params, seconds: float, seeds: int, speed: float = 1.0, seed0: int = 0, push: Push | None = None,
              placement_weight: float = 0.0, fall_weight: float = 0.0, torso_weight: float = 0.0,
-             landing_weight: float = 0.0):
+             landing_weight: float = 0.0, speed_weight: float = 0.5, max_cadence: float = 140.0):
     """The objective of one candidate (see module docstring) and its trial's summary; for a
     list of candidates, a list of (cost, summary), all walked in one batch. With a ``push``,
     the cost is the fraction of pushed seeds that fell."""
@@ -147,36 +159,39 @@ def evaluate(params, seconds: float, seeds: int, speed: float = 1.0, seed0: int 
                   params=list(params) if many else params)
     res = run_walk(trial, progress=False, stop_when_all_fell=True)
     score = (lambda r: r["falls"] / seeds) if push is not None else (
-        lambda r: _cost(r, seconds, speed, placement_weight, fall_weight, torso_weight, landing_weight))
+        lambda r: _cost(r, seconds, speed, placement_weight, fall_weight, torso_weight, landing_weight,
+                        speed_weight, max_cadence))
     out = [(score(r), r) for r in (res if many else [res])]
     return out if many else out[0]
 
 
 def _cost(res: dict, seconds: float, speed: float, placement_weight: float = 0.0, fall_weight: float = 0.0,
-          torso_weight: float = 0.0, landing_weight: float = 0.0) -> float:
+          torso_weight: float = 0.0, landing_weight: float = 0.0, speed_weight: float = 0.5,
+          max_cadence: float = 140.0) -> float:
     survive = np.array([seconds if f is None else f for f in res["fell_at_s"]])
     speed_err = abs(res["mean_speed_mps"] - speed) if res.get("mean_speed_mps") is not None else 1.0
     step = res.get("step_length_m")
     step_cost = (max(0.0, MIN_STEP_LENGTH_M - step) + max(0.0, step - MAX_STEP_LENGTH_M) if step is not None
                  else MIN_STEP_LENGTH_M)
     cadence = res.get("cadence_steps_per_min") or 0.0
-    cadence_cost = max(0.0, cadence - MAX_CADENCE_PER_MIN) / 100.0
+    cadence_cost = max(0.0, cadence - max_cadence) / 100.0
     drift_cost = 0.05 * max(0.0, (res.get("lateral_drift_m") or 0.0) - 1.0)
     placement_cost = placement_weight * res.get("placement_saturated_fraction", 1.0)
     fall_cost = fall_weight * float(np.mean([f is not None for f in res["fell_at_s"]]))
     torso = res.get("max_torso_angle_rad")
     torso_cost = torso_weight * (max(0.0, torso - MAX_TORSO_ANGLE_RAD) if torso is not None else 1.0)
     landing_cost = landing_weight * res.get("touchdown_target_error_m", UNMEASURED_LANDING_ERROR_M)
-    return float(-survive.mean() / seconds + 0.5 * speed_err + step_cost + cadence_cost + drift_cost + placement_cost
+    return float(-survive.mean() / seconds + speed_weight * speed_err + step_cost + cadence_cost + drift_cost + placement_cost
                  + fall_cost + torso_cost + landing_cost)
 
 
 def _candidate_costs(candidates, seconds, seeds, seed0, speeds, pushes, placement_weight, fall_weight,
-                     torso_weight, landing_weight=0.0):
+                     torso_weight, landing_weight=0.0, speed_weight=0.5, max_cadence=140.0):
     """Each candidate's cost (module docstring; averaged over ``speeds``, plus one fall
     fraction per push) and its first speed's trial summary with every trial's falls."""
     per_speed = [evaluate(candidates, seconds, seeds, speed=v, seed0=seed0, placement_weight=placement_weight,
-                          fall_weight=fall_weight, torso_weight=torso_weight, landing_weight=landing_weight)
+                          fall_weight=fall_weight, torso_weight=torso_weight, landing_weight=landing_weight,
+                          speed_weight=speed_weight, max_cadence=max_cadence)
                  for v in speeds]
     per_push = [evaluate(candidates, seconds, seeds, seed0=seed0, push=Push(f, d, start_s=PUSH_START_S))
                 for f, d in pushes]
@@ -194,7 +209,8 @@ def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: 
          seed: int = 0, out_dir: Path = PARAMS_DIR, budget_s: float | None = None,
          speeds: tuple[float, ...] = (1.0,), pushes: tuple[tuple[float, float], ...] = (),
          search: tuple[str, ...] | None = None, placement_weight: float = 0.0, fall_weight: float = 0.0,
-         torso_weight: float = 0.0, confirm_seeds: int = 0, landing_weight: float = 0.0) -> dict:
+         torso_weight: float = 0.0, confirm_seeds: int = 0, landing_weight: float = 0.0,
+         speed_weight: float = 0.5, max_cadence: float = MAX_CADENCE_PER_MIN) -> dict:
     """Run CMA-ES from the current parameter file (or the defaults); return the best cost and parameters.
 
     A candidate's cost is the mean of its costs at the commanded ``speeds``, plus, for each
@@ -228,7 +244,8 @@ def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: 
     new_log = not log_path.exists()
     t0 = time.time()
     trials = dict(seconds=seconds, speeds=speeds, pushes=pushes, placement_weight=placement_weight,
-                  fall_weight=fall_weight, torso_weight=torso_weight, landing_weight=landing_weight)
+                  fall_weight=fall_weight, torso_weight=torso_weight, landing_weight=landing_weight,
+                  speed_weight=speed_weight, max_cadence=max_cadence)
 
     def log(writer, gen, k, cost, res, params):
         surv = np.mean([seconds if v is None else v for v in res["fell_at_s"]])

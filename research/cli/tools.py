@@ -107,7 +107,8 @@ def cmd_tune_core(args: argparse.Namespace) -> int:
                   speeds=args.speeds, sigma=args.sigma, pushes=args.pushes, search=args.search,
                   placement_weight=args.placement_weight, fall_weight=args.fall_weight,
                   torso_weight=args.torso_weight, confirm_seeds=args.confirm_seeds,
-                  landing_weight=args.landing_weight, **kwargs)
+                  landing_weight=args.landing_weight, speed_weight=args.speed_weight,
+                  max_cadence=args.max_cadence, **kwargs)
     print(json.dumps(result, indent=2))
     return 0
 
@@ -170,6 +171,10 @@ def add_tune_parser(sub) -> None:
                    help="cost per rad of single-support torso angle above 0.15 rad (default 0)")
     p.add_argument("--landing-weight", type=nonnegative_float, default=0.0,
                    help="cost per m of median touchdown distance from the commanded foot target (default 0)")
+    p.add_argument("--speed-weight", type=nonnegative_float, default=0.5,
+                   help="cost per m/s of mean speed error at each command (default 0.5)")
+    p.add_argument("--max-cadence", type=positive_float, default=140.0,
+                   help="cadences above this many steps/min cost 1 per 100 steps/min (default 140)")
     p.add_argument("--search", type=search_list, default=None,
                    help="comma-separated parameters to vary (default: the whole search space)")
     p.add_argument("--confirm-seeds", type=nonnegative_int, default=0,

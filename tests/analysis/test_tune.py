@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from research.control.core import CoreParams
-from research.analysis.tune import MIN_STEP_LENGTH_M, SEARCH_SPACE, decode, encode, evaluate
+from research.analysis.tune import MIN_STEP_LENGTH_M, SEARCH_SPACE, _get, decode, encode, evaluate
 
 
 def test_encode_decode_round_trip_and_bounds():
@@ -13,8 +13,7 @@ def test_encode_decode_round_trip_and_bounds():
     assert x.shape == (len(SEARCH_SPACE),) and (x >= 0).all() and (x <= 1).all()
     back = decode(x, base)
     for name, (lo, hi, _) in SEARCH_SPACE.items():
-        value = getattr(back.gait, name[5:]) if name.startswith("gait.") else getattr(back, name)
-        original = getattr(base.gait, name[5:]) if name.startswith("gait.") else getattr(base, name)
+        value, original = _get(back, name), _get(base, name)
         assert value == pytest.approx(np.clip(original, lo, hi), rel=1e-9), name
     low = decode(np.full(len(SEARCH_SPACE), -3.0), base)
     assert low.swing_kp == pytest.approx(SEARCH_SPACE["swing_kp"][0])
@@ -92,6 +91,18 @@ def test_a_search_subset_varies_only_the_named_parameters():
     assert moved.swing_kp == base.swing_kp and moved.torso_freq_hz == base.torso_freq_hz
     with pytest.raises(ValueError, match="not in the search space"):
         encode(base, ("no_such_parameter",))
+
+
+def test_the_speed_regulation_is_searched_in_its_own_block():
+    base = CoreParams()
+    names = ("gait.swing_s", "speed.force_gain_n_s_per_m", "speed.fast_torso_lean_rad")  # SEARCH_SPACE's order
+    moved = decode(np.array([0.0, 1.0, 0.5]), base, names)
+    assert moved.speed.force_gain_n_s_per_m == pytest.approx(SEARCH_SPACE["speed.force_gain_n_s_per_m"][1])
+    lo, hi, _ = SEARCH_SPACE["speed.fast_torso_lean_rad"]
+    assert moved.speed.fast_torso_lean_rad == pytest.approx((lo + hi) / 2)
+    assert moved.gait.swing_s == pytest.approx(SEARCH_SPACE["gait.swing_s"][0])
+    assert moved.speed.ramp_mps2 == base.speed.ramp_mps2 and moved.gait.ds_base_s == base.gait.ds_base_s
+    assert encode(moved, names) == pytest.approx([0.0, 1.0, 0.5])
 
 
 def test_confirmation_rewalks_the_generation_best_on_other_seeds(tmp_path, monkeypatch):
