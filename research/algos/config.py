@@ -182,8 +182,9 @@ class LocalBounds:
 def training_env() -> EnvConfig:
     """The exo env of a residual run before ``exo_env_config`` sizes it: random targets, a
     target speed drawn again with every new target, launched as the walking trials are, never
-    ended by distance; Eq. 28 with the speed term as an absolute error."""
-    return EnvConfig(reward="eq28_tracking", resample_speed_with_target=True,
+    ended by distance, at random episode ages; Eq. 28 with the speed term as an absolute error
+    and the target term on a fixed scale (``eq28_markov``: Markov in what the policy observes)."""
+    return EnvConfig(reward="eq28_markov", resample_speed_with_target=True, random_start_age=True,
                      init_forward_speed_mps=(LAUNCH_SPEED_MPS, LAUNCH_SPEED_MPS), max_forward_m=1e9)
 
 
@@ -238,6 +239,14 @@ class TrainConfig:
     critic_warmup_iterations: int = field(default=0, metadata={"flag": "--critic-warmup", "metavar": "K"})
     """With --init-from: the first K iterations update the critic alone, the actor frozen (a
     policy.pt brings no critic); they count in --iterations."""
+    eval_every: int = field(default=50, metadata={"metavar": "K"})
+    """Every K iterations, and before the first, walk the deterministic policy on the fixed
+    evaluation trials (``analysis.training.evaluate``) into eval.csv; 0: none. The command line
+    supplies the evaluation; ``train.train`` called without one evaluates nothing."""
+    core_only: bool = False
+    """The no-learning baseline: the residual's samples replaced by zeros (the core alone) and
+    no update, with the same seeds and collection as a training run, so that its curves show
+    what the core and the launch give without learning."""
     schedule_block: int = 25
     """Local method: iterations per phase of the alternation (foot-placement net first)."""
     local_bounds: LocalBounds = field(default_factory=LocalBounds, metadata={"cli": False})
@@ -273,7 +282,7 @@ def migrate(d: dict) -> dict:
         gym = d.pop("env", None)
         if gym:
             d["gym"] = gym.removeprefix("gym:")
-        env = asdict(training_env())
+        env = {**asdict(training_env()), "reward": "eq28_tracking", "random_start_age": False}  # as they trained
         for old, new in LEGACY_ENV_FIELDS.items():
             if old in d:
                 env[new] = d.pop(old)
@@ -330,6 +339,11 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         if not 0 < cfg.critic_warmup_iterations < cfg.iterations:
             raise ConfigError(f"--critic-warmup {cfg.critic_warmup_iterations} leaves the actor no iteration of "
                               f"the {cfg.iterations}")
+    if cfg.eval_every < 0:
+        raise ConfigError(f"--eval-every must be >= 0 (0: no evaluation), got {cfg.eval_every}")
+    if cfg.core_only and (cfg.gym or cfg.init_from):
+        raise ConfigError("--core-only is the core alone under a residual run's collection; it takes no "
+                          + ("--gym task" if cfg.gym else "--init-from policy"))
     _validate_env(env)
     return cfg
 

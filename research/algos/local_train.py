@@ -81,12 +81,13 @@ class Net:
         return Net(norm, actor, critic, loss, gae, ppo.make_optimizer(actor, critic, cfg), cfg)
 
     @torch.no_grad()
-    def act(self, x: torch.Tensor, sample: bool) -> tuple[torch.Tensor, torch.Tensor]:
-        """Action (B, A) and its log-probability (B,): sampled, or the mean (log-probability 0)."""
-        td = self.actor(TensorDict({"obs_norm": self.norm(x)}, batch_size=[x.shape[0]]))
+    def act(self, z: torch.Tensor, sample: bool) -> tuple[torch.Tensor, torch.Tensor]:
+        """Action (B, A) and its log-probability (B,) for the normalised input ``z`` (B, D):
+        sampled, or the mean (log-probability 0)."""
+        td = self.actor(TensorDict({"obs_norm": z}, batch_size=[z.shape[0]]))
         if sample:
             return td["action"], td["action_log_prob"]
-        return td["loc"], torch.zeros(x.shape[0])
+        return td["loc"], torch.zeros(z.shape[0])
 
     def state_dict(self) -> dict:
         return {"actor": self.actor.state_dict(), "critic": self.critic.state_dict(), "norm": self.norm.state_dict(),
@@ -99,12 +100,13 @@ class Net:
         self.optimizer.load_state_dict(d["optimizer"])
 
 
-def decisions_to_batch(slots: list[dict], norm: ObsNorm) -> TensorDict | None:
+def decisions_to_batch(slots: list[dict]) -> TensorDict | None:
     """The completed decisions of one batch, [N, K] (time order per env), for GAE.
 
     ``slots``: one dict per record point, each field (N, ...), with ``emit`` (N,) bool marking
-    the envs that completed a decision there: ``x``, ``action``, ``logp``, ``reward`` (the
-    discounted sum), ``ticks``, ``next_x``, ``terminated``, ``truncated``. Each env's last
+    the envs that completed a decision there: ``x`` (the input as normalised when the decision
+    was sampled), ``action``, ``logp``, ``reward`` (the discounted sum), ``ticks``, ``next_x``
+    (normalised likewise), ``terminated``, ``truncated``. Each env's last
     decision in the batch is made a truncation (``done``, bootstrapped), and ``mask`` marks the
     real entries (the padding is left out of the loss). None when no decision completed."""
     cat = {k: torch.stack([s[k] for s in slots], 1) for k in slots[0]}  # [N, S, ...]
@@ -123,9 +125,9 @@ def decisions_to_batch(slots: list[dict], norm: ObsNorm) -> TensorDict | None:
     done = terminated | pick["truncated"] | last | ~mask
     col = lambda v: v[..., None]  # noqa: E731  [N, K] -> [N, K, 1]
     return TensorDict({
-        "obs_norm": norm(pick["x"]), "action": pick["action"], "action_log_prob": pick["logp"],
+        "obs_norm": pick["x"], "action": pick["action"], "action_log_prob": pick["logp"],
         "steps_to_next_obs": col(pick["ticks"].float()), "mask": mask,
-        "next": {"obs_norm": norm(pick["next_x"]), "reward": col(torch.where(mask, pick["reward"], 0.0)),
+        "next": {"obs_norm": pick["next_x"], "reward": col(torch.where(mask, pick["reward"], 0.0)),
                  "done": col(done), "terminated": col(terminated)},
     }, batch_size=[n, K])
 
@@ -198,8 +200,12 @@ class LocalTrainer(RunBase):
         for _ in range(self.cfg.ppo.steps_per_env):
             xs, xt = self.layer.inputs(obs, state)
             (step_net if phase == "step" else stance_net).norm.update(xs if phase == "step" else xt)
+            # The inputs stored are the ones the actors saw (normalised now, not at the batch's end).
+            xs, xt = step_net.norm(xs), stance_net.norm(xt)
             a_step, logp_step = step_net.act(xs, sample=phase == "step")
             a_st, logp_st = stance_net.act(xt, sample=phase == "stance")
+            if self.cfg.core_only:  # the baseline: the core alone, the samples drawn all the same
+                a_step, a_st = torch.zeros_like(a_step), torch.zeros_like(a_st)
             command, new_state, raw = self.layer.act(obs, state, a_step, a_st)
             nxt = self.env._step(command)
             done, unstable = nxt["done"][:, 0], nxt["unstable"][:, 0]
@@ -208,7 +214,7 @@ class LocalTrainer(RunBase):
             self._episode_stats(nxt, stats, r_stance)
             if phase == "step":
                 lift, on = raw["liftoff"], pend["on"]
-                xs_next = step_input(nxt, new_state) if done.any() else xs  # read only where an episode ended
+                xs_next = step_net.norm(step_input(nxt, new_state)) if done.any() else xs  # only where one ended
                 slots.append({"emit": lift & on, "x": pend["x"], "action": pend["action"], "logp": pend["logp"],
                               "reward": pend["reward"], "ticks": pend["ticks"], "next_x": xs,
                               "terminated": torch.zeros_like(lift), "truncated": torch.zeros_like(lift)})
@@ -227,7 +233,8 @@ class LocalTrainer(RunBase):
                 pend["on"] = pend["on"] & ~done
             else:
                 frames.append({"x": xt, "action": a_st, "logp": logp_st, "reward": r_stance,
-                               "next_x": stance_input(nxt, new_state), "done": done, "terminated": terminated,
+                               "next_x": stance_net.norm(stance_input(nxt, new_state)), "done": done,
+                               "terminated": terminated,
                                "unstable": unstable})
             if done.any():
                 obs = self.env._reset(TensorDict({"_reset": done[:, None]}, batch_size=self.env.batch_size))
@@ -236,18 +243,20 @@ class LocalTrainer(RunBase):
                 obs, state = nxt, new_state
         self.obs, self.state, self.pending = obs, state, pend
         if phase == "step":
-            return decisions_to_batch(slots, step_net.norm), stats
-        return self._stance_batch(frames, stance_net.norm), stats
+            return decisions_to_batch(slots), stats
+        return self._stance_batch(frames), stats
 
     @staticmethod
-    def _stance_batch(frames: list[dict], norm: ObsNorm) -> TensorDict:
+    def _stance_batch(frames: list[dict]) -> TensorDict:
+        """The stance net's [N, T] batch; ``x`` and ``next_x`` are already normalised. The
+        unstable transitions are masked out, and the one before each is cut (``ppo.advantages``)."""
         f = {k: torch.stack([fr[k] for fr in frames], 1) for k in frames[0]}  # [N, T, ...]
         col = lambda v: v[..., None]  # noqa: E731
         return TensorDict({
-            "obs_norm": norm(f["x"]), "action": f["action"], "action_log_prob": f["logp"],
+            "obs_norm": f["x"], "action": f["action"], "action_log_prob": f["logp"],
             "mask": ~f["unstable"],
-            "next": {"obs_norm": norm(f["next_x"]), "reward": col(f["reward"]), "done": col(f["done"]),
-                     "terminated": col(f["terminated"] | f["unstable"])},
+            "next": {"obs_norm": f["next_x"], "reward": col(f["reward"]), "done": col(f["done"]),
+                     "terminated": col(f["terminated"] | f["unstable"]), "unstable": col(f["unstable"])},
         }, batch_size=f["x"].shape[:2])
 
     def _episode_stats(self, nxt: TensorDict, stats: dict, r_stance: torch.Tensor) -> None:
@@ -275,7 +284,7 @@ class LocalTrainer(RunBase):
         t1 = time.perf_counter()
         net = self.nets[phase]
         losses, decisions = {}, 0
-        if batch is not None:
+        if batch is not None and not self.cfg.core_only:
             batch = ppo.advantages(net.gae, batch)
             flat = batch.reshape(-1)
             flat = flat[flat["mask"]]

@@ -68,8 +68,38 @@ def make_optimizer(actor, critic, cfg: PPOConfig) -> torch.optim.Optimizer:
 @torch.no_grad()
 def advantages(gae: GAE, batch: TensorDictBase) -> TensorDictBase:
     """GAE over a [..., T] batch: ``advantage`` and ``value_target``. Termination does not
-    bootstrap; truncation (done, not terminated) bootstraps V(next) and cuts the trace."""
-    return gae(batch)
+    bootstrap; truncation (done, not terminated) bootstraps V(next) and cuts the trace. The
+    step before a numerically unstable one is made a truncation first (``cut_before_unstable``)."""
+    return gae(cut_before_unstable(batch))
+
+
+def cut_before_unstable(batch: TensorDictBase) -> TensorDictBase:
+    """Mark the transition before each unstable one (``next.unstable`` at t) truncated (done,
+    bootstrapped from its own next state): the unstable transition's next state is the env's
+    fresh restart, and without the cut the step before would take gamma lambda A_t, an
+    advantage that holds the restart's value. In place; a batch without the key as it is."""
+    key = ("next", "unstable")
+    if key not in batch.keys(include_nested=True):
+        return batch
+    unstable = batch[key]  # [..., T, 1]
+    time = batch.batch_dims - 1
+    before = torch.zeros_like(unstable)
+    before.narrow(time, 0, unstable.shape[time] - 1).copy_(unstable.narrow(time, 1, unstable.shape[time] - 1))
+    before &= ~unstable
+    batch["next", "done"] = batch["next", "done"] | before
+    if ("next", "truncated") in batch.keys(include_nested=True):
+        batch["next", "truncated"] = batch["next", "truncated"] | before
+    return batch
+
+
+@torch.no_grad()
+def ratio_deviation(actor, data: TensorDictBase) -> float:
+    """mean |r - 1| of the probability ratio r = pi(a | s) / pi_old(a | s) on ``data`` (flat),
+    ``pi_old`` the stored ``action_log_prob``. Before an iteration's first gradient step the
+    policy is the one that sampled, so this is 0 up to float rounding unless the stored inputs
+    differ from the ones sampled with (progress.csv's ``ratio_dev_first_minibatch``)."""
+    logp = actor.get_dist(data.clone(False)).log_prob(data["action"])  # a shallow copy takes loc, scale
+    return float((logp - data["action_log_prob"]).exp().sub(1.0).abs().mean())
 
 
 def trainable(batch: TensorDictBase) -> TensorDictBase:
@@ -85,7 +115,8 @@ def update(loss_module: ClipPPOLoss, optimizer, data: TensorDictBase, cfg: PPOCo
            generator: torch.Generator | None = None, critic_only: bool = False) -> dict[str, float]:
     """``minibatches_per_iteration`` gradient steps on minibatches of ``data`` (flat [F]),
     drawn without replacement and reshuffled once every sample was seen. Returns the means of
-    the logged losses (the surrogate's too). ``critic_only``: the critic's loss alone is
+    the logged losses (the surrogate's too) and ``ratio_dev_first_minibatch``
+    (``ratio_deviation`` on the first minibatch, before any step). ``critic_only``: the critic's loss alone is
     stepped; the actor gets no gradient and Adam leaves it, and its moments, untouched."""
     actor_params = list(loss_module.actor_network.parameters())
     critic_params = list(loss_module.critic_network.parameters())
@@ -95,6 +126,7 @@ def update(loss_module: ClipPPOLoss, optimizer, data: TensorDictBase, cfg: PPOCo
     # minibatches as indexing ``data`` by each slice of the permutation, without 100 gathers.
     shuffled, cursor = data[torch.randperm(n, generator=generator)], 0
     logs: dict[str, list[float]] = {}
+    first = ratio_deviation(loss_module.actor_network, shuffled[:size])
     for _ in range(cfg.minibatches_per_iteration):
         if cursor + size > n:
             shuffled, cursor = data[torch.randperm(n, generator=generator)], 0
@@ -113,4 +145,4 @@ def update(loss_module: ClipPPOLoss, optimizer, data: TensorDictBase, cfg: PPOCo
         for key in ("loss_objective", "loss_critic", "kl_approx", "clip_fraction", "entropy"):
             if key in out.keys():
                 logs.setdefault(key, []).append(float(out[key].detach().mean()))
-    return {k: sum(v) / len(v) for k, v in logs.items()}
+    return {**{k: sum(v) / len(v) for k, v in logs.items()}, "ratio_dev_first_minibatch": first}

@@ -24,7 +24,8 @@ from research.configs import ConfigError
 
 CSV_COLUMNS = ("iteration", "env_steps", "wall_s", "mean_step_reward", "mean_episode_reward", "mean_episode_length",
                "episodes", "falls", "unstable", "mean_speed_error_mps", "mean_target_error_m", "policy_loss",
-               "value_loss", "approx_kl", "clip_fraction", "entropy", "collect_s", "update_s")
+               "value_loss", "approx_kl", "clip_fraction", "entropy", "ratio_dev_first_minibatch", "collect_s",
+               "update_s")
 EPISODE_WINDOW = 100
 """Completed episodes averaged for ``mean_episode_reward`` and ``mean_episode_length``."""
 
@@ -53,7 +54,11 @@ def make_exo_env(cfg: TrainConfig, seed: int):
 class RunBase:
     """What both trainers share: train to an iteration, summarise, close. A subclass holds
     ``cfg``, ``run_dir``, ``progress``, ``iteration``, ``env_steps``, ``wall_s``, ``env``,
-    ``wandb`` and ``episodes`` and defines ``iterate`` and ``save``."""
+    ``wandb`` and ``episodes`` and defines ``iterate``, ``save`` and ``policy``. ``evaluator``:
+    a function of a policy file to a dict of measurements (``analysis.training.evaluator``), or
+    None (no eval.csv)."""
+
+    evaluator = None
 
     def run(self, until: int) -> dict:
         return run_iterations(self, until)
@@ -88,14 +93,20 @@ def iteration_row(trainer, stats: dict, losses: dict, collect_s: float, update_s
         "mean_target_error_m": mean(stats.get("target_err", [])), "policy_loss": losses.get("loss_objective", math.nan),
         "value_loss": losses.get("loss_critic", math.nan), "approx_kl": losses.get("kl_approx", math.nan),
         "clip_fraction": losses.get("clip_fraction", math.nan), "entropy": losses.get("entropy", math.nan),
+        "ratio_dev_first_minibatch": losses.get("ratio_dev_first_minibatch", math.nan),
         "collect_s": round(collect_s, 4), "update_s": round(update_s, 4), **extra,
     }
 
 
 def run_iterations(trainer, until: int) -> dict:
-    """Train ``trainer`` to ``until`` iterations: iterate, save, a CSV row and a wandb log each."""
+    """Train ``trainer`` to ``until`` iterations: iterate, save, a CSV row and a wandb log each;
+    with an ``evaluator``, an eval.csv row before the first iteration and every ``eval_every``."""
     csv_path = trainer.run_dir / "progress.csv"
     _truncate_csv(csv_path, trainer.iteration)
+    _truncate_csv(trainer.run_dir / "eval.csv", trainer.iteration, ())
+    if trainer.iteration == 0:
+        _atomic_save(trainer.policy(), trainer.run_dir / "policy.pt")
+        _evaluate(trainer)
     bar = tqdm(total=until, initial=trainer.iteration, desc=f"train {trainer.cfg.task}", disable=not trainer.progress,
                mininterval=2.0)
     while trainer.iteration < until:
@@ -105,11 +116,26 @@ def run_iterations(trainer, until: int) -> dict:
         if trainer.wandb is not None:
             trainer.wandb.log({f"charts/{k}": v for k, v in row.items() if isinstance(v, (int, float))
                                and k != "iteration"}, step=row["iteration"])
+        if trainer.cfg.eval_every and trainer.iteration % trainer.cfg.eval_every == 0:
+            _evaluate(trainer)
         bar.update(1)
         bar.set_postfix(reward=f"{row['mean_step_reward']:.3f}", **({"phase": row["phase"]} if "phase" in row else {}),
                         steps_per_s=f"{row['env_steps'] / max(row['wall_s'], 1e-9):.0f}")
     bar.close()
     return trainer.summary()
+
+
+def _evaluate(trainer) -> None:
+    """An eval.csv row (iteration, env_steps, the evaluator's measurements) of the policy.pt
+    just saved, and its wandb log; nothing without an evaluator or with ``eval_every`` 0."""
+    evaluate = getattr(trainer, "evaluator", None)
+    if evaluate is None or not trainer.cfg.eval_every or trainer.cfg.gym:
+        return
+    row = {"iteration": trainer.iteration, "env_steps": trainer.env_steps,
+           **evaluate(trainer.run_dir / "policy.pt")}
+    _append_csv(trainer.run_dir / "eval.csv", row, ())
+    if trainer.wandb is not None:
+        trainer.wandb.log({f"eval/{k}": v for k, v in row.items() if k != "iteration"}, step=row["iteration"])
 
 
 def read_progress(path: str | Path) -> list[dict]:
@@ -142,22 +168,22 @@ def _atomic_save(obj, path: Path) -> None:
     os.replace(tmp, path)
 
 
-def _append_csv(path: Path, row: dict) -> None:
+def _append_csv(path: Path, row: dict, columns=CSV_COLUMNS) -> None:
     new = not path.exists()
     with path.open("a", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=[*CSV_COLUMNS, *(k for k in row if k not in CSV_COLUMNS)])
+        w = csv.DictWriter(f, fieldnames=[*columns, *(k for k in row if k not in columns)])
         if new:
             w.writeheader()
         w.writerow(row)
 
 
-def _truncate_csv(path: Path, iteration: int) -> None:
+def _truncate_csv(path: Path, iteration: int, columns=CSV_COLUMNS) -> None:
     """Drop rows past ``iteration`` (a run killed between its CSV row and its checkpoint)."""
     rows = [r for r in read_progress(path) if r["iteration"] <= iteration]
     if path.exists():
         path.unlink()
     for r in rows:
-        _append_csv(path, r)
+        _append_csv(path, r, columns)
 
 
 def _git_info() -> str:

@@ -8,6 +8,8 @@ A run directory holds::
     config.json        the resolved TrainConfig (its EnvConfig and PPOConfig nested; seed)
     git.txt            the git SHA and diff of the working tree at the start
     progress.csv       one row per iteration (``CSV_COLUMNS``)
+    eval.csv           the deterministic policy on fixed trials, every ``eval_every`` iterations
+                       and before the first (``analysis.training``; with an evaluator)
     checkpoint.pt      everything to resume: networks, normaliser, optimiser, random states,
                        the env's full state and the collector's carry; written atomically
     policy.pt          actor + normaliser + config (small; what evaluation loads)
@@ -158,6 +160,9 @@ class Trainer(RunBase):
             self.td = self.env.reset()
             self.ep_return, self.ep_length = torch.zeros_like(self.ep_return), torch.zeros_like(self.ep_length)
 
+    def policy(self) -> dict:
+        return policy_state(self)
+
     def save(self) -> None:
         _atomic_save(self.state(), self.run_dir / "checkpoint.pt")
         policy = policy_state(self)
@@ -176,6 +181,8 @@ class Trainer(RunBase):
                 self.norm.update(td["observation"])
                 td["obs_norm"] = self.norm(td["observation"])
                 self.actor(td)
+                if self.cfg.core_only:  # the baseline: the core alone, the samples drawn all the same
+                    td["action"] = torch.zeros_like(td["action"])
                 step, td = self.env.step_and_maybe_reset(td)
                 nxt = step["next"]
                 nxt["obs_norm"] = self.norm(nxt["observation"])
@@ -209,8 +216,8 @@ class Trainer(RunBase):
         t1 = time.perf_counter()
         batch = ppo.advantages(self.gae, batch)
         critic_only = self.iteration < self.cfg.critic_warmup_iterations
-        losses = ppo.update(self.loss, self.optimizer, ppo.trainable(batch), self.cfg.ppo, self.sampler,
-                            critic_only=critic_only)
+        losses = {} if self.cfg.core_only else ppo.update(self.loss, self.optimizer, ppo.trainable(batch),
+                                                           self.cfg.ppo, self.sampler, critic_only=critic_only)
         t2 = time.perf_counter()
         self.iteration += 1
         self.env_steps += batch.numel()
@@ -243,8 +250,10 @@ def policy_state(trainer: Trainer) -> dict:
 
 
 # ---- entry points -------------------------------------------------------------------------------
-def train(cfg: TrainConfig, run_dir: str | Path, wandb_mode: str = "disabled", progress: bool = True) -> dict:
-    """A new run in ``run_dir`` (empty or absent) for ``cfg.iterations`` iterations."""
+def train(cfg: TrainConfig, run_dir: str | Path, wandb_mode: str = "disabled", progress: bool = True,
+          evaluator=None) -> dict:
+    """A new run in ``run_dir`` (empty or absent) for ``cfg.iterations`` iterations;
+    ``evaluator`` (``analysis.training.evaluator``): the eval.csv measurements of a policy file."""
     validate(cfg)
     run_dir = Path(run_dir)
     if (run_dir / "config.json").exists() or (run_dir / "checkpoint.pt").exists():
@@ -256,6 +265,7 @@ def train(cfg: TrainConfig, run_dir: str | Path, wandb_mode: str = "disabled", p
     (run_dir / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
     (run_dir / "git.txt").write_text(_git_info())
     trainer.wandb = _wandb_run(cfg, run_dir, wandb_mode)
+    trainer.evaluator = evaluator
     try:
         return trainer.run(cfg.iterations)
     finally:
@@ -263,7 +273,7 @@ def train(cfg: TrainConfig, run_dir: str | Path, wandb_mode: str = "disabled", p
 
 
 def resume(run_dir: str | Path, iterations: int | None = None, wandb_mode: str = "disabled",
-           progress: bool = True) -> dict:
+           progress: bool = True, evaluator=None) -> dict:
     """Continue the run in ``run_dir`` to ``iterations`` (default: its configured number)."""
     run_dir = Path(run_dir)
     ckpt, conf = run_dir / "checkpoint.pt", run_dir / "config.json"
@@ -274,6 +284,7 @@ def resume(run_dir: str | Path, iterations: int | None = None, wandb_mode: str =
     trainer = trainer_class(cfg)(replace(cfg, iterations=until), run_dir, wandb_mode=wandb_mode, progress=progress,
                                  fresh=False)
     trainer.load(torch.load(ckpt, weights_only=False))
+    trainer.evaluator = evaluator
     try:
         return trainer.run(until)
     finally:

@@ -1,12 +1,71 @@
-"""Training curves: milestones of a run's ``progress.csv`` (one row per iteration)."""
+"""Training curves: the evaluation a run writes every few iterations (``eval.csv``), and
+milestones of a run's ``progress.csv`` (one row per iteration).
+
+**The evaluation** (``evaluate``): the deterministic policy (its mean) on one fixed set of
+trials, in one batch, the same at every iteration and for every run: along the straight line
+at 1.8 m, ``EVAL_SEEDS`` seeds at each of 0.7 / 1.0 / 1.3 m/s unpushed, and ``EVAL_SEEDS``
+seeds at 1.0 m/s pushed once with 300 N forward, rearward, left and right (at 4 s, one gait
+phase per seed), each ``EVAL_SECONDS`` long, with ``analysis.survival``'s criterion. The
+training batch's reward is not a measure of learning (the launch of every episode, the
+random pushes and targets move it); these trials are, beside the core's own result on the
+same trials (``evaluate("core-clipped")``).
+"""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 
 from research.algos.train import read_progress
+from research.analysis.configs import Push
+from research.analysis.walking import Trial, run_walk
+
+EVAL_SPEEDS_MPS = (0.7, 1.0, 1.3)
+"""Commands of the unpushed evaluation trials (m/s)."""
+EVAL_PUSHES = {"forward": math.pi / 2, "rearward": -math.pi / 2, "left": 0.0, "right": math.pi}
+"""Directions of the 300 N evaluation pushes (rad, Fig. 7's convention)."""
+EVAL_PUSH_N = 300.0
+EVAL_PUSH_AT_S = 4.0
+EVAL_SEEDS = 2
+"""Seeds per evaluation trial (1000, 1001: none of the protocols' seeds)."""
+EVAL_SEED0 = 1000
+EVAL_SECONDS = 10.0
+EVAL_SETTLE_S = 4.0
+"""The evaluation's speed is measured after this (s): the launch at 0.2 m/s is behind it."""
+EVAL_COLUMNS = ("eval_speed_error_mps", *(f"eval_speed_error_{v:.1f}_mps" for v in EVAL_SPEEDS_MPS),
+                "eval_walk_falls", "eval_push_falls", *(f"eval_push_falls_{d}" for d in EVAL_PUSHES))
+"""eval.csv's measurements (after ``iteration`` and ``env_steps``): the mean |speed - command|
+over the unpushed trials and per command (m/s; a fallen seed counts its speed before the
+fall), and the seeds that fell, unpushed and pushed (of ``EVAL_SEEDS`` x 3 and x 4)."""
+
+
+def evaluate(controller: str, checkpoint: str | Path | None = None, progress: bool = False) -> dict:
+    """``EVAL_COLUMNS`` of ``controller`` (``global``, ``local`` with its ``checkpoint``, or a
+    core) on the fixed evaluation trials (module docstring), in one batch."""
+    pushes = (None,) * len(EVAL_SPEEDS_MPS) + tuple(Push(EVAL_PUSH_N, d, start_s=EVAL_PUSH_AT_S)
+                                                    for d in EVAL_PUSHES.values())
+    speeds = EVAL_SPEEDS_MPS + (1.0,) * len(EVAL_PUSHES)
+    groups = run_walk(Trial(controller, 1.8, speeds, EVAL_SECONDS, EVAL_SEEDS, push=pushes, seed0=EVAL_SEED0,
+                            checkpoint=checkpoint, path="straight", settle_s=EVAL_SETTLE_S), progress=progress)
+    walks, pushed = groups[:len(EVAL_SPEEDS_MPS)], groups[len(EVAL_SPEEDS_MPS):]
+    errors = [abs(g["mean_speed_mps"] - v) if g.get("mean_speed_mps") is not None else math.nan
+              for g, v in zip(walks, EVAL_SPEEDS_MPS)]
+    out = {"eval_speed_error_mps": float(np.mean(errors)),
+           **{f"eval_speed_error_{v:.1f}_mps": e for v, e in zip(EVAL_SPEEDS_MPS, errors)},
+           "eval_walk_falls": sum(g["falls"] for g in walks), "eval_push_falls": sum(g["falls"] for g in pushed),
+           **{f"eval_push_falls_{d}": g["falls"] for d, g in zip(EVAL_PUSHES, pushed)}}
+    return {k: round(v, 5) if isinstance(v, float) else v for k, v in out.items()}
+
+
+def evaluate_policy_file(path: str | Path) -> dict:
+    """``evaluate`` of a run's policy file (the run loop's evaluator, ``algos.run``): the global
+    or the local controller, whichever the file holds."""
+    import torch
+
+    method = torch.load(path, weights_only=False, map_location="cpu").get("method", "global")
+    return evaluate(method, path)
 
 
 def reward_milestone(path: str | Path, fraction: float = 0.9, key: str = "mean_step_reward",

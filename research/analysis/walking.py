@@ -100,8 +100,8 @@ class Trial:
     """trial length, s"""
     seeds: int = 10
     """envs per group, one seed each (seeds ``seed0``, ``seed0 + 1``, ...)"""
-    push: Push | None = None
-    """one push per seed, or none"""
+    push: Push | tuple[Push | None, ...] | None = None
+    """one push per seed, or none; or a list of K (one per group, None: that group unpushed)"""
     seed0: int = 0
     """first seed"""
     checkpoint: str | Path | None = None
@@ -123,9 +123,10 @@ class Trial:
 
     def groups(self) -> int | None:
         """K, the number of groups, or None for a trial of one."""
-        lists = [len(v) for v in (self.params, self.height_m, self.speed_mps) if isinstance(v, (list, tuple))]
+        lists = [len(v) for v in (self.params, self.height_m, self.speed_mps, self.push)
+                 if isinstance(v, (list, tuple))]
         if len(set(lists)) > 1:
-            raise ValueError(f"params, height_m and speed_mps lists must have one length, got {lists}")
+            raise ValueError(f"params, height_m, speed_mps and push lists must have one length, got {lists}")
         return lists[0] if lists else None
 
     def per_group(self, name: str) -> list:
@@ -416,10 +417,12 @@ def run_walk(trial: Trial | None = None, *fields_, progress: bool = True, log_pa
                                   params, trial.launch_speed_mps, path=trial.path,
                                   lookahead_m=PATH_LOOKAHEAD_M if trial.path else 0.0, payload_kg=trial.payload_kg)
     launch = env.config.init_forward_speed_mps[0]
-    push = trial.push
-    if push is not None:
-        env.perturbations.add(np.arange(n), push.force_n, push.direction_rad,
-                              push.start_s + push.phase_step_s * (np.arange(n) % seeds), push.duration_s)
+    group_pushes = trial.per_group("push")
+    for g, push in enumerate(group_pushes):
+        if push is not None:
+            ids = np.arange(g * seeds, (g + 1) * seeds)
+            env.perturbations.add(ids, push.force_n, push.direction_rad,
+                                  push.start_s + push.phase_step_s * np.arange(seeds), push.duration_s)
     start_y = obs["torso_pos"][:, 1].numpy().copy()
     rec = GaitRecorder(n, heights, trial.settle_s, trial.seed0, log=log_path is not None)
     frames, renderer, overlay = ([], tracking_renderer(env), walk_overlay(env)) if video_path else (None, None, None)
@@ -439,7 +442,7 @@ def run_walk(trial: Trial | None = None, *fields_, progress: bool = True, log_pa
     if frames is not None:
         write_video(video_path, frames)
 
-    def summary(g: int, height_m, speed_mps) -> dict:
+    def summary(g: int, height_m, speed_mps, push: Push | None) -> dict:
         got = rec.summary(slice(g * seeds, (g + 1) * seeds), start_y, trial.seconds - trial.settle_s)
         res = {"controller": trial.controller, "height_m": height_m, "speed_cmd_mps": speed_mps,
                "seconds": trial.seconds, "seeds": seeds, "seed0": trial.seed0, "falls": got.pop("falls"),
@@ -450,8 +453,8 @@ def run_walk(trial: Trial | None = None, *fields_, progress: bool = True, log_pa
         return {**res, **got}
 
     if not groups:
-        return {**summary(0, trial.height_m, trial.speed_mps), "launch_speed_mps": launch}
-    return [summary(g, group_heights[g], group_speeds[g]) for g in range(groups)]
+        return {**summary(0, trial.height_m, trial.speed_mps, trial.push), "launch_speed_mps": launch}
+    return [summary(g, group_heights[g], group_speeds[g], group_pushes[g]) for g in range(groups)]
 
 
 def _one_or_list(values):

@@ -91,9 +91,11 @@ def cmd_train(args: argparse.Namespace) -> int:
             if args.run_dir or chosen:
                 parser.error("--resume DIR continues a run with its own config; give only --iterations or --steps")
             from research.algos.train import resume
+            from research.analysis.training import evaluate_policy_file
 
             return print_result(args, resume(args.resume, _resume_iterations(args, Path(args.resume)),
-                                             wandb_mode=args.wandb, progress=not args.no_progress))
+                                             wandb_mode=args.wandb, progress=not args.no_progress,
+                                             evaluator=evaluate_policy_file))
         if not args.run_dir:
             parser.error("give --run-dir DIR for a new run (or --resume DIR)")
         cfg = request(args)
@@ -103,7 +105,9 @@ def cmd_train(args: argparse.Namespace) -> int:
         if cfg.init_from and not Path(cfg.init_from).is_file():
             parser.error(f"--init-from: no checkpoint at {cfg.init_from}")
         from research.algos.train import train
+        from research.analysis.training import evaluate_policy_file
 
-        return print_result(args, train(cfg, run_dir, wandb_mode=args.wandb, progress=not args.no_progress))
+        return print_result(args, train(cfg, run_dir, wandb_mode=args.wandb, progress=not args.no_progress,
+                                        evaluator=evaluate_policy_file))
     except ConfigError as e:  # the train module's RunError included
         parser.error(str(e))

@@ -24,6 +24,10 @@ class EnvConfig:
     """Control rate (Hz); physics substeps at the model's 2 ms timestep in between."""
     max_episode_steps: int = 32_000
     """Truncation (control steps), Table 2."""
+    random_start_age: bool = False
+    """At the first reset of the batch, draw each env's step count uniformly in
+    [0, ``max_episode_steps``) (rsl_rl's ``init_at_random_ep_len``): the truncations, and the
+    relaunches after them, then spread over training instead of coming all at once."""
     max_forward_m: float = 100.0
     """Episodes end when the torso passes this forward coordinate (m)."""
     reward: str = "eq28"

@@ -67,7 +67,7 @@ OBS_SIZES = {
     "com_pos": 3, "com_vel": 3, "joint_pos": 12, "joint_vel": 12, "contact": 2,
     "contact_force": 2, "sole_pos": 6, "target_xy": 2, "target_speed": 1, "time": 1, "sole_grf": 6,
 }
-REWARD_TERMS = ("height", "target", "target_leg", "speed", "speed_abs", "speed_tracking", "forward_travel", "torso_stability")
+REWARD_TERMS = ("height", "target", "target_leg", "target_fixed", "speed", "speed_abs", "speed_tracking", "forward_travel", "torso_stability")
 
 
 def substeps(config: EnvConfig, timestep_s: float) -> int:
@@ -227,6 +227,8 @@ class ExoBipedEnv(EnvBase):
         mask = None if tensordict is None else tensordict.get("_reset", None)
         ids = np.arange(self.config.num_envs) if mask is None else np.nonzero(mask.reshape(-1).cpu().numpy())[0]
         self._reset_envs(ids)
+        if mask is None and self.config.random_start_age:
+            self.step_count[:] = self.rng.integers(0, self.config.max_episode_steps, self.config.num_envs)
         zeros = np.zeros(self.config.num_envs)
         out = self._observe(unstable=np.zeros(self.config.num_envs, dtype=bool),
                             terms={k: zeros for k in REWARD_TERMS})
@@ -303,6 +305,7 @@ class ExoBipedEnv(EnvBase):
             "height": rewards.height(ph.qpos[:, 2], self.scale),
             "target": rewards.target_error(torso_xy, self.target_xy),
             "target_leg": rewards.target_error(torso_xy - self.target_origin, self.target_xy - self.target_origin),
+            "target_fixed": rewards.target_error_fixed(torso_xy, self.target_xy),
             "speed": rewards.speed(vel_xy, self.target_speed),
             "speed_abs": rewards.speed(vel_xy, self.target_speed, absolute=True),
             "speed_tracking": rewards.speed(vel_xy, self.target_speed, absolute=True,

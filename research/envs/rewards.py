@@ -17,7 +17,12 @@ start (at 50 m from it a 1.5 m miss costs 0.001): the committed ``eq28_tracking`
 learned to ignore their targets (they drift 0.12 m sideways per metre walked whatever the
 target, measured on Fig. 10's paths). ``eq28_waypoints`` reads the coordinates as relative
 to where the torso was when the target was set (``target_leg``): then the term is -1 at
-every new target and a miss costs the same wherever it happens.
+every new target and a miss costs the same wherever it happens. Neither scale is Markov: the
+policy observes the target relative to its torso, not the target's distance from the start
+or from where the leg began, so the same observation earns different rewards. ``eq28_markov``
+(the training default) divides by a fixed scale instead, ``TARGET_SCALE_M`` squared: the term
+is then a function of what the policy observes, about -1 where a new target is set (as
+Eq. 28's is at the start of an episode) and the same for a miss anywhere.
 
 Local method (Sec. 5.1): the foot-placement network is rewarded by forward travel (summed
 over a footstep, per control step here), the stance network by the norm of the torso angle
@@ -34,6 +39,9 @@ SPEED_WEIGHT = 0.05
 """Eq. 28's speed coefficient."""
 SPEED_TRACKING_WEIGHT = 1.0
 """The speed coefficient of the ``eq28_tracking`` preset."""
+TARGET_SCALE_M = 4.5
+"""The fixed distance scale of the ``target_fixed`` term (m): the middle of
+``commands.TARGET_AHEAD_RANGE_M``, where a new random target lies ahead of the torso."""
 
 
 def height(torso_z: np.ndarray, scale: np.ndarray) -> np.ndarray:
@@ -44,6 +52,12 @@ def height(torso_z: np.ndarray, scale: np.ndarray) -> np.ndarray:
 def target_error(torso_xy: np.ndarray, target_xy: np.ndarray) -> np.ndarray:
     """-|p - p_t|^2 / |p_t|^2 with torso and target (N, 2) in the world frame (m)."""
     return -((torso_xy - target_xy) ** 2).sum(-1) / np.maximum((target_xy**2).sum(-1), 1e-9)
+
+
+def target_error_fixed(torso_xy: np.ndarray, target_xy: np.ndarray, scale_m: float = TARGET_SCALE_M) -> np.ndarray:
+    """-|p - p_t|^2 / scale^2 (Markov: a function of the target relative to the torso);
+    torso and target (N, 2) m, ``scale_m`` m."""
+    return -((torso_xy - target_xy) ** 2).sum(-1) / scale_m**2
 
 
 def speed(torso_vel_xy: np.ndarray, target_speed: np.ndarray, absolute: bool = False,
@@ -69,6 +83,7 @@ REWARD_PRESETS = {
     "eq28_abs_speed": ("height", "target", "speed_abs"),
     "eq28_tracking": ("height", "target", "speed_tracking"),
     "eq28_waypoints": ("height", "target_leg", "speed_tracking"),
+    "eq28_markov": ("height", "target_fixed", "speed_tracking"),
     "local_swing": ("forward_travel",),
     "local_stance": ("torso_stability",),
 }

@@ -11,7 +11,6 @@ from torchrl.objectives.value import GAE
 
 from research.algos.local import LocalBounds, LocalLayer
 from research.algos.local_train import LocalTrainer, decisions_to_batch, phase_of
-from research.algos.networks import ObsNorm
 from research.algos.train import read_progress, resolve
 from research.control.core import CoreController, load_params
 from research.envs.exo_env import EnvConfig, ExoBipedEnv
@@ -33,8 +32,7 @@ def test_semi_mdp_discounting_matches_a_hand_computation():
     rA = 1 + GAMMA * 2 + GAMMA**2 * 4
     rB = 1 + GAMMA * 1
     slots = [_slot(True, 1.0, rA, 3, 2.0), _slot(False, 9.0, 0, 0, 9.0), _slot(True, 2.0, rB, 2, 3.0, True)]
-    norm = ObsNorm(1)  # identity statistics
-    batch = decisions_to_batch(slots, norm)
+    batch = decisions_to_batch(slots)
     assert batch.shape == (1, 2)
     critic = TensorDictModule(lambda x: 10.0 * x, in_keys=["obs_norm"], out_keys=["state_value"])  # V(x) = 10 x
     gae = GAE(gamma=GAMMA, lmbda=LMBDA, value_network=critic, average_gae=False)
@@ -50,7 +48,7 @@ def test_the_last_decision_of_a_batch_bootstraps_and_padding_is_masked():
                                                   for k, v in _slot(True, 1.0, 1.0, 2, 2.0).items()}}]
     slots[0]["emit"] = torch.tensor([True, False])
     slots.append({k: v.clone() for k, v in slots[0].items()})
-    batch = decisions_to_batch(slots, ObsNorm(1))
+    batch = decisions_to_batch(slots)
     assert batch.shape == (2, 2)
     assert batch["mask"].tolist() == [[True, True], [False, False]]
     assert batch["next", "done"][0, :, 0].tolist() == [False, True]  # the last one: a truncation
@@ -120,15 +118,34 @@ def test_the_frozen_net_does_not_change_in_the_others_phase(tmp_path):
     trainer.close()
 
 
+@pytest.mark.parametrize("phase_iteration", [0, 1])  # foot placement, stance
+def test_each_nets_batch_holds_the_inputs_its_actor_sampled_with(tmp_path, phase_iteration):
+    cfg = resolve("local", iterations=2, num_envs=4, steps_per_env=60, minibatches_per_iteration=1,
+                  minibatch_size=32, schedule_block=1, threads=1)
+    trainer = LocalTrainer(cfg, tmp_path, progress=False)
+    with torch.no_grad():  # a mean that reads its input (a new actor's last layer is zero: any input gives r = 1)
+        for net in trainer.nets.values():
+            [m for m in net.actor.modules() if isinstance(m, torch.nn.Linear)][-1].weight.normal_(0.0, 0.3)
+    trainer.iteration = phase_iteration
+    row = trainer.iterate()
+    assert row["decisions"] > 0 or phase_iteration == 1
+    assert row["ratio_dev_first_minibatch"] < 1e-4  # normalised at the batch's end instead: 1.2 and 38 here
+
+
 def test_tiny_local_run_end_to_end_through_the_cli(cli, small_ppo_updates, tmp_path):
     run_dir = tmp_path / "local"
     r = cli("train", "--method", "local", "--num-envs", "4", "--iterations", "2", "--schedule-block", "1",
             "--seed", "1", "--threads", "1", "--run-dir", str(run_dir), "--wandb", "disabled", "--no-progress",
-            "--json")
+            "--json", "--eval-every", "0")
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["iterations"] == 2
     rows = read_progress(run_dir / "progress.csv")
     assert [row["phase"] for row in rows] == ["step", "stance"]
+    # the stance net's normaliser moves every tick: the batch holds the inputs as sampled, so r = 1
+    stance = rows[1]["ratio_dev_first_minibatch"]
+    assert stance < 1e-4, stance
+    assert all(r["ratio_dev_first_minibatch"] < 1e-4 for r in rows if r["ratio_dev_first_minibatch"] == r[
+        "ratio_dev_first_minibatch"])  # a step phase without a finished decision has no minibatch (NaN)
     r = cli("train", "--resume", str(run_dir), "--iterations", "3", "--no-progress", "--json")
     assert r.returncode == 0, r.stderr
     assert [row["phase"] for row in read_progress(run_dir / "progress.csv")] == ["step", "stance", "step"]

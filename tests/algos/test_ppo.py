@@ -5,6 +5,7 @@ import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torch import nn
+from torchrl.objectives.value import GAE
 
 from research.algos import ppo
 from research.algos.networks import ObsNorm, make_actor, make_critic
@@ -78,6 +79,35 @@ def test_unstable_transitions_are_left_out():
                         "next": {"unstable": torch.tensor([[False, True, False], [False, False, True]])[..., None]}},
                        batch_size=[2, 3])
     assert ppo.trainable(batch)["x"].tolist() == [0.0, 2.0, 3.0, 4.0]
+
+
+def test_the_step_before_an_unstable_one_is_cut_from_the_restart():
+    # env 0: t=2 blew up (its next state is the restart); env 1: nothing. V(x) = x.
+    unstable = torch.tensor([[False, False, True, False], [False] * 4])[..., None]
+    no = torch.zeros(2, 4, 1, dtype=torch.bool)
+    batch = TensorDict({"obs_norm": torch.ones(2, 4, 1),
+                        "next": {"obs_norm": torch.tensor([[[2.0], [3.0], [100.0], [5.0]]]).expand(2, 4, 1).clone(),
+                                 "reward": torch.ones(2, 4, 1), "done": unstable.clone(), "terminated": no.clone(),
+                                 "truncated": unstable.clone(), "unstable": unstable}}, [2, 4])
+    critic = TensorDictModule(lambda x: x, in_keys=["obs_norm"], out_keys=["state_value"])
+    gae = GAE(gamma=0.9, lmbda=0.8, value_network=critic, average_gae=False)
+    out = ppo.advantages(gae, batch)
+    assert out["next", "done"][:, :, 0].tolist() == [[False, True, True, False], [False] * 4]
+    assert out["next", "truncated"][0, 1, 0] and not out["next", "terminated"][0, 1, 0]
+    # t=1 bootstraps its own next state (3.0), not the restart's value (100) through A_2
+    assert float(out["advantage"][0, 1, 0]) == pytest.approx(1.0 + 0.9 * 3.0 - 1.0)
+    assert float(out["advantage"][1, 1, 0]) != pytest.approx(float(out["advantage"][0, 1, 0]))
+
+
+def test_the_ratio_before_the_first_step_is_one_for_the_inputs_sampled_with():
+    actor = make_actor(8, 3, (16,))
+    with torch.no_grad():
+        [m for m in actor.modules() if isinstance(m, torch.nn.Linear)][-1].weight.normal_(0.0, 1.0)
+        td = actor(TensorDict({"obs_norm": torch.randn(64, 8)}, [64]))
+    assert ppo.ratio_deviation(actor, td) < 1e-6
+    moved = td.clone()
+    moved["obs_norm"] = td["obs_norm"] * 1.1  # what re-normalising with later statistics does
+    assert ppo.ratio_deviation(actor, moved) > 1e-2
 
 
 def test_actor_starts_at_a_zero_mean_with_the_stated_std():

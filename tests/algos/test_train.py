@@ -27,11 +27,15 @@ def tiny_run(tmp_path_factory):
     return run_dir
 
 
-def test_tiny_train_end_to_end_through_the_cli(cli, small_ppo_updates, tmp_path):
+def test_tiny_train_end_to_end_through_the_cli(cli, small_ppo_updates, tmp_path, monkeypatch):
+    from research.analysis import training
+
+    monkeypatch.setattr(training, "EVAL_SECONDS", 1.0)  # the evaluation's trials, shortened
+    monkeypatch.setattr(training, "EVAL_SETTLE_S", 0.5)
     run_dir = tmp_path / "run"
     r = cli("train", "--method", "global", "--height", "1.8", "--num-envs", "4", "--iterations", "2",
             "--seed", "3", "--threads", "1", "--target-speeds", "1.1:1.3", "--run-dir", str(run_dir), "--wandb",
-            "disabled", "--no-progress", "--json")
+            "disabled", "--no-progress", "--json", "--eval-every", "2")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert out["iterations"] == 2 and out["env_steps"] == 2 * 4 * 20
@@ -39,11 +43,45 @@ def test_tiny_train_end_to_end_through_the_cli(cli, small_ppo_updates, tmp_path)
     rows = read_progress(run_dir / "progress.csv")
     assert [r["iteration"] for r in rows] == [1, 2]
     assert list(rows[0]) == list(CSV_COLUMNS)
+    # before an iteration's first step the policy is the one that sampled: the stored inputs are its inputs
+    assert all(row["ratio_dev_first_minibatch"] < 1e-4 for row in rows), [r["ratio_dev_first_minibatch"] for r in rows]
     for name in ("config.json", "git.txt", "checkpoint.pt", "policy.pt"):
         assert (run_dir / name).is_file(), name
     config = json.loads((run_dir / "config.json").read_text())
     assert config["seed"] == 3 and config["env"]["target_speed_range_mps"] == [1.1, 1.3]
     assert (run_dir / "git.txt").read_text().startswith("sha ")
+    evals = read_progress(run_dir / "eval.csv")
+    assert [e["iteration"] for e in evals] == [0, 2] and list(evals[0])[:2] == ["iteration", "env_steps"]
+    assert set(training.EVAL_COLUMNS) <= set(evals[0])
+    assert all(0 <= e["eval_push_falls"] <= 4 * training.EVAL_SEEDS for e in evals)
+
+
+def test_the_global_batch_holds_the_inputs_its_actor_sampled_with(tmp_path):
+    from research.algos.train import Trainer
+
+    trainer = Trainer(resolve("global", iterations=1, **TINY), tmp_path, progress=False)
+    with torch.no_grad():  # a mean that reads its input (a new actor's last layer is zero)
+        [m for m in trainer.actor.modules() if isinstance(m, torch.nn.Linear)][-1].weight.normal_(0.0, 0.3)
+    assert trainer.iterate()["ratio_dev_first_minibatch"] < 1e-4
+    trainer.close()
+
+
+def test_the_core_only_baseline_walks_the_core_and_learns_nothing(tmp_path):
+    from research.algos.train import Trainer
+
+    cfg = resolve("global", iterations=2, core_only=True, **TINY)
+    trainer = Trainer(cfg, tmp_path / "base", progress=False)
+    start = {k: v.clone() for k, v in trainer.actor.state_dict().items()}
+    batch, _ = trainer.collect()
+    assert torch.equal(batch["action"], torch.zeros_like(batch["action"]))
+    trainer.close()
+    train(cfg, tmp_path / "run", progress=False)
+    after = torch.load(tmp_path / "run" / "checkpoint.pt", weights_only=False)["actor"]
+    assert all(torch.equal(start[k], after[k]) for k in start)
+    rows = read_progress(tmp_path / "run" / "progress.csv")
+    assert len(rows) == 2 and all(r["policy_loss"] != r["policy_loss"] for r in rows)  # NaN: no update
+    with pytest.raises(ConfigError, match="--core-only"):
+        resolve("global", core_only=True, init_from="x.pt", **TINY)
 
 
 def test_resumed_run_equals_the_uninterrupted_one(tmp_path):

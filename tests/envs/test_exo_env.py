@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import torch
+from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
 from research.envs import rewards
@@ -124,6 +125,18 @@ def test_passing_max_forward_terminates_and_max_steps_truncates():
     td = env.reset()
     flags = [env.step(td.update(env.zero_action()))["next", "truncated"].all().item() for _ in range(3)]
     assert flags == [False, False, True]
+
+
+def test_random_start_ages_spread_the_truncations_and_a_later_reset_starts_at_zero():
+    env = ExoBipedEnv(EnvConfig(num_envs=64, max_episode_steps=1000, random_start_age=True), seed=1)
+    env.reset()
+    ages = env.step_count.copy()
+    assert ages.min() >= 0 and ages.max() < 1000 and len(set(ages.tolist())) > 50
+    env._reset(TensorDict({"_reset": torch.tensor([True] + [False] * 63)[:, None]}, batch_size=[64]))
+    assert env.step_count[0] == 0 and (env.step_count[1:] == ages[1:]).all()
+    plain = ExoBipedEnv(EnvConfig(num_envs=4, max_episode_steps=1000))
+    plain.reset()
+    assert (plain.step_count == 0).all()
 
 
 def test_targets_regenerate_when_the_torso_passes_them():

@@ -16,6 +16,15 @@ def test_target_term():
     assert rewards.target_error(np.array([[1.0, 1.0]]), np.array([[3.0, 1.0]]))[0] == pytest.approx(-0.4)
 
 
+def test_the_fixed_scale_target_term_depends_only_on_the_target_relative_to_the_torso():
+    # a 3 m miss, scale 4.5 m: -9 / 20.25, wherever the pair lies (Eq. 28's own term fades with it)
+    near, far = np.array([[0.0, 0.0], [3.0, 0.0]]), np.array([[50.0, 2.0], [53.0, 2.0]])
+    for torso, target in (near, far):
+        assert rewards.target_error_fixed(torso[None], target[None])[0] == pytest.approx(-9.0 / 4.5**2)
+    assert rewards.target_error(far[:1], far[1:])[0] > -0.01
+    assert rewards.REWARD_PRESETS["eq28_markov"] == ("height", "target_fixed", "speed_tracking")
+
+
 def test_speed_term_is_signed_as_printed_and_absolute_on_request():
     v = np.array([[0.6, 0.8]])  # |v| = 1.0
     assert rewards.speed(v, np.array([1.2]))[0] == pytest.approx(+0.01)  # slower than target: rewarded
