@@ -24,12 +24,13 @@ The run directory is the global method's (``train``): config.json, git.txt, prog
 (with ``phase``, ``decisions``, ``step_reward`` and ``stance_reward`` columns),
 checkpoint.pt, policy.pt, policies/, wandb/. ``mean_step_reward`` is Eq. 28's per-tick
 reward of the env (not what either net maximises), so that Fig. 6 compares both methods on
-one scale. A resumed run continues its networks, optimisers, normalisers and counters; its
-episodes restart (the env's state is not saved).
+one scale. A resumed run continues its networks, optimisers, normalisers, counters and the
+episodes in flight: it equals the uninterrupted run (tested).
 """
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from collections import deque
@@ -162,9 +163,14 @@ class LocalTrainer(RunBase):
 
     # ---- checkpoints ----------------------------------------------------------------------------
     def state_dict(self) -> dict:
+        """Everything to resume: the nets, random states, counters, and the episodes in flight
+        (the env, the core's state, the pending foot-placement decisions, the returns so far)."""
         return {"iteration": self.iteration, "env_steps": self.env_steps, "wall_s": self.wall_s,
                 "nets": {k: v.state_dict() for k, v in self.nets.items()}, "torch_rng": torch.get_rng_state(),
-                "sampler_rng": self.sampler.get_state(), "episodes": list(self.episodes)}
+                "sampler_rng": self.sampler.get_state(), "episodes": list(self.episodes),
+                "env": self.env.snapshot(), "obs": self.obs.clone(), "state": copy.deepcopy(self.state),
+                "pending": {k: v.clone() for k, v in self.pending.items()},
+                "ep_return": self.ep_return.clone(), "ep_length": self.ep_length.clone()}
 
     def load(self, st: dict) -> None:
         self.iteration, self.env_steps, self.wall_s = st["iteration"], st["env_steps"], st["wall_s"]
@@ -173,6 +179,10 @@ class LocalTrainer(RunBase):
         torch.set_rng_state(st["torch_rng"])
         self.sampler.set_state(st["sampler_rng"])
         self.episodes = deque(st["episodes"], maxlen=self.episodes.maxlen)
+        if "env" in st:  # checkpoints from before 2026-12-21 restart their episodes
+            self.env.restore(st["env"])
+            self.obs, self.state, self.pending = st["obs"], st["state"], st["pending"]
+            self.ep_return, self.ep_length = st["ep_return"], st["ep_length"]
 
     def policy(self) -> dict:
         """What evaluation needs (``policy.LocalPolicy``): both actors, their normalisers, the config."""

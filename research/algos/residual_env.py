@@ -91,33 +91,13 @@ class ResidualEnv(EnvBase):
 
     # ---- checkpoints --------------------------------------------------------------------------
     def snapshot(self) -> dict:
-        """Everything that a resumed run needs to continue these episodes exactly."""
-        inner, ph = self.inner, self.inner.physics
-        pert = inner.perturbations
-        return {
-            "physics_state": ph.state.copy(), "sensordata": ph.sensordata.copy(),
-            "target_xy": inner.target_xy.copy(), "target_origin": inner.target_origin.copy(),
-            "target_speed": inner.target_speed.copy(),
-            "waypoint_index": inner.waypoint_index.copy(), "step_count": inner.step_count.copy(),
-            "unstable_count": inner.unstable_count, "rng": inner.rng.bit_generator.state,
-            "perturbations": {k: getattr(pert, k).copy() for k in ("start", "duration", "magnitude", "direction")},
-            "obs": self._obs.clone(), "layer": {k: v.clone() for k, v in state_fields(self._state).items()},
-            "push_curriculum": None if inner.push_curriculum is None else inner.push_curriculum.state(),
-        }
+        """Everything that a resumed run needs to continue these episodes exactly: the inner
+        env's state (``ExoBipedEnv.snapshot``), the last observation and the layer's state."""
+        return {**self.inner.snapshot(), "obs": self._obs.clone(),
+                "layer": {k: v.clone() for k, v in state_fields(self._state).items()}}
 
     def restore(self, snap: dict) -> None:
-        inner, ph = self.inner, self.inner.physics
-        ph.state[:] = snap["physics_state"]
-        ph.sensordata[:] = snap["sensordata"]
-        for k in ("target_xy", "target_speed", "waypoint_index", "step_count"):
-            getattr(inner, k)[:] = snap[k]
-        inner.target_origin[:] = snap.get("target_origin", inner.target_origin)
-        inner.unstable_count = snap["unstable_count"]
-        inner.rng.bit_generator.state = snap["rng"]
-        for k, v in snap["perturbations"].items():
-            setattr(inner.perturbations, k, v.copy())
-        if snap.get("push_curriculum") is not None:
-            inner.push_curriculum.load(snap["push_curriculum"])
+        self.inner.restore(snap)
         self._obs = snap["obs"].clone()
         self._state = state_from_fields(snap["layer"])
 

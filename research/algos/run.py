@@ -9,6 +9,7 @@ from __future__ import annotations
 import csv
 import math
 import os
+import secrets
 import subprocess
 import time
 from dataclasses import replace
@@ -197,16 +198,26 @@ def _git_info() -> str:
 
 
 def _wandb_run(cfg: TrainConfig, run_dir: Path, mode: str):
-    """An offline wandb run under ``run_dir/wandb`` (None when disabled). Never the network."""
+    """The run's offline wandb run under ``run_dir/wandb`` (None when disabled). Never the
+    network. One wandb run per training run: its id is kept in ``run_dir/wandb_id.txt`` and a
+    resumed training run resumes it (``resume="allow"``); ``wandb sync run_dir/wandb/offline-run-*``
+    uploads its parts as one run. The process's environment is left as it was."""
     if mode == "disabled":
         return None
-    os.environ["WANDB_MODE"] = "offline"
-    os.environ.setdefault("WANDB_SILENT", "true")
     import wandb
 
-    name = f"{cfg.task}__{cfg.preset}__{cfg.seed}__{int(time.time())}"
-    run = wandb.init(project="exo-biped", name=name, dir=str(run_dir), mode="offline", config=cfg.to_dict(),
-                     reinit="create_new")
+    id_path = run_dir / "wandb_id.txt"
+    run_id = id_path.read_text().strip() if id_path.exists() else secrets.token_hex(4)
+    id_path.write_text(run_id + "\n")
+    saved = dict(os.environ)
+    try:
+        run = wandb.init(project="exo-biped", name=f"{cfg.task}__{cfg.preset}__{cfg.seed}", id=run_id,
+                         resume="allow", dir=str(run_dir), mode="offline", config=cfg.to_dict(),
+                         reinit="create_new", settings=wandb.Settings(silent=True))
+    finally:
+        for key in set(os.environ) - set(saved):
+            del os.environ[key]
+        os.environ.update(saved)
     (run_dir / "wandb").mkdir(exist_ok=True)
     run.config.update({"git": _git_info()[:20000]}, allow_val_change=True)
     return run

@@ -236,6 +236,35 @@ class ExoBipedEnv(EnvBase):
         out.update({"done": done, "terminated": done.clone(), "truncated": done.clone()})
         return out
 
+    # ---- checkpoints --------------------------------------------------------------------------
+    def snapshot(self) -> dict:
+        """The whole mutable state (physics, commands, counters, random generator, pushes, push
+        curriculum): ``restore`` of it continues these episodes exactly (a resumed training run)."""
+        ph, pert = self.physics, self.perturbations
+        return {
+            "physics_state": ph.state.copy(), "sensordata": ph.sensordata.copy(),
+            "target_xy": self.target_xy.copy(), "target_origin": self.target_origin.copy(),
+            "target_speed": self.target_speed.copy(),
+            "waypoint_index": self.waypoint_index.copy(), "step_count": self.step_count.copy(),
+            "unstable_count": self.unstable_count, "rng": self.rng.bit_generator.state,
+            "perturbations": {k: getattr(pert, k).copy() for k in ("start", "duration", "magnitude", "direction")},
+            "push_curriculum": None if self.push_curriculum is None else self.push_curriculum.state(),
+        }
+
+    def restore(self, snap: dict) -> None:
+        ph = self.physics
+        ph.state[:] = snap["physics_state"]
+        ph.sensordata[:] = snap["sensordata"]
+        for k in ("target_xy", "target_speed", "waypoint_index", "step_count"):
+            getattr(self, k)[:] = snap[k]
+        self.target_origin[:] = snap.get("target_origin", self.target_origin)
+        self.unstable_count = snap["unstable_count"]
+        self.rng.bit_generator.state = snap["rng"]
+        for k, v in snap["perturbations"].items():
+            setattr(self.perturbations, k, v.copy())
+        if snap.get("push_curriculum") is not None:
+            self.push_curriculum.load(snap["push_curriculum"])
+
     # ---- step -------------------------------------------------------------------------------
     def control_from_action(self, tensordict: TensorDictBase) -> np.ndarray:
         """(N, 36) MuJoCo controls from the action's targets, torques and gains (mjcf.actuator_controls)."""

@@ -3,6 +3,7 @@ held from lift-off to touchdown, zero residuals as the core bitwise, the frozen 
 unchanged in the other's phase, and a tiny end-to-end run."""
 
 import json
+from dataclasses import replace
 
 import pytest
 import torch
@@ -130,6 +131,60 @@ def test_each_nets_batch_holds_the_inputs_its_actor_sampled_with(tmp_path, phase
     row = trainer.iterate()
     assert row["decisions"] > 0 or phase_iteration == 1
     assert row["ratio_dev_first_minibatch"] < 1e-4  # normalised at the batch's end instead: 1.2 and 38 here
+
+
+def test_the_collection_sums_each_footsteps_travel_discounted_from_its_liftoff(tmp_path, monkeypatch):
+    # The hand computations above give decisions_to_batch sums already made; this one records
+    # each tick's travel and lift-offs in a real collection and rebuilds every decision's sum.
+    from research.algos import local_train
+
+    cfg = resolve("local", iterations=1, num_envs=3, steps_per_env=90, threads=1)
+    trainer = LocalTrainer(cfg, tmp_path, progress=False)
+    travels, lifts = [], []
+    real_travel, real_act = local_train.forward_travel, trainer.layer.act
+    monkeypatch.setattr(local_train, "forward_travel", lambda *a: travels.append(real_travel(*a)) or travels[-1])
+
+    def act(*args):
+        out = real_act(*args)
+        lifts.append(out[2]["liftoff"].clone())
+        return out
+
+    trainer.layer.act = act
+    batch, stats = trainer.collect("step")
+    assert stats["falls"] == 0
+    travel, lift = torch.stack(travels, 1), torch.stack(lifts, 1)  # [N, T]
+    gamma = trainer.nets["step"].cfg.gamma
+    checked = 0
+    for i in range(3):
+        starts = torch.nonzero(lift[i]).flatten().tolist()
+        k_count = int(batch["mask"][i].sum())
+        assert k_count == len(starts) - 1 >= 2  # a decision completes at the next lift-off
+        for k in range(k_count):
+            a, b = starts[k], starts[k + 1]
+            expected = sum(gamma**j * float(travel[i, a + j]) for j in range(b - a))
+            assert float(batch["steps_to_next_obs"][i, k, 0]) == b - a
+            assert float(batch["next", "reward"][i, k, 0]) == pytest.approx(expected, rel=1e-5, abs=1e-7)
+            checked += 1
+    assert checked >= 6
+
+
+def test_a_resumed_local_run_equals_the_uninterrupted_one(tmp_path):
+    from research.algos.train import resume, train
+
+    cfg = resolve("local", iterations=3, num_envs=4, steps_per_env=30, minibatches_per_iteration=2,
+                  minibatch_size=16, schedule_block=1, threads=1)  # foot placement, stance, foot placement
+    train(cfg, tmp_path / "a", progress=False)
+    train(replace(cfg, iterations=2), tmp_path / "b", progress=False)
+    resume(tmp_path / "b", 3, progress=False)
+    a, b = (torch.load(tmp_path / d / "checkpoint.pt", weights_only=False) for d in "ab")
+    for net in ("step", "stance"):
+        for part in ("actor", "critic", "norm"):
+            for k, v in a["nets"][net][part].items():  # bitwise here; 1e-6 for another BLAS
+                assert torch.allclose(v.double(), b["nets"][net][part][k].double(), atol=1e-6), (net, part, k)
+    assert torch.allclose(a["obs"]["torso_pos"], b["obs"]["torso_pos"], atol=1e-6)
+    ra, rb = (read_progress(tmp_path / d / "progress.csv") for d in "ab")
+    for key in ("mean_step_reward", "decisions", "stance_reward"):
+        assert [r[key] for r in ra] == pytest.approx([r[key] for r in rb], abs=1e-6), key
 
 
 def test_tiny_local_run_end_to_end_through_the_cli(cli, small_ppo_updates, tmp_path):

@@ -44,8 +44,11 @@ def test_gae_matches_a_hand_computation_with_truncation_and_termination():
         adv[t] = running
     assert out["advantage"].reshape(-1).tolist() == pytest.approx(adv, abs=1e-5)
     assert out["value_target"].reshape(-1).tolist() == pytest.approx([a + b for a, b in zip(adv, v)], abs=1e-5)
-    # the truncation bootstraps (V(next) = 7 enters), the termination does not (V(next) = 5 does not)
-    assert delta[1] == pytest.approx(1.0 + GAMMA * 7.0 - 2.0) and delta[3] == pytest.approx(2.0 - 4.0)
+    # the truncation bootstraps (its V(next) enters), the termination does not (its V(next) does not)
+    moved = lambda t: gae(_batch(v, [x + 10.0 * (i == t) for i, x in enumerate(v_next)], r, terminated,  # noqa: E731
+                                 truncated))["advantage"].reshape(-1)
+    assert float(moved(1)[1] - out["advantage"].reshape(-1)[1]) == pytest.approx(GAMMA * 10.0, abs=1e-4)
+    assert torch.equal(moved(3), out["advantage"].reshape(-1))
 
 
 def test_two_learning_rates_land_on_their_networks():
@@ -58,20 +61,25 @@ def test_two_learning_rates_land_on_their_networks():
     assert len(rates) == len(list(actor.parameters())) + len(list(critic.parameters()))
 
 
-def test_the_policy_loss_moves_only_the_actor_and_the_value_loss_only_the_critic():
+def test_one_update_step_moves_each_network_at_its_own_rate():
+    # Adam's first step moves every parameter with a gradient by about its group's rate: 1e-5
+    # for the actor, 1e-4 for the critic (Table 2). One optimiser over both, or the rates
+    # swapped, moves both alike.
     cfg = ppo.preset("paper", minibatch_size=16, minibatches_per_iteration=1)
     actor, critic = make_actor(8, 2, (16,)), make_critic(8, (16,))
+    with torch.no_grad():
+        [m for m in actor.modules() if isinstance(m, nn.Linear)][-1].weight.normal_(0.0, 0.5)
     loss, _ = ppo.make_loss(actor, critic, cfg)
     td = TensorDict({"obs_norm": torch.randn(16, 8)}, [16])
     with torch.no_grad():
         actor(td)
+    td["action"] = td["action"] + 0.05 * torch.randn_like(td["action"])  # so the surrogate has a gradient
     td["advantage"], td["value_target"] = torch.randn(16, 1), torch.randn(16, 1)
-    out = loss(td)
-    grads = lambda m, l: [torch.autograd.grad(l, p, retain_graph=True, allow_unused=True)[0]  # noqa: E731
-                          for p in m.parameters()]
-    assert all(g is None or g.abs().sum() == 0 for g in grads(critic, out["loss_objective"]))
-    assert any(g is not None and g.abs().sum() > 0 for g in grads(actor, out["loss_objective"]))
-    assert all(g is None or g.abs().sum() == 0 for g in grads(actor, out["loss_critic"]))
+    before = {name: [p.detach().clone() for p in m.parameters()] for name, m in (("actor", actor), ("critic", critic))}
+    ppo.update(loss, ppo.make_optimizer(actor, critic, cfg), td, cfg)
+    step = {name: max(float((p - b).abs().max()) for p, b in zip(m.parameters(), before[name]))
+            for name, m in (("actor", actor), ("critic", critic))}
+    assert step["actor"] == pytest.approx(1e-5, rel=0.05) and step["critic"] == pytest.approx(1e-4, rel=0.05)
 
 
 def test_unstable_transitions_are_left_out():

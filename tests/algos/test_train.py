@@ -2,7 +2,7 @@
 round trip, wandb offline files, and bad inputs."""
 
 import json
-import socket
+import os
 
 import pytest
 import torch
@@ -113,33 +113,40 @@ def test_a_resumed_run_continues_the_push_curriculum(tmp_path):
     assert row["push_level_min_n"] == 100.0 and row["push_level_mean_n"] >= 100.0
 
 
-def test_policy_checkpoint_round_trip_gives_the_same_actions(tiny_run, tmp_path):
-    ckpt = torch.load(tiny_run / "checkpoint.pt", weights_only=False)
-    # make the mean non-zero so that the comparison means something
-    last = [k for k in ckpt["actor"] if k.endswith("weight")][-1]
-    policy_file = torch.load(tiny_run / "policy.pt", weights_only=False)
-    policy_file["actor"][last] = torch.randn_like(policy_file["actor"][last]) * 0.01
-    torch.save(policy_file, tmp_path / "p.pt")
-    env = ExoBipedEnv(EnvConfig(num_envs=4), seed=0)
-    obs = env.reset()
-    p1, p2 = GlobalPolicy(env.heights, tmp_path / "p.pt"), GlobalPolicy(env.heights, tmp_path / "p.pt")
-    a1, _, _ = p1(obs, p1.initial_state(obs))
-    a2, _, _ = p2(obs, p2.initial_state(obs))
-    zero = GlobalPolicy(env.heights, tiny_run / "policy.pt")
-    a0, _, _ = zero(obs, zero.initial_state(obs))
-    assert all(torch.equal(a1[k], a2[k]) for k in a1.keys())
-    assert not all(torch.equal(a1[k], a0[k]) for k in a1.keys())
+def test_the_saved_policy_acts_as_the_training_actor_did(tmp_path):
+    from research.algos.train import Trainer
+
+    trainer = Trainer(resolve("global", iterations=1, **TINY), tmp_path, progress=False)
+    with torch.no_grad():  # a mean that reads its input, and normaliser statistics that are not the identity
+        [m for m in trainer.actor.modules() if isinstance(m, torch.nn.Linear)][-1].weight.normal_(0.0, 0.1)
+    trainer.iterate()
+    trainer.save()
+    x = torch.randn(4, POLICY_INPUT_SIZE) * 3.0
+    with torch.no_grad():
+        live = trainer.actor(TensorDict({"obs_norm": trainer.norm(x)}, [4]))["loc"]
+    trainer.close()
+    loaded = GlobalPolicy((1.8,) * 4, tmp_path / "policy.pt")
+    with torch.no_grad():
+        again = loaded.mean(TensorDict({"obs_norm": loaded.norm(x)}, [4]))["loc"]
+    assert live.abs().max() > 1e-3 and torch.equal(live, again)
+    assert not torch.equal(trainer.norm(x), x)  # the normaliser moved, and it came along
 
 
-def test_wandb_offline_writes_its_files_without_the_network(tmp_path, monkeypatch):
-    def no_network(*args, **kwargs):
-        raise OSError("network disabled in this test")
-
-    monkeypatch.setattr(socket, "create_connection", no_network)
-    monkeypatch.setenv("WANDB_DIR", str(tmp_path))
-    train(resolve("global", iterations=1, **TINY), tmp_path / "w", wandb_mode="offline", progress=False)
-    runs = list((tmp_path / "w" / "wandb").glob("offline-run-*"))
-    assert len(runs) == 1 and list(runs[0].glob("*.wandb"))
+def test_wandb_keeps_one_offline_run_per_training_run_and_leaves_the_environment(tmp_path, monkeypatch):
+    # The offline mode is wandb's promise not to upload (its Go service is not Python's socket,
+    # so no patch here could catch a connection); the base URL points at a closed local port
+    # in case it ever tried.
+    monkeypatch.setenv("WANDB_BASE_URL", "http://127.0.0.1:9")
+    monkeypatch.delenv("WANDB_MODE", raising=False)
+    before = dict(os.environ)
+    run_dir = tmp_path / "w"
+    train(resolve("global", iterations=1, **TINY), run_dir, wandb_mode="offline", progress=False)
+    assert dict(os.environ) == before
+    run_id = (run_dir / "wandb_id.txt").read_text().strip()
+    resume(run_dir, 2, wandb_mode="offline", progress=False)
+    assert (run_dir / "wandb_id.txt").read_text().strip() == run_id
+    runs = sorted((run_dir / "wandb").glob("offline-run-*"))
+    assert runs and all(r.name.endswith(run_id) for r in runs) and all(list(r.glob("*.wandb")) for r in runs)
 
 
 @pytest.mark.parametrize("args, message", [
