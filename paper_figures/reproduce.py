@@ -13,8 +13,9 @@ and the speed-range figure, and renders the tables of ``ablations.md`` from thei
 ``--recompute`` first reruns every protocol of ``PROTOCOLS`` from the committed checkpoints
 and rewrites its CSV (and its summary JSON in ``data/summaries/``); ``--only`` and
 ``--controllers`` pick a subset, whose rows replace those of the same controllers in the
-CSV. ``--retrain`` first retrains the committed policies with the recipes of ``RETRAIN``
-(hours on a 2-core CPU) into ``--runs`` and copies them over the committed checkpoints.
+CSV. ``--retrain`` first retrains the committed policies, the named experiments of
+``research/algos/experiments.py`` (hours on a 2-core CPU), into ``--runs`` (resuming what is
+there) and copies them over the committed checkpoints.
 """
 
 from __future__ import annotations
@@ -42,42 +43,6 @@ PROTOCOLS = {
     "speed": ("speed_range.csv", ("core-clipped", "raw-core", "global", "local"), "7 speeds x 6 seeds x 30 s"),
 }
 """Every protocol that ``--recompute`` reruns, with its CSV and its controllers."""
-RETRAIN = {
-    "global_mixed_statures.pt": dict(method="global", preset="paper", heights_m=STATURES, reward="eq28_tracking",
-                                     seed=0, iterations=350),
-    "global_steered.pt": dict(method="global", preset="paper", heights_m=STATURES, reward="eq28_waypoints",
-                              steer=0.25, seed=0, iterations=150, init_from_run="global_mixed_statures.pt"),
-    "global_pushes.pt": dict(method="global", preset="paper", heights_m=STATURES, reward="eq28_waypoints",
-                             steer=0.25, seed=0, iterations=300, random_pushes_per_s=0.5,
-                             random_push_range_n=(100.0, 400.0), init_from_run="global_steered.pt"),
-    "global_symmetric.pt": dict(method="global", preset="paper", heights_m=STATURES, reward="eq28_waypoints",
-                                steer=0.25, seed=0, iterations=150, random_pushes_per_s=0.5,
-                                random_push_range_n=(100.0, 400.0), symmetric=True, init_from_run="global_pushes.pt"),
-    "global_sym_statures.pt": dict(method="global", preset="paper", heights_m=STATURES, reward="eq28_tracking",
-                                   symmetric=True, seed=0, iterations=350),
-    "global_sym_steered.pt": dict(method="global", preset="paper", heights_m=STATURES, reward="eq28_waypoints",
-                                  steer=0.25, symmetric=True, seed=0, iterations=150,
-                                  init_from_run="global_sym_statures.pt"),
-    "global_sym_pushes.pt": dict(method="global", preset="paper", heights_m=STATURES, reward="eq28_waypoints",
-                                 steer=0.25, seed=0, iterations=300, random_pushes_per_s=0.5,
-                                 random_push_range_n=(100.0, 400.0), symmetric=True,
-                                 init_from_run="global_sym_steered.pt"),
-    "global_sym_explore.pt": dict(method="global", preset="paper", heights_m=STATURES, reward="eq28_waypoints",
-                                  steer=0.25, seed=0, iterations=150, random_pushes_per_s=0.5,
-                                  random_push_range_n=(100.0, 400.0), symmetric=True, restart_std=0.3,
-                                  init_from_run="global_sym_pushes.pt"),
-    "global_sym_mass_pushes.pt": dict(method="global", preset="paper", heights_m=STATURES, reward="eq28_waypoints",
-                                      steer=0.25, seed=0, iterations=150, random_pushes_per_s=0.5,
-                                      random_push_range_n=(100.0, 400.0), random_push_mass_scaled=True, symmetric=True,
-                                      init_from_run="global_sym_explore.pt", init_from_file="policy.pt"),
-    "local.pt": dict(method="local", preset="paper", heights_m=(1.8,), seed=0, iterations=150),
-}
-"""The committed policies and how each was trained (``research train`` settings), in order:
-``init_from_run`` fine-tunes from the networks of an earlier recipe's run: its ``checkpoint.pt``
-(actor, critic, normaliser), or the file ``init_from_file`` names (``policy.pt``: the actor and
-normaliser alone, the critic fresh, as a fine-tune of a committed policy file starts)."""
-
-
 def run_protocol(name: str, controller: str, out: Path) -> dict:
     """One protocol for one controller with its committed settings; rows to ``out``."""
     from research.analysis import impact, persistent, speed_range, waypoints
@@ -149,20 +114,34 @@ def recompute(only: list[str], controllers: list[str] | None) -> dict:
     return timings
 
 
-def retrain(runs: Path) -> None:
+def retrain(runs: Path, names: list[str] | None = None) -> None:
+    """Train the experiments of ``experiments.CHAIN`` (or ``names``, in chain order) into
+    ``runs``: every seed, and each ``baseline`` experiment's core-only runs, with the
+    evaluation written every ``eval_every`` iterations; a run already there is resumed to its
+    length (a finished one is left). Each committed policy file becomes its first seed's
+    ``policy.pt``, the other seeds' beside it as ``NAME_seedS.pt``."""
+    from research.algos import experiments
     from research.algos.policy import CHECKPOINT_DIR
-    from research.algos.train import resolve, train
+    from research.algos.train import read_progress, resume, train
+    from research.analysis.training import evaluate_policy_file
 
-    for name, recipe in RETRAIN.items():
-        recipe = dict(recipe)
-        method, preset = recipe.pop("method"), recipe.pop("preset")
-        parent, parent_file = recipe.pop("init_from_run", None), recipe.pop("init_from_file", "checkpoint.pt")
-        if parent is not None:
-            recipe["init_from"] = str(runs / Path(parent).stem / parent_file)
-        run_dir = runs / Path(name).stem
-        print(f"[retrain] {name} into {run_dir}", flush=True)
-        train(resolve(method, None, preset, **recipe), run_dir, wandb_mode="offline")
-        shutil.copy(run_dir / "policy.pt", CHECKPOINT_DIR / name)
+    for name in experiments.CHAIN if names is None else [n for n in experiments.CHAIN if n in names]:
+        exp = experiments.EXPERIMENTS[name]
+        for seed in exp.seeds:
+            for core_only in (False, True) if exp.baseline else (False,):
+                run_dir = experiments.run_dir(runs, name, seed, core_only)
+                cfg = experiments.config(name, seed, runs, core_only=core_only)
+                done = [r["iteration"] for r in read_progress(run_dir / "progress.csv")]
+                print(f"[retrain] {name} seed {seed}{' core-only' if core_only else ''} into {run_dir}", flush=True)
+                if (run_dir / "checkpoint.pt").exists():
+                    if not done or done[-1] < cfg.iterations:
+                        resume(run_dir, cfg.iterations, wandb_mode="offline", evaluator=evaluate_policy_file)
+                else:
+                    train(cfg, run_dir, wandb_mode="offline", evaluator=evaluate_policy_file)
+        if exp.checkpoint is not None:
+            for seed in exp.seeds:
+                target = exp.checkpoint if seed == exp.seeds[0] else exp.checkpoint.replace(".pt", f"_seed{seed}.pt")
+                shutil.copy(experiments.run_dir(runs, name, seed) / "policy.pt", CHECKPOINT_DIR / target)
 
 
 def draw_all(out: Path, quick: bool) -> None:
@@ -204,11 +183,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--controllers", default=None, help="controllers to rerun (default: each protocol's own)")
     parser.add_argument("--retrain", action="store_true", help="retrain the committed policies first (hours)")
     parser.add_argument("--runs", type=Path, default=Path("runs"), help="run dirs of --retrain (default runs/)")
+    parser.add_argument("--experiments", default=None, help="with --retrain: these experiments only (comma-separated)")
     args = parser.parse_args(argv)
     only = [p for p in args.only.split(",") if p]
     unknown = [p for p in only if p not in PROTOCOLS]
     if unknown or not only:
         parser.error(f"unknown protocols {unknown}; choose from {', '.join(PROTOCOLS)}")
+    if args.experiments is not None:
+        from research.algos.experiments import EXPERIMENTS
+
+        bad = [n for n in args.experiments.split(",") if n not in EXPERIMENTS]
+        if bad or not args.retrain:
+            parser.error(f"--experiments goes with --retrain and names of {', '.join(EXPERIMENTS)}; "
+                         f"got {bad or args.experiments}")
     controllers = None if args.controllers is None else [c for c in args.controllers.split(",") if c]
     if controllers is not None:
         from research.analysis.walking import CONTROLLERS
@@ -218,7 +205,7 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"unknown controllers {bad}; choose from {', '.join(CONTROLLERS)}")
     try:
         if args.retrain:
-            retrain(args.runs)
+            retrain(args.runs, None if args.experiments is None else args.experiments.split(","))
         if args.recompute:
             print(json.dumps(recompute(only, controllers), indent=2))
         draw_all(args.out, args.quick)

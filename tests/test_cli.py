@@ -166,33 +166,6 @@ def test_reproduce_names_a_missing_csv(tmp_path, capsys):
     assert e.value.code == 2 and "unknown protocols" in capsys.readouterr().err
 
 
-def test_the_retrain_recipes_resolve_and_chain():
-    reproduce = _reproduce()
-
-    from research.algos.policy import CHECKPOINT_DIR, DEFAULT_CHECKPOINTS
-    from research.algos.train import resolve
-
-    names = list(reproduce.RETRAIN)
-    assert DEFAULT_CHECKPOINTS["global"].name in names and DEFAULT_CHECKPOINTS["local"].name in names
-    for k, (name, recipe) in enumerate(reproduce.RETRAIN.items()):
-        assert (CHECKPOINT_DIR / name).is_file()
-        recipe = dict(recipe)
-        parent = recipe.pop("init_from_run", None)
-        assert parent is None or parent in names[:k]  # fine-tunes start from an earlier recipe's run
-        assert recipe.pop("init_from_file", "checkpoint.pt") in ("checkpoint.pt", "policy.pt")
-        if parent is not None:
-            recipe["init_from"] = parent  # reproduce.py points it at the parent's run
-        cfg = resolve(recipe.pop("method"), None, recipe.pop("preset"), **recipe)
-        data = torch.load(CHECKPOINT_DIR / name, weights_only=False)
-        committed = data["config"]
-        assert data["iteration"] == cfg.iterations, name
-        for key in ("steer", "seed", "preset", "restart_std"):
-            assert getattr(cfg, key) == committed.get(key, getattr(cfg, key)), (name, key)
-        for key in ("reward", "random_push_mass_scaled", "random_pushes_per_s"):
-            assert getattr(cfg.env, key) == committed.get(key, getattr(cfg.env, key)), (name, key)
-        assert tuple(cfg.env.heights_m) == tuple(committed["heights_m"])
-
-
 def test_train_action_space_choices_are_the_trainers():
     """The parser writes the choices out (building it imports no torch); they must stay the trainer's."""
     from research.algos.train import ACTION_SPACES

@@ -32,6 +32,12 @@ def add_parser(sub) -> None:
     run = p.add_argument_group("the run")
     run.add_argument("--run-dir", help="new run directory (must not hold a run)")
     run.add_argument("--resume", metavar="DIR", help="continue the run in DIR to --iterations / --steps")
+    run.add_argument("--experiment", metavar="NAME",
+                     help="a named experiment's settings (research/algos/experiments.py: the committed policies' "
+                          "training runs); config flags override them, --seed picks a seed")
+    run.add_argument("--runs", metavar="DIR",
+                     help="with --experiment: the folder of the parent experiments' runs (NAME_seedS; default: "
+                          "the folder that holds --run-dir)")
     run.add_argument("--steps", type=positive_int, help="train to at least this many env steps (instead of --iterations)")
     run.add_argument("--action-space", choices=ACTION_SPACES, default=None,
                      help="the residual's bounds: paper (default: foot placement and stance joint velocities), "
@@ -59,6 +65,8 @@ def request(args: argparse.Namespace) -> TrainConfig:
     """The TrainConfig the flags ask for: the method's or gym task's base (``resolve``), each
     given flag replacing its field; the length from --iterations or --steps; validated."""
     given = lambda name: hasattr(args, name)  # noqa: E731  (config flags are absent unless given)
+    if getattr(args, "experiment", None):
+        return validate(_experiment_request(args))
     if given("method") == given("gym"):
         raise ConfigError("give one of --method global|local or --gym NAME")
     if not given("iterations") and args.steps is None:
@@ -69,6 +77,23 @@ def request(args: argparse.Namespace) -> TrainConfig:
     if not given("iterations"):
         cfg = replace(cfg, iterations=-(-args.steps // cfg.ppo.frames_per_iteration))
     return validate(cfg)
+
+
+def _experiment_request(args: argparse.Namespace) -> TrainConfig:
+    """--experiment NAME's config for --seed (default: its first), its parent found under
+    --runs, each other given flag replacing its field."""
+    from research.algos import experiments
+
+    chosen = [f"--{name}" for name in CONFIG_CHOSEN_BY_HAND if hasattr(args, name)]
+    if chosen or args.action_space:
+        raise ConfigError("--experiment sets the method, preset and action space; drop "
+                          + (", ".join(chosen) or "--action-space"))
+    runs = args.runs or (str(Path(args.run_dir).parent) if args.run_dir else None)
+    base = experiments.config(args.experiment, getattr(args, "seed", None), runs, getattr(args, "core_only", False))
+    cfg = from_flags(TrainConfig, args, base=base, exclude=CONFIG_CHOSEN_BY_HAND)
+    if args.steps is not None and not hasattr(args, "iterations"):
+        cfg = replace(cfg, iterations=-(-args.steps // cfg.ppo.frames_per_iteration))
+    return cfg
 
 
 def _resume_iterations(args: argparse.Namespace, run_dir: Path) -> int | None:
@@ -88,7 +113,7 @@ def cmd_train(args: argparse.Namespace) -> int:
               and a.default is argparse.SUPPRESS]
     try:
         if args.resume:
-            if args.run_dir or chosen:
+            if args.run_dir or chosen or args.experiment:
                 parser.error("--resume DIR continues a run with its own config; give only --iterations or --steps")
             from research.algos.train import resume
             from research.analysis.training import evaluate_policy_file

@@ -165,6 +165,9 @@ def test_wandb_keeps_one_offline_run_per_training_run_and_leaves_the_environment
     (["--method", "global", "--height", "1.8,2.5"], "--height: height 2.5 m is outside the supported range"),
     (["--method", "global", "--actor-lr", "nan"], "must be finite"),
     (["--method", "global", "--target-speeds", "1.4:1.2"], "need 0 < LOW <= HIGH < 3 m/s"),
+    (["--experiment", "global_spiral"], "unknown experiment 'global_spiral'"),
+    (["--experiment", "local", "--method", "local"], "--experiment sets the method"),
+    (["--experiment", "global_sym_steered"], "--init-from: no checkpoint at"),
 ])
 def test_bad_train_requests_exit_2_and_write_nothing(cli, tmp_path, args, message):
     run_dir = tmp_path / "run"
