@@ -72,16 +72,20 @@ EXPERIMENTS: dict[str, Experiment] = {
         parent="global_sym_pushes", seeds=(0, 1, 2), checkpoint="global_sym_explore.pt", baseline=True,
         doc="The committed default (``policy.DEFAULT_CHECKPOINTS``): fine-tuned with the actor's exploration "
             "reset to 0.3; three training seeds."),
+    "local": Experiment(
+        dict(method="local", preset="paper", iterations=150), seeds=(0, 1, 2), checkpoint="local.pt", baseline=True,
+        doc="The local method (one stature, one speed), for the local-vs-global ablation."),
+    "global_1.8m_ablation": Experiment(
+        dict(method="global", preset="paper", heights_m=(1.8,), target_speed_range_mps=(1.0, 1.0), iterations=150),
+        seeds=(0, 1, 2), baseline=True,
+        doc="The global method in the local method's env (1.8 m, 1.0 m/s), for the local-vs-global ablation."),
     "global_sym_mass_pushes": Experiment(
         dict(method="global", preset="paper", heights_m=STATURES, symmetric=True, iterations=150,
              random_push_mass_scaled=True, **WAYPOINTS, **PUSHES),
         parent="global_sym_explore", parent_file="policy.pt", checkpoint="global_sym_mass_pushes.pt",
         doc="An ablation: the pushes scaled with the stature's mass, the critic fresh."),
-    "local": Experiment(
-        dict(method="local", preset="paper", iterations=150), seeds=(0, 1, 2), checkpoint="local.pt", baseline=True,
-        doc="The local method (one stature, one speed), for the local-vs-global ablation."),
 }
-"""The committed policies' experiments, in training order."""
+"""The committed policies' experiments and the ablation arms, in training order."""
 CHAIN = tuple(EXPERIMENTS)
 """``reproduce.py --retrain``'s order: every parent before its children."""
 

@@ -36,7 +36,7 @@ def test_a_fine_tune_starts_from_its_parents_run_of_the_same_seed_or_its_first(t
         experiments.config("global_spiral")
 
 
-@pytest.mark.parametrize("name", list(experiments.EXPERIMENTS))
+@pytest.mark.parametrize("name", [n for n, e in experiments.EXPERIMENTS.items() if e.checkpoint])
 def test_the_committed_file_of_an_experiment_was_trained_with_its_settings(name, tmp_path):
     exp = experiments.EXPERIMENTS[name]
     cfg = experiments.config(name, runs=tmp_path)
