@@ -33,7 +33,6 @@ from __future__ import annotations
 import copy
 import math
 import time
-from collections import deque
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -45,7 +44,7 @@ from research.algos import ppo
 from research.algos.local import (STANCE_ACTION_SIZE, STANCE_INPUT_SIZE, STEP_ACTION_SIZE, STEP_INPUT_SIZE,
                                   LocalLayer, forward_travel, stance_input, stance_reward, step_input)
 from research.algos.networks import ObsNorm, make_actor, make_critic
-from research.algos.run import EPISODE_WINDOW, RunBase, _atomic_save, _wandb_run, iteration_row, make_exo_env
+from research.algos.run import RunBase, RunLog, _atomic_save, _wandb_run, iteration_row, make_exo_env
 
 PHASES = ("step", "stance")
 LOCAL_COLUMNS = ("phase", "decisions", "step_reward", "stance_reward")
@@ -147,7 +146,6 @@ class LocalTrainer(RunBase):
                      "stance": Net.build(STANCE_INPUT_SIZE, STANCE_ACTION_SIZE, cfg.ppo)}
         self.sampler = torch.Generator().manual_seed(cfg.seed + 1)
         self.iteration, self.env_steps, self.wall_s = 0, 0, 0.0
-        self.episodes: deque = deque(maxlen=EPISODE_WINDOW)
         self._restart()
         self.wandb = _wandb_run(cfg, self.run_dir, wandb_mode)
 
@@ -156,7 +154,7 @@ class LocalTrainer(RunBase):
         self.obs = self.env._reset()
         self.state = self.layer.initial_state(self.obs)
         n = self.layer.batch
-        self.ep_return, self.ep_length = torch.zeros(n), torch.zeros(n, dtype=torch.long)
+        self.log = RunLog(n)
         self.pending = {"on": torch.zeros(n, dtype=torch.bool), "x": torch.zeros(n, STEP_INPUT_SIZE),
                         "action": torch.zeros(n, STEP_ACTION_SIZE), "logp": torch.zeros(n),
                         "reward": torch.zeros(n), "ticks": torch.zeros(n, dtype=torch.long)}
@@ -167,10 +165,9 @@ class LocalTrainer(RunBase):
         (the env, the core's state, the pending foot-placement decisions, the returns so far)."""
         return {"iteration": self.iteration, "env_steps": self.env_steps, "wall_s": self.wall_s,
                 "nets": {k: v.state_dict() for k, v in self.nets.items()}, "torch_rng": torch.get_rng_state(),
-                "sampler_rng": self.sampler.get_state(), "episodes": list(self.episodes),
+                "sampler_rng": self.sampler.get_state(), **self.log.state(),
                 "env": self.env.snapshot(), "obs": self.obs.clone(), "state": copy.deepcopy(self.state),
-                "pending": {k: v.clone() for k, v in self.pending.items()},
-                "ep_return": self.ep_return.clone(), "ep_length": self.ep_length.clone()}
+                "pending": {k: v.clone() for k, v in self.pending.items()}}
 
     def load(self, st: dict) -> None:
         self.iteration, self.env_steps, self.wall_s = st["iteration"], st["env_steps"], st["wall_s"]
@@ -178,11 +175,10 @@ class LocalTrainer(RunBase):
             self.nets[k].load_state_dict(v)
         torch.set_rng_state(st["torch_rng"])
         self.sampler.set_state(st["sampler_rng"])
-        self.episodes = deque(st["episodes"], maxlen=self.episodes.maxlen)
+        self.log.load(st, episodes_in_flight="env" in st)
         if "env" in st:  # checkpoints from before 2026-12-21 restart their episodes
             self.env.restore(st["env"])
             self.obs, self.state, self.pending = st["obs"], st["state"], st["pending"]
-            self.ep_return, self.ep_length = st["ep_return"], st["ep_length"]
 
     def policy(self) -> dict:
         """What evaluation needs (``policy.LocalPolicy``): both actors, their normalisers, the config."""
@@ -201,11 +197,13 @@ class LocalTrainer(RunBase):
     # ---- one iteration --------------------------------------------------------------------------
     @torch.no_grad()
     def collect(self, phase: str):
-        """``steps_per_env`` ticks; the trained net's batch ([N, T] or [N, K]) and the stats."""
+        """``steps_per_env`` ticks; the trained net's batch ([N, T] or [N, K]) and the stance
+        reward's mean per tick (the ticks' other statistics in ``self.log``)."""
         step_net, stance_net = self.nets["step"], self.nets["stance"]
         gamma = step_net.cfg.gamma
         pend, slots, frames = self.pending, [], []
-        stats = {"falls": 0, "unstable": 0, "reward": [], "speed_err": [], "stance_reward": []}
+        self.log.start()
+        stance_rewards = []
         obs, state = self.obs, self.state
         for _ in range(self.cfg.ppo.steps_per_env):
             xs, xt = self.layer.inputs(obs, state)
@@ -221,7 +219,8 @@ class LocalTrainer(RunBase):
             done, unstable = nxt["done"][:, 0], nxt["unstable"][:, 0]
             terminated, truncated = nxt["terminated"][:, 0], nxt["truncated"][:, 0] & ~unstable
             r_stance = stance_reward(nxt)
-            self._episode_stats(nxt, stats, r_stance)
+            self.log.observe(nxt)
+            stance_rewards.append(float(r_stance.mean()))
             if phase == "step":
                 lift, on = raw["liftoff"], pend["on"]
                 xs_next = step_net.norm(step_input(nxt, new_state)) if done.any() else xs  # only where one ended
@@ -253,8 +252,8 @@ class LocalTrainer(RunBase):
                 obs, state = nxt, new_state
         self.obs, self.state, self.pending = obs, state, pend
         if phase == "step":
-            return decisions_to_batch(slots), stats
-        return self._stance_batch(frames), stats
+            return decisions_to_batch(slots), stance_rewards
+        return self._stance_batch(frames), stance_rewards
 
     @staticmethod
     def _stance_batch(frames: list[dict]) -> TensorDict:
@@ -269,28 +268,12 @@ class LocalTrainer(RunBase):
                      "terminated": col(f["terminated"] | f["unstable"]), "unstable": col(f["unstable"])},
         }, batch_size=f["x"].shape[:2])
 
-    def _episode_stats(self, nxt: TensorDict, stats: dict, r_stance: torch.Tensor) -> None:
-        reward, done = nxt["reward"][:, 0], nxt["done"][:, 0]
-        unstable = nxt["unstable"][:, 0]
-        self.ep_return += reward
-        self.ep_length += 1
-        stats["reward"].append(float(reward.mean()))
-        stats["stance_reward"].append(float(r_stance.mean()))
-        stats["falls"] += int((nxt["terminated"][:, 0] & ~unstable).sum())
-        stats["unstable"] += int(unstable.sum())
-        speed = nxt["torso_linvel"][:, :2].norm(dim=-1)
-        stats["speed_err"].append(float((speed - nxt["target_speed"][:, 0]).abs().mean()))
-        for r, n in zip(self.ep_return[done & ~unstable].tolist(), self.ep_length[done & ~unstable].tolist()):
-            self.episodes.append((r, n))
-        self.ep_return = torch.where(done, 0.0, self.ep_return)
-        self.ep_length = torch.where(done, 0, self.ep_length)
-
     def iterate(self) -> dict:
         phase = phase_of(self.iteration, self.cfg.schedule_block)
         if phase == "step" and phase_of(self.iteration - 1, self.cfg.schedule_block) != "step":
             self.pending["on"] = torch.zeros_like(self.pending["on"])  # decisions of the frozen net: not its samples
         t0 = time.perf_counter()
-        batch, stats = self.collect(phase)
+        batch, stance_rewards = self.collect(phase)
         t1 = time.perf_counter()
         net = self.nets[phase]
         losses, decisions = {}, 0
@@ -307,7 +290,7 @@ class LocalTrainer(RunBase):
         step_reward = math.nan
         if phase == "step" and batch is not None:
             step_reward = float(batch["next", "reward"][batch["mask"]].mean())
-        stance_reward = float(np.mean(stats["stance_reward"]))
-        return iteration_row(self, stats, losses, t1 - t0, t2 - t1, phase=phase, decisions=decisions,
+        stance_reward = float(np.mean(stance_rewards))
+        return iteration_row(self, losses, t1 - t0, t2 - t1, phase=phase, decisions=decisions,
                              step_reward=step_reward, stance_reward=stance_reward)
 

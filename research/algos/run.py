@@ -12,6 +12,7 @@ import os
 import secrets
 import subprocess
 import time
+from collections import deque
 from dataclasses import replace
 from pathlib import Path
 
@@ -55,7 +56,7 @@ def make_exo_env(cfg: TrainConfig, seed: int):
 class RunBase:
     """What both trainers share: train to an iteration, summarise, close. A subclass holds
     ``cfg``, ``run_dir``, ``progress``, ``iteration``, ``env_steps``, ``wall_s``, ``env``,
-    ``wandb`` and ``episodes`` and defines ``iterate``, ``save`` and ``policy``. ``evaluator``:
+    ``wandb`` and ``log`` (``RunLog``) and defines ``iterate``, ``save`` and ``policy``. ``evaluator``:
     a function of a policy file to a dict of measurements (``analysis.training.evaluator``), or
     None (no eval.csv)."""
 
@@ -82,9 +83,78 @@ class RunBase:
         self.env.close()
 
 
-def iteration_row(trainer, stats: dict, losses: dict, collect_s: float, update_s: float, **extra) -> dict:
-    """One progress.csv row (``CSV_COLUMNS``, then ``extra``) after an iteration of ``trainer``."""
-    eps = list(trainer.episodes)
+LOSS_COLUMNS = ("policy_loss", "value_loss", "approx_kl", "clip_fraction", "entropy", "ratio_dev_first_minibatch")
+"""progress.csv columns that wandb logs under ``losses/`` (the rest: ``charts/``, ``reward/<term>``)."""
+
+
+class RunLog:
+    """A run's rollout bookkeeping, one owner for both trainers: the episodes in flight (return
+    and length so far, (N,) each) and the last ``EPISODE_WINDOW`` completed, and one iteration's
+    statistics of the ticks collected (``observe`` each tick's next tensordict): the reward,
+    falls, numerical restarts, speed and target errors, and the mean of every reward term the
+    env reports (``reward_<term>`` columns, whichever preset the run trains on). ``start``
+    begins an iteration; ``stats`` is what ``iteration_row`` reads."""
+
+    def __init__(self, shape):
+        self.ep_return, self.ep_length = torch.zeros(shape), torch.zeros(shape, dtype=torch.long)
+        self.episodes: deque = deque(maxlen=EPISODE_WINDOW)
+        self.start()
+
+    def start(self) -> None:
+        self.stats = {"falls": 0, "unstable": 0, "speed_err": [], "target_err": [], "reward": [], "terms": {}}
+
+    def observe(self, nxt) -> None:
+        shape = self.ep_return.shape
+        reward, done = nxt["reward"].reshape(shape), nxt["done"].reshape(shape)
+        unstable = nxt.get("unstable", torch.zeros_like(done)).reshape(shape)
+        stats = self.stats
+        self.ep_return += reward
+        self.ep_length += 1
+        stats["reward"].append(float(reward.float().mean()))
+        stats["falls"] += int((nxt["terminated"].reshape(shape) & ~unstable).sum())
+        stats["unstable"] += int(unstable.sum())
+        if "torso_linvel" in nxt.keys():
+            speed = nxt["torso_linvel"][..., :2].norm(dim=-1)
+            stats["speed_err"].append(float((speed - nxt["target_speed"][..., 0]).abs().mean()))
+            if "target_xy" in nxt.keys():
+                stats["target_err"].append(float((nxt["torso_pos"][..., :2] - nxt["target_xy"]).norm(dim=-1).mean()))
+        if "reward_terms" in nxt.keys():
+            for k, v in nxt["reward_terms"].items():
+                stats["terms"].setdefault(k, []).append(float(v.mean()))
+        finished = done & ~unstable
+        for r, n in zip(self.ep_return[finished].tolist(), self.ep_length[finished].tolist()):
+            self.episodes.append((r, n))
+        self.ep_return = torch.where(done, torch.zeros_like(self.ep_return), self.ep_return)
+        self.ep_length = torch.where(done, torch.zeros_like(self.ep_length), self.ep_length)
+
+    def state(self) -> dict:
+        return {"ep_return": self.ep_return.clone(), "ep_length": self.ep_length.clone(),
+                "episodes": list(self.episodes)}
+
+    def load(self, st: dict, episodes_in_flight: bool = True) -> None:
+        """``state``'s keys (a checkpoint's); without ``episodes_in_flight`` (their env restarts)
+        the returns so far are zeroed."""
+        self.episodes = deque(st["episodes"], maxlen=EPISODE_WINDOW)
+        if episodes_in_flight and "ep_return" in st:
+            self.ep_return, self.ep_length = st["ep_return"], st["ep_length"]
+        else:
+            self.ep_return, self.ep_length = torch.zeros_like(self.ep_return), torch.zeros_like(self.ep_length)
+
+
+def wandb_key(column: str) -> str:
+    """progress.csv column -> wandb key: ``losses/``, ``reward/<term>`` or ``charts/``."""
+    if column in LOSS_COLUMNS:
+        return f"losses/{column}"
+    if column.startswith("reward_"):
+        return f"reward/{column.removeprefix('reward_')}"
+    return f"charts/{column}"
+
+
+def iteration_row(trainer, losses: dict, collect_s: float, update_s: float, **extra) -> dict:
+    """One progress.csv row (``CSV_COLUMNS``, then ``extra``, then the reward terms) after an
+    iteration of ``trainer`` (its ``log``: ``RunLog``)."""
+    stats = trainer.log.stats
+    eps = list(trainer.log.episodes)
     mean = lambda xs: float(np.mean(xs)) if xs else math.nan  # noqa: E731
     return {
         "iteration": trainer.iteration, "env_steps": trainer.env_steps, "wall_s": round(trainer.wall_s, 3),
@@ -96,6 +166,7 @@ def iteration_row(trainer, stats: dict, losses: dict, collect_s: float, update_s
         "clip_fraction": losses.get("clip_fraction", math.nan), "entropy": losses.get("entropy", math.nan),
         "ratio_dev_first_minibatch": losses.get("ratio_dev_first_minibatch", math.nan),
         "collect_s": round(collect_s, 4), "update_s": round(update_s, 4), **extra,
+        **{f"reward_{k}": mean(v) for k, v in stats["terms"].items()},
     }
 
 
@@ -115,7 +186,7 @@ def run_iterations(trainer, until: int) -> dict:
         trainer.save()
         _append_csv(csv_path, row)
         if trainer.wandb is not None:
-            trainer.wandb.log({f"charts/{k}": v for k, v in row.items() if isinstance(v, (int, float))
+            trainer.wandb.log({wandb_key(k): v for k, v in row.items() if isinstance(v, (int, float))
                                and k != "iteration"}, step=row["iteration"])
         if trainer.cfg.eval_every and trainer.iteration % trainer.cfg.eval_every == 0:
             _evaluate(trainer)

@@ -26,7 +26,6 @@ from __future__ import annotations
 import json
 import math
 import time
-from collections import deque
 from dataclasses import replace
 from pathlib import Path
 
@@ -39,9 +38,9 @@ from research.algos.config import (ACTION_SPACES, METHODS, TrainConfig, resolve,
                                    validate)
 from research.algos.networks import ObsNorm, make_actor, make_critic
 from research.algos.residual import POLICY_INPUT_SIZE
-from research.algos.run import (CSV_COLUMNS, EPISODE_WINDOW, RunBase, RunError, _append_csv,  # noqa: F401
-                                _atomic_save, _git_info, _wandb_run, exo_env_config, iteration_row, make_exo_env,
-                                peak_rss_mb, read_progress)
+from research.algos.run import (CSV_COLUMNS, EPISODE_WINDOW, RunBase, RunError, RunLog,  # noqa: F401
+                                _append_csv, _atomic_save, _git_info, _wandb_run, exo_env_config, iteration_row,
+                                make_exo_env, peak_rss_mb, read_progress)
 
 def grow_actions(source: dict, target: dict, init_std: float) -> dict:
     """An actor's state dict for ``target``'s action size from ``source``'s, which may have
@@ -109,9 +108,7 @@ class Trainer(RunBase):
         self.sampler = torch.Generator().manual_seed(cfg.seed + 1)
         self.iteration, self.env_steps, self.wall_s = 0, 0, 0.0
         self.td = self.env.reset()
-        shape = self.env.batch_size
-        self.ep_return, self.ep_length = torch.zeros(shape), torch.zeros(shape, dtype=torch.long)
-        self.episodes: deque = deque(maxlen=EPISODE_WINDOW)
+        self.log = RunLog(self.env.batch_size)
         self.wandb = _wandb_run(cfg, self.run_dir, wandb_mode)
 
     def _init_from(self, path: str) -> None:
@@ -138,8 +135,7 @@ class Trainer(RunBase):
             "iteration": self.iteration, "env_steps": self.env_steps, "wall_s": self.wall_s,
             "actor": self.actor.state_dict(), "critic": self.critic.state_dict(), "norm": self.norm.state_dict(),
             "optimizer": self.optimizer.state_dict(), "torch_rng": torch.get_rng_state(),
-            "sampler_rng": self.sampler.get_state(), "td": self.td.clone(),
-            "ep_return": self.ep_return.clone(), "ep_length": self.ep_length.clone(), "episodes": list(self.episodes),
+            "sampler_rng": self.sampler.get_state(), "td": self.td.clone(), **self.log.state(),
             "env": self.env.snapshot() if hasattr(self.env, "snapshot") else None,
         }
 
@@ -151,14 +147,12 @@ class Trainer(RunBase):
         self.optimizer.load_state_dict(st["optimizer"])
         torch.set_rng_state(st["torch_rng"])
         self.sampler.set_state(st["sampler_rng"])
-        self.ep_return, self.ep_length = st["ep_return"], st["ep_length"]
-        self.episodes = deque(st["episodes"], maxlen=EPISODE_WINDOW)
+        self.log.load(st, episodes_in_flight=st["env"] is not None)
         if st["env"] is not None:
             self.env.restore(st["env"])
             self.td = st["td"]
         else:  # a gymnasium task's state is not saved: its episodes restart
             self.td = self.env.reset()
-            self.ep_return, self.ep_length = torch.zeros_like(self.ep_return), torch.zeros_like(self.ep_length)
 
     def policy(self) -> dict:
         return policy_state(self)
@@ -172,9 +166,11 @@ class Trainer(RunBase):
             _atomic_save(policy, self.run_dir / "policies" / f"iter_{self.iteration:04d}.pt")
 
     # ---- one iteration --------------------------------------------------------------------------
-    def collect(self) -> tuple[TensorDict, dict]:
-        """steps_per_env batched env steps with the current policy; the stacked batch [..., T]."""
-        frames, stats = [], {"falls": 0, "unstable": 0, "speed_err": [], "target_err": [], "reward": []}
+    def collect(self) -> TensorDict:
+        """steps_per_env batched env steps with the current policy; the stacked batch [..., T]
+        (the ticks' statistics in ``self.log``)."""
+        frames = []
+        self.log.start()
         td = self.td
         with torch.no_grad():
             for _ in range(self.cfg.ppo.steps_per_env):
@@ -187,32 +183,13 @@ class Trainer(RunBase):
                 nxt = step["next"]
                 nxt["obs_norm"] = self.norm(nxt["observation"])
                 frames.append(step)
-                self._episode_stats(nxt, stats)
+                self.log.observe(nxt)
         self.td = td
-        return torch.stack(frames, dim=-1), stats
-
-    def _episode_stats(self, nxt: TensorDict, stats: dict) -> None:
-        reward = nxt["reward"].reshape(self.ep_return.shape)
-        done = nxt["done"].reshape(self.ep_return.shape)
-        unstable = nxt.get("unstable", torch.zeros_like(done)).reshape(done.shape)
-        self.ep_return += reward
-        self.ep_length += 1
-        stats["reward"].append(float(reward.float().mean()))
-        stats["falls"] += int((nxt["terminated"].reshape(done.shape) & ~unstable).sum())
-        stats["unstable"] += int(unstable.sum())
-        if "torso_linvel" in nxt.keys():
-            speed = nxt["torso_linvel"][..., :2].norm(dim=-1)
-            stats["speed_err"].append(float((speed - nxt["target_speed"][..., 0]).abs().mean()))
-            stats["target_err"].append(float((nxt["torso_pos"][..., :2] - nxt["target_xy"]).norm(dim=-1).mean()))
-        finished = done & ~unstable
-        for r, n in zip(self.ep_return[finished].tolist(), self.ep_length[finished].tolist()):
-            self.episodes.append((r, n))
-        self.ep_return = torch.where(done, torch.zeros_like(self.ep_return), self.ep_return)
-        self.ep_length = torch.where(done, torch.zeros_like(self.ep_length), self.ep_length)
+        return torch.stack(frames, dim=-1)
 
     def iterate(self) -> dict:
         t0 = time.perf_counter()
-        batch, stats = self.collect()
+        batch = self.collect()
         t1 = time.perf_counter()
         batch = ppo.advantages(self.gae, batch)
         critic_only = self.iteration < self.cfg.critic_warmup_iterations
@@ -223,7 +200,7 @@ class Trainer(RunBase):
         self.env_steps += batch.numel()
         self.wall_s += t2 - t0
         extra = {"critic_only": int(critic_only)} if self.cfg.critic_warmup_iterations else {}
-        return iteration_row(self, stats, losses, t1 - t0, t2 - t1, **extra, **self._curriculum_columns())
+        return iteration_row(self, losses, t1 - t0, t2 - t1, **extra, **self._curriculum_columns())
 
     def _curriculum_columns(self) -> dict:
         """The push curriculum's weakest and mean force level (N), where there is one."""

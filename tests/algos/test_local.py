@@ -150,8 +150,8 @@ def test_the_collection_sums_each_footsteps_travel_discounted_from_its_liftoff(t
         return out
 
     trainer.layer.act = act
-    batch, stats = trainer.collect("step")
-    assert stats["falls"] == 0
+    batch, _ = trainer.collect("step")
+    assert trainer.log.stats["falls"] == 0
     travel, lift = torch.stack(travels, 1), torch.stack(lifts, 1)  # [N, T]
     gamma = trainer.nets["step"].cfg.gamma
     checked = 0

@@ -42,7 +42,10 @@ def test_tiny_train_end_to_end_through_the_cli(cli, small_ppo_updates, tmp_path,
     assert {"wall_s", "final_mean_return", "checkpoint", "run_dir"} <= set(out)
     rows = read_progress(run_dir / "progress.csv")
     assert [r["iteration"] for r in rows] == [1, 2]
-    assert list(rows[0]) == list(CSV_COLUMNS)
+    assert list(rows[0])[:len(CSV_COLUMNS)] == list(CSV_COLUMNS)
+    # every reward term the env reports, whichever preset trains (Eq. 28's own and the others)
+    assert {"reward_height", "reward_target_fixed", "reward_speed_tracking", "reward_target"} <= set(rows[0])
+    assert rows[0]["reward_height"] > 0.5
     # before an iteration's first step the policy is the one that sampled: the stored inputs are its inputs
     assert all(row["ratio_dev_first_minibatch"] < 1e-4 for row in rows), [r["ratio_dev_first_minibatch"] for r in rows]
     for name in ("config.json", "git.txt", "checkpoint.pt", "policy.pt"):
@@ -72,7 +75,7 @@ def test_the_core_only_baseline_walks_the_core_and_learns_nothing(tmp_path):
     cfg = resolve("global", iterations=2, core_only=True, **TINY)
     trainer = Trainer(cfg, tmp_path / "base", progress=False)
     start = {k: v.clone() for k, v in trainer.actor.state_dict().items()}
-    batch, _ = trainer.collect()
+    batch = trainer.collect()
     assert torch.equal(batch["action"], torch.zeros_like(batch["action"]))
     trainer.close()
     train(cfg, tmp_path / "run", progress=False)
@@ -303,3 +306,12 @@ def test_a_bad_critic_warmup_exits_2_and_writes_nothing(cli, tmp_path, args, mes
     r = cli("train", "--method", "global", "--iterations", "1", *args, "--run-dir", str(run_dir))
     assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert not run_dir.exists()
+
+
+def test_wandb_keys_group_losses_reward_terms_and_rollout_charts():
+    from research.algos.run import wandb_key
+
+    assert wandb_key("policy_loss") == "losses/policy_loss"
+    assert wandb_key("ratio_dev_first_minibatch") == "losses/ratio_dev_first_minibatch"
+    assert wandb_key("reward_target_fixed") == "reward/target_fixed"
+    assert wandb_key("falls") == "charts/falls" and wandb_key("mean_step_reward") == "charts/mean_step_reward"
