@@ -20,6 +20,17 @@ The fourth panel is the committed default's training, its four stages end to end
 actor's std reset to 0.3), from ``data/fig_6_default_chain.csv``, written by ``fig_6.py
 --collect-chain A0,B0,C0,D0[;A1,B1,C1,D1...]`` (one chain of run dirs per training seed, in
 stage order).
+
+**Beside every curve, what learning adds** (issue 30): runs trained with the named experiments
+(``research/algos/experiments.py``, ``reproduce.py --retrain``) also write ``eval.csv`` (the
+deterministic policy on fixed trials, ``analysis.training.evaluate``), and the experiments
+marked ``baseline`` have a core-only run (zero residual, no update, the same seeds and
+collection). ``fig_6.py --collect-runs RUNS`` writes every CSV from such a runs folder: the
+training rewards with the core-only runs as ``<method>_core_only``, ``fig_6_eval.csv`` (the
+evaluations), and the chain's two files. Where the evaluation files exist, a second row of
+panels draws the evaluation's speed error and falls against iterations, the core's own
+result on the same trials as a dashed line: a curve that does not leave that line learned
+nothing the core does not already do.
 """
 
 from __future__ import annotations
@@ -40,13 +51,20 @@ DATA = Path(__file__).resolve().parent / "data" / "fig_6_training.csv"
 CHAIN_DATA = DATA.with_name("fig_6_default_chain.csv")
 CHAIN_STAGES = ("statures", "steered", "pushes", "explore")
 """The stages of the committed default's chain (``reproduce.py``'s ``RETRAIN``: ``global_sym_*``)."""
+EVAL_DATA = DATA.with_name("fig_6_eval.csv")
+CHAIN_EVAL_DATA = DATA.with_name("fig_6_default_chain_eval.csv")
 FIRST_PANEL = ("local", "global")
 COLUMNS = ("method", "seed", "iteration", "env_steps", "mean_step_reward", "mean_speed_error_mps", "falls")
+RUN_CHAIN = ("global_sym_statures", "global_sym_steered", "global_sym_pushes", "global_sym_explore")
+"""The experiments of the committed default's chain (``CHAIN_STAGES``), in order."""
+ABLATION_ARMS = {"local": "local", "global": "global_1.8m_ablation"}
+"""Fig. 6's first panel: the local-vs-global ablation's experiments (1.8 m, 1.0 m/s)."""
 
 
-def collect(run_dirs: list[Path], out: Path = DATA) -> Path:
-    """Write the tidy CSV from training runs (their config.json and progress.csv)."""
-    rows = []
+def collect(run_dirs: list[Path], out: Path = DATA, eval_out: Path | None = None) -> Path:
+    """Write the tidy CSV from training runs (their config.json and progress.csv), and with
+    ``eval_out`` their eval.csv rows there."""
+    rows, evals = [], []
     for d in run_dirs:
         cfg = migrate(json.loads((d / "config.json").read_text()))  # runs of either layout
         method = cfg["method"] or f"gym:{cfg['gym']}"
@@ -56,40 +74,82 @@ def collect(run_dirs: list[Path], out: Path = DATA) -> Path:
             method = f"{method}_extended"
         if len(cfg["env"]["heights_m"]) > 1:
             method = f"{method}_mixed_statures"
+        if cfg.get("core_only"):
+            method = f"{method}_core_only"
         with (d / "progress.csv").open() as f:
             for r in csv.DictReader(f):
                 rows.append([method, cfg["seed"], *(r[c] for c in COLUMNS[2:])])
+        if eval_out is not None and (d / "eval.csv").exists():
+            with (d / "eval.csv").open() as f:
+                evals.extend({"method": method, "seed": cfg["seed"], **r} for r in csv.DictReader(f))
     out.parent.mkdir(parents=True, exist_ok=True)
     with out.open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(COLUMNS)
         w.writerows(rows)
+    if eval_out is not None and evals:
+        _write_dicts(eval_out, evals)
     return out
 
 
+def _write_dicts(path: Path, rows: list[dict]) -> Path:
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    return path
+
+
+def collect_runs(runs: Path) -> list[Path]:
+    """Every Fig. 6 CSV from a folder of ``reproduce.py --retrain`` runs (``experiments.run_dir``
+    names): the ablation's arms with their core-only runs, and the default chain, one chain per
+    seed of its final stage (the earlier stages' first seed)."""
+    from research.algos import experiments
+
+    dirs = [experiments.run_dir(runs, name, seed, core)
+            for name in ABLATION_ARMS.values() for seed in experiments.EXPERIMENTS[name].seeds
+            for core in (False, True)]
+    dirs = [d for d in dirs if (d / "progress.csv").exists()]
+    if not dirs:
+        raise FileNotFoundError(f"no ablation runs under {runs} (reproduce.py --retrain writes them)")
+    written = [collect(dirs, DATA, EVAL_DATA)]
+    first = [experiments.run_dir(runs, n, experiments.EXPERIMENTS[n].seeds[0]) for n in RUN_CHAIN[:-1]]
+    final = RUN_CHAIN[-1]
+    chains = [[*first, experiments.run_dir(runs, final, s)] for s in experiments.EXPERIMENTS[final].seeds]
+    chains = [c for c in chains if all((d / "progress.csv").exists() for d in c)]
+    if chains:
+        written.append(collect_chain(chains))
+    return written
+
+
 def collect_chain(chains: list[list[Path]], out: Path = CHAIN_DATA) -> Path:
-    """Write the default chain's CSV: per training seed, its stages' rows end to end, the
-    iteration and env-step counts running on across the stages."""
-    rows = []
+    """Write the default chain's CSV: per chain, its stages' rows end to end, the iteration and
+    env-step counts running on across the stages, the chain named by its final stage's seed
+    (the earlier stages may be shared); their eval.csv rows likewise to ``<out>_eval.csv``."""
+    rows, evals = [], []
     for dirs in chains:
         if len(dirs) != len(CHAIN_STAGES):
             raise ValueError(f"a chain is {len(CHAIN_STAGES)} run dirs ({', '.join(CHAIN_STAGES)}), got {len(dirs)}")
-        seeds = {json.loads((d / "config.json").read_text())["seed"] for d in dirs}
-        if len(seeds) != 1:
-            raise ValueError(f"the run dirs of one chain have training seeds {sorted(seeds)}")
+        seed = json.loads((dirs[-1] / "config.json").read_text())["seed"]  # the final stage's seed names the chain
         it0 = steps0 = 0
         for stage, d in zip(CHAIN_STAGES, dirs):
             with (d / "progress.csv").open() as f:
                 progress = list(csv.DictReader(f))
             for r in progress:
-                rows.append([stage, *seeds, it0 + int(r["iteration"]), steps0 + int(r["env_steps"]),
+                rows.append([stage, seed, it0 + int(r["iteration"]), steps0 + int(r["env_steps"]),
                              *(r[c] for c in COLUMNS[4:])])
+            if (d / "eval.csv").exists():
+                with (d / "eval.csv").open() as f:
+                    evals.extend({**r, "stage": stage, "seed": seed, "iteration": it0 + int(r["iteration"]),
+                                  "env_steps": steps0 + int(r["env_steps"])} for r in csv.DictReader(f))
             it0 += int(progress[-1]["iteration"])
             steps0 += int(progress[-1]["env_steps"])
     with out.open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(("stage", *COLUMNS[1:]))
         w.writerows(rows)
+    if evals:
+        _write_dicts(out.with_name(out.stem + "_eval.csv"), evals)
     return out
 
 
@@ -141,21 +201,60 @@ def load(path: Path = DATA) -> dict[str, dict[str, np.ndarray]]:
     return out
 
 
-def draw(out: Path, path: Path = DATA, chain_path: Path = CHAIN_DATA) -> Path:
+def _read_optional(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    with path.open() as f:
+        return list(csv.DictReader(f))
+
+
+def _eval_panels(ax_speed, ax_falls, rows: list[dict], group: str, title: str) -> None:
+    """The evaluation's speed error and falls per ``group`` value (method or stage), mean over
+    seeds shaded min-max; a ``*_core_only`` group as the dashed core level."""
+    for i, name in enumerate(sorted({r[group] for r in rows})):
+        sub = [r for r in rows if r[group] == name]
+        seeds, k, grab = _per_seed(sub)
+        if k == 0:
+            continue
+        it = grab("iteration")[0]
+        falls = grab("eval_walk_falls") + grab("eval_push_falls")
+        core = name.endswith("_core_only")
+        base = name.removesuffix("_core_only")
+        color = style.color(base) if base in FIRST_PANEL else f"C{i}"
+        for ax, v in ((ax_speed, grab("eval_speed_error_mps")), (ax_falls, falls)):
+            if core:
+                ax.axhline(float(v.mean()), color=color, ls="--", lw=1.2, label=f"{base}: the core alone")
+            else:
+                _band(ax, it, v, color, _seeds_label(name, seeds))
+    ax_speed.set(xlabel="iteration", ylabel="|speed - command| (m/s)", title=f"{title}: evaluation speed error")
+    ax_falls.set(xlabel="iteration", ylabel="seeds fallen (of 14)", title=f"{title}: evaluation falls (walk + 300 N)")
+
+
+def draw(out: Path, path: Path = DATA, chain_path: Path = CHAIN_DATA, eval_path: Path = EVAL_DATA,
+         chain_eval_path: Path = CHAIN_EVAL_DATA) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     data = load(path)
-    fig, ((ax1, ax2), (ax3, ax4)) = plt.subplots(2, 2, figsize=(12, 7.6))
-    colors = iter(["#9467bd", "#ff7f0e", "#8c564b", "#17becf"])
+    evals, chain_evals = _read_optional(eval_path), _read_optional(chain_eval_path)
+    rows = 4 if evals or chain_evals else 2
+    fig, axes = plt.subplots(rows, 2, figsize=(12, 3.8 * rows), squeeze=False)
+    (ax1, ax2), (ax3, ax4) = axes[0], axes[1]
+    colors = iter(["#9467bd", "#ff7f0e", "#8c564b", "#17becf", "#7f7f7f", "#bcbd22"])
+    drawn = {}
     for method, d in data.items():
         it = d["iteration"]
-        color = style.color(method) if method in FIRST_PANEL else next(colors)
-        first = ax1 if method in FIRST_PANEL else ax2
+        base = method.removesuffix("_core_only")
+        color = drawn.get(base) or (style.color(base) if base in FIRST_PANEL else next(colors))
+        drawn[base] = color
+        first = ax1 if base in FIRST_PANEL else ax2
         for ax, key in ((first, "reward"), (ax3, "speed_error")):
-            _band(ax, it, d[key], color, _seeds_label(method, d["seeds"]))
+            if method.endswith("_core_only"):  # the no-learning baseline: the same collection, zero residual
+                ax.plot(it, d[key].mean(0), color=color, ls="--", lw=1.0, label=f"{base}: core alone")
+            else:
+                _band(ax, it, d[key], color, _seeds_label(method, d["seeds"]))
     local = data.get("local")
     if local is not None:  # the local method's foot-placement blocks (schedule_block 25: 1-25, 51-75, ...)
         block = 25
@@ -167,10 +266,13 @@ def draw(out: Path, path: Path = DATA, chain_path: Path = CHAIN_DATA) -> Path:
     ax2.set(xlabel="iteration", ylabel="average reward per step", title="Global: other arms")
     ax3.set(xlabel="iteration", ylabel="|speed - target| (m/s)", title="Speed error during training")
     _draw_chain(ax4, chain_path)
-    for ax in (ax1, ax2, ax3, ax4):
+    if rows == 4:
+        _eval_panels(axes[2][0], axes[3][0], evals, "method", "Local vs global")
+        _eval_panels(axes[2][1], axes[3][1], chain_evals, "stage", "The committed chain")
+    for ax in axes.flat:
         ax.grid(alpha=0.3)
         if ax.lines:
-            ax.legend(loc="upper right" if ax is ax3 else "lower right", fontsize=7)
+            ax.legend(loc="upper right" if ax is ax3 else "best", fontsize=7)
     fig.tight_layout()
     out = style.save(fig, out)
     plt.close(fig)
@@ -180,11 +282,19 @@ def draw(out: Path, path: Path = DATA, chain_path: Path = CHAIN_DATA) -> Path:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--collect", help="comma-separated training run dirs to write the CSV from")
-    parser.add_argument("--collect-chain", help="the default chain's run dirs: A,B,C,D per training seed, seeds ';'-separated")
+    parser.add_argument("--collect-runs", type=Path, metavar="RUNS",
+                        help="a reproduce.py --retrain runs folder: write every CSV (rewards, evaluations, chain)")
+    parser.add_argument("--collect-chain",
+                        help="the default chain's run dirs: A,B,C,D per training seed, seeds ';'-separated")
     parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "figures" / "fig_6.png")
     args = parser.parse_args(argv)
     if args.collect:
         print(f"wrote {collect([Path(p) for p in args.collect.split(',')])}")
+    if args.collect_runs:
+        try:
+            print("wrote " + ", ".join(str(p) for p in collect_runs(args.collect_runs)))
+        except FileNotFoundError as e:
+            parser.error(str(e))
     if args.collect_chain:
         chains = [[Path(p) for p in chain.split(",")] for chain in args.collect_chain.split(";") if chain]
         try:

@@ -176,31 +176,63 @@ def test_train_action_space_choices_are_the_trainers():
     assert tuple(action.choices) == ACTION_SPACES
 
 
+def _fake_run(d, seed, iterations, method="global", core_only=False, evals=()):
+    """A run dir as a trainer leaves it: config.json, progress.csv and eval.csv rows at ``evals``."""
+    d.mkdir(parents=True)
+    (d / "config.json").write_text(json.dumps({"seed": seed, "method": method, "preset": "paper",
+                                               "core_only": core_only, "env": {"heights_m": [1.8]}}))
+    lines = ["iteration,env_steps,mean_step_reward,mean_speed_error_mps,falls"]
+    lines += [f"{k},{k * 5120},{0.1 * k},0.2,0" for k in range(1, iterations + 1)]
+    (d / "progress.csv").write_text("\n".join(lines) + "\n")
+    if evals:
+        lines = ["iteration,env_steps,eval_speed_error_mps,eval_walk_falls,eval_push_falls"]
+        lines += [f"{k},{k * 5120},{0.3 - 0.01 * k * (not core_only)},0,{2 * core_only}" for k in evals]
+        (d / "eval.csv").write_text("\n".join(lines) + "\n")
+    return d
+
+
 def test_fig_6_chains_the_default_stages_end_to_end(tmp_path):
     sys.path.insert(0, str(ROOT / "paper_figures"))
     import fig_6
 
-    def fake_run(name, seed, iterations):
-        d = tmp_path / name
-        d.mkdir()
-        (d / "config.json").write_text(json.dumps({"seed": seed}))
-        lines = ["iteration,env_steps,mean_step_reward,mean_speed_error_mps,falls"]
-        lines += [f"{k},{k * 5120},{0.1 * k},0.2,0" for k in range(1, iterations + 1)]
-        (d / "progress.csv").write_text("\n".join(lines) + "\n")
-        return d
-
-    chain = [fake_run(f"s0_{stage}", 0, n) for stage, n in zip(fig_6.CHAIN_STAGES, (3, 2, 4, 2))]
+    chain = [_fake_run(tmp_path / f"s0_{stage}", 0, n, evals=(0, n))
+             for stage, n in zip(fig_6.CHAIN_STAGES, (3, 2, 4, 2))]
     out = fig_6.collect_chain([chain], tmp_path / "chain.csv")
     rows = list(csv.DictReader(out.open()))
     assert [int(r["iteration"]) for r in rows] == list(range(1, 12))  # 3 + 2 + 4 + 2, running on
     assert [r["stage"] for r in rows] == ["statures"] * 3 + ["steered"] * 2 + ["pushes"] * 4 + ["explore"] * 2
     assert int(rows[-1]["env_steps"]) == 11 * 5120
+    evals = list(csv.DictReader((tmp_path / "chain_eval.csv").open()))
+    assert [int(r["iteration"]) for r in evals] == [0, 3, 3, 5, 5, 9, 9, 11]  # each stage's 0 is where the last ended
     with pytest.raises(ValueError, match="a chain is 4 run dirs"):
         fig_6.collect_chain([chain[:2]], tmp_path / "bad.csv")
-    other_seed = fake_run("s1_pushes", 1, 4)
-    with pytest.raises(ValueError, match="training seeds"):
-        fig_6.collect_chain([[chain[0], chain[1], other_seed, chain[3]]], tmp_path / "bad.csv")
-    assert fig_6.draw(tmp_path / "f.png", chain_path=out).is_file()
+    branch = _fake_run(tmp_path / "s1_explore", 1, 2)  # the final stage's seeds share the earlier stages
+    again = list(csv.DictReader(fig_6.collect_chain([chain, [*chain[:3], branch]], tmp_path / "two.csv").open()))
+    assert {r["seed"] for r in again} == {"0", "1"}
+    assert fig_6.draw(tmp_path / "f.png", chain_path=out, chain_eval_path=tmp_path / "chain_eval.csv").is_file()
+
+
+def test_fig_6_collects_a_retrain_folder_with_its_core_only_baselines(tmp_path, monkeypatch):
+    sys.path.insert(0, str(ROOT / "paper_figures"))
+    import fig_6
+
+    from research.algos import experiments
+
+    runs = tmp_path / "runs"
+    for name, method in (("local", "local"), ("global_1.8m_ablation", "global")):
+        for core in (False, True):
+            _fake_run(experiments.run_dir(runs, name, 0, core), 0, 4, method, core, evals=(0, 2, 4))
+    monkeypatch.setattr(fig_6, "DATA", tmp_path / "t.csv")
+    monkeypatch.setattr(fig_6, "EVAL_DATA", tmp_path / "e.csv")
+    written = fig_6.collect_runs(runs)
+    assert written == [tmp_path / "t.csv"]  # no chain runs here
+    methods = {r["method"] for r in csv.DictReader((tmp_path / "t.csv").open())}
+    assert methods == {"local", "local_core_only", "global", "global_core_only"}
+    evals = list(csv.DictReader((tmp_path / "e.csv").open()))
+    assert len(evals) == 12 and {r["method"] for r in evals} == methods
+    assert fig_6.draw(tmp_path / "f.png", path=tmp_path / "t.csv", eval_path=tmp_path / "e.csv").is_file()
+    with pytest.raises(FileNotFoundError, match="no ablation runs"):
+        fig_6.collect_runs(tmp_path / "empty")
 
 
 @pytest.mark.parametrize(

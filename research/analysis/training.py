@@ -85,3 +85,25 @@ def reward_milestone(path: str | Path, fraction: float = 0.9, key: str = "mean_s
     k = int(reached[0])
     return {"final": round(final, 5), "first": round(float(r[0]), 5), "level": round(float(level), 5),
             "iteration": rows[k]["iteration"], "env_steps": rows[k]["env_steps"], "wall_s": rows[k]["wall_s"]}
+
+
+def eval_milestone(run_eval: list[dict], core_eval: list[dict], key: str = "eval_speed_error_mps",
+                   fraction: float = 0.9) -> dict:
+    """When a run's evaluation ``key`` (lower is better: a speed error, falls) had improved on
+    the core's by ``fraction`` of the run's final improvement: the core's value is the mean of
+    ``core_eval``'s rows (its core-only run's eval.csv: the same trials at every row), the final
+    improvement the mean over the last 10% of ``run_eval``'s rows after its first (iteration 0,
+    the untrained policy). ``iteration`` None: the run never improved on the core (its final
+    value is not below the core's)."""
+    core = float(np.mean([r[key] for r in core_eval]))
+    rows = [r for r in run_eval if r["iteration"] > 0]
+    if not rows:
+        raise ValueError("the run has no evaluation after iteration 0")
+    values = np.array([r[key] for r in rows])
+    final = float(values[-max(1, len(values) // 10):].mean())
+    out = {"key": key, "core": round(core, 5), "final": round(final, 5), "iteration": None, "env_steps": None}
+    if not final < core:
+        return out
+    level = core - fraction * (core - final)
+    k = int(np.flatnonzero(values <= level)[0])
+    return {**out, "level": round(level, 5), "iteration": rows[k]["iteration"], "env_steps": rows[k]["env_steps"]}

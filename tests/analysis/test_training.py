@@ -1,5 +1,5 @@
 from research.algos.train import CSV_COLUMNS, _append_csv
-from research.analysis.training import reward_milestone
+from research.analysis.training import eval_milestone, reward_milestone
 
 
 def test_reward_milestone_finds_the_first_iteration_at_90_percent(tmp_path):
@@ -11,3 +11,14 @@ def test_reward_milestone_finds_the_first_iteration_at_90_percent(tmp_path):
     m = reward_milestone(path)
     assert m["final"] == 1.0 and m["level"] == -1.0 + 0.9 * 2.0
     assert m["iteration"] == 4 and m["env_steps"] == 400  # 0.85 >= 0.8, 0.5 is not
+
+
+def test_the_evaluation_milestone_is_measured_from_the_core_not_from_the_first_iteration():
+    core = [{"iteration": i, "env_steps": 0, "eval_speed_error_mps": 0.2} for i in (0, 50, 100)]
+    errors = [0.2, 0.25, 0.18, 0.12, 0.10, 0.10, 0.10]  # iteration 0 is the core itself
+    run = [{"iteration": 50 * i, "env_steps": 5000 * i, "eval_speed_error_mps": e} for i, e in enumerate(errors)]
+    m = eval_milestone(run, core)
+    assert m["core"] == 0.2 and m["final"] == 0.1 and m["level"] == 0.2 - 0.9 * 0.1
+    assert m["iteration"] == 200 and m["env_steps"] == 20000  # 0.12 > 0.11; 0.10 <= 0.11
+    worse = [{**r, "eval_speed_error_mps": 0.3} for r in run]
+    assert eval_milestone(worse, core)["iteration"] is None  # no improvement on the core: no milestone
