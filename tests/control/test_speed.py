@@ -17,6 +17,10 @@ from research.envs.exo_env import CONTROL_DT, EnvConfig, ExoBipedEnv
 KEYS = ("q_target", "qd_target", "tau_ff", "kp", "kd")
 REFERENCE = Path(__file__).with_name("data") / "core_actions_46ee243.npz"
 """The actions of the core before speed regulation existed (commit 46ee243, ``record()``)."""
+PARAMS_46EE243 = load_params("core-clipped", Path(__file__).with_name("data") / "core_1.8m_46ee243.json")
+"""That core's parameter file (the committed one of commit 46ee243, without a ``speed`` block)."""
+OFF = replace(load_params("core-clipped"), speed=sp.SpeedParams())
+"""The committed parameters with every speed-regulation term off."""
 PROBE_BEST = sp.SpeedParams(ramp_mps2=0.3, force_gain_n_s_per_m=1000.0, force_max_n=250.0,
                             swing_shortening_s_per_mps=0.30, fast_hip_y_kd_scale=0.0, fast_torso_lean_rad=0.078)
 """The settings of ``shared/probes/speed_ceiling``'s best (probe_ctrl_v2), with a ramp instead of its time gate."""
@@ -27,7 +31,7 @@ def record(ctrl=None, ticks: int = 40) -> dict[str, np.ndarray]:
     at 0.7 / 1.0 / 1.3 m/s from a 0.2 m/s launch, seed 7."""
     env = ExoBipedEnv(EnvConfig(num_envs=3, heights_m=(1.6, 1.8, 2.0), target_speeds_mps=(0.7, 1.0, 1.3),
                                 init_forward_speed_mps=(0.2, 0.2)), seed=7)
-    ctrl = ctrl or CoreController([1.6, 1.8, 2.0], load_params("core-clipped"))
+    ctrl = ctrl or CoreController([1.6, 1.8, 2.0], PARAMS_46EE243)
     obs = env.reset()
     state = ctrl.initial_state(obs)
     out = {k: [] for k in KEYS}
@@ -41,11 +45,11 @@ def record(ctrl=None, ticks: int = 40) -> dict[str, np.ndarray]:
 
 
 def test_regulation_off_is_the_core_of_today_bitwise(monkeypatch):
-    """The committed parameters (every term off) never call the module and give the recorded
-    actions of the core before it: to the bit on a CPU that rounds float32 as the recording's
+    """The parameters of the core before it (every term off) never call the module and give the
+    recorded actions of that core: to the bit on a CPU that rounds float32 as the recording's
     did (this project's machines), within 1e-4 on one that does not (another BLAS or vector
     width changes the last bits, and 40 closed-loop ticks carry them on)."""
-    assert not any(load_params().speed.terms().values())
+    assert not any(PARAMS_46EE243.speed.terms().values())
 
     def forbidden(*args, **kwargs):
         raise AssertionError("speed regulation called while off")
@@ -64,7 +68,7 @@ def test_terms_at_zero_strength_leave_the_actions_bitwise():
     idle = sp.SpeedParams(ramp_mps2=0.5, force_gain_n_s_per_m=1000.0, force_max_n=0.0,
                           swing_shortening_s_per_mps=1e-9, max_swing_shortening_s=0.0,
                           fast_hip_y_kd_scale=1.0 - 1e-9, fast_full_mps=1e9, fast_torso_lean_rad=1e-30)
-    params = replace(load_params("core-clipped"), speed=idle)
+    params = replace(PARAMS_46EE243, speed=idle)
     assert all(params.speed.terms().values())
     got, want = record(CoreController([1.6, 1.8, 2.0], params), ticks=25), record(ticks=25)
     for k in KEYS:
@@ -137,7 +141,7 @@ def _single_support(speed_mps: float, params):
 def test_the_cadence_schedule_shortens_the_swing_above_the_fast_speed(speed_mps, shorter_s):
     """0.3 s per m/s of command above 1.0 m/s, at most 0.1 s: the tick's swing duration and its
     trajectory are those of a core whose nominal swing is that much shorter."""
-    base = load_params("core-clipped")
+    base = OFF
     cadence = replace(base, speed=sp.SpeedParams(swing_shortening_s_per_mps=0.3, max_swing_shortening_s=0.1))
     ctrl, obs, state = _single_support(speed_mps, cadence)
     obs["target_speed"][:] = speed_mps
@@ -173,7 +177,7 @@ def test_the_reference_ramps_from_the_launch_to_the_command_and_follows_a_change
 def test_the_controller_carries_the_ramp_and_the_terms_follow_it():
     """In the tick: the state's reference starts at the launch speed and reaches the command at
     the ramp's rate; the hip-y damping and the lean follow it in, the hip-x damping stays."""
-    params = replace(load_params("core-clipped"), speed=replace(PROBE_BEST, ramp_mps2=1.0))
+    params = replace(OFF, speed=replace(PROBE_BEST, ramp_mps2=1.0))
     env = ExoBipedEnv(EnvConfig(num_envs=1, target_speeds_mps=(1.3,), init_forward_speed_mps=(0.2, 0.2)), seed=5)
     ctrl = CoreController([1.8], params)
     obs = env.reset()
@@ -201,7 +205,7 @@ def test_the_virtual_force_enters_only_the_stance_knee_and_ankle_in_single_suppo
     its limit)."""
     from research.control.core import quat_to_mat
 
-    base = load_params("core-clipped")
+    base = OFF
     forced = replace(base, speed=sp.SpeedParams(force_gain_n_s_per_m=1000.0, force_max_n=60.0))
     ctrl, obs, state = _single_support(1.3, forced)
     obs["target_speed"][:] = 1.3
@@ -231,7 +235,7 @@ def test_the_virtual_force_enters_only_the_stance_knee_and_ankle_in_single_suppo
 def test_the_compiled_tick_with_regulation_equals_the_eager_one():
     """compile=True with every term on (the ramp reaching 1.3 m/s within the walk): the eager
     tick's commands and reference, to float32 round-off (the tolerances of test_core's)."""
-    params = replace(load_params("core-clipped"), speed=replace(PROBE_BEST, ramp_mps2=2.0))
+    params = replace(OFF, speed=replace(PROBE_BEST, ramp_mps2=2.0))
     env = ExoBipedEnv(EnvConfig(num_envs=2, target_speeds_mps=(1.0, 1.3), init_forward_speed_mps=(0.2, 0.2)), seed=3)
     eager, compiled = CoreController(env.heights, params), CoreController(env.heights, params, compile=True)
     obs = env.reset()
