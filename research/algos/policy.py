@@ -39,8 +39,8 @@ def load_policy_file(path: str | Path) -> dict:
     if not path.is_file():
         raise CheckpointError(f"no policy checkpoint at {path}")
     try:
-        data = torch.load(path, weights_only=False, map_location="cpu")
-    except Exception as e:  # a truncated or foreign file
+        data = torch.load(path, weights_only=True, map_location="cpu")  # tensors, dicts and numbers only
+    except Exception as e:  # a truncated or foreign file, or one that would run code when unpickled
         raise CheckpointError(f"cannot read the policy checkpoint {path}: {e}") from None
     if not isinstance(data, dict) or not ({"actor", "norm", "config"} <= set(data) or LOCAL_KEYS <= set(data)):
         raise CheckpointError(f"{path} is not a policy checkpoint (needs actor, norm and config)")

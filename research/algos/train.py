@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 import math
+import pickle
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -116,7 +117,10 @@ class Trainer(RunBase):
         if not path.is_file():
             raise RunError(f"--init-from: no checkpoint at {path}")
         try:
-            data = torch.load(path, weights_only=False, map_location="cpu")
+            try:  # a policy.pt loads safely; a run's checkpoint.pt holds numpy random states too
+                data = torch.load(path, weights_only=True, map_location="cpu")
+            except pickle.UnpicklingError:
+                data = torch.load(path, weights_only=False, map_location="cpu")
             self.actor.load_state_dict(grow_actions(data["actor"], self.actor.state_dict(), self.cfg.ppo.init_std))
             if self.cfg.restart_std is not None:
                 with torch.no_grad():
@@ -260,7 +264,7 @@ def resume(run_dir: str | Path, iterations: int | None = None, wandb_mode: str =
     until = iterations or cfg.iterations
     trainer = trainer_class(cfg)(replace(cfg, iterations=until), run_dir, wandb_mode=wandb_mode, progress=progress,
                                  fresh=False)
-    trainer.load(torch.load(ckpt, weights_only=False))
+    trainer.load(torch.load(ckpt, weights_only=False))  # the run's own file: numpy random states, the env's state
     trainer.evaluator = evaluator
     try:
         return trainer.run(until)

@@ -62,9 +62,9 @@ def evaluate(controller: str, checkpoint: str | Path | None = None, progress: bo
 def evaluate_policy_file(path: str | Path) -> dict:
     """``evaluate`` of a run's policy file (the run loop's evaluator, ``algos.run``): the global
     or the local controller, whichever the file holds."""
-    import torch
+    from research.algos.policy import load_policy_file
 
-    method = torch.load(path, weights_only=False, map_location="cpu").get("method", "global")
+    method = load_policy_file(path).get("method", "global")
     return evaluate(method, path)
 
 
