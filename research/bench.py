@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -143,6 +144,10 @@ def bench_train(num_envs: int = 256, iterations: int = 4, compile_controller: bo
     train_vs_env: their ratio (the goal: >= 0.7).
     loop_collect_steps_per_s / collector_collect_steps_per_s: collection alone, by the
         trainer's plain batched loop and by TorchRL's ``Collector`` (``collector=True``).
+    update_gflops: the update's achieved rate, its matrix-product FLOPs (``update_flops``) over
+        its time; matmul_peak_gflops: a float32 (or, with ``bf16_update``, bfloat16) matrix
+        product of the networks' layer shape on the same threads (``matmul_peak_gflops``);
+        update_vs_matmul_peak: their ratio.
     """
     import tempfile
 
@@ -164,6 +169,9 @@ def bench_train(num_envs: int = 256, iterations: int = 4, compile_controller: bo
         collector_rate = _bench_collector(trainer, iterations) if collector else None
         trainer.close()
     train_s = sum(r["collect_s"] + r["update_s"] for r in rows)
+    update_s = sum(r["update_s"] for r in rows) / iterations
+    update_gflops = update_flops(cfg.ppo) / update_s / 1e9
+    peak = matmul_peak_gflops(cfg.ppo, torch.bfloat16 if bf16_update else torch.float32)
     train_rate = iterations * cfg.ppo.frames_per_iteration / train_s
     env_rate = steps / env_s
     return {
@@ -176,7 +184,40 @@ def bench_train(num_envs: int = 256, iterations: int = 4, compile_controller: bo
         "loop_collect_steps_per_s": round(cfg.ppo.frames_per_iteration * iterations
                                           / sum(r["collect_s"] for r in rows), 1),
         "collector_collect_steps_per_s": collector_rate,
+        "update_gflops": round(update_gflops, 1), "matmul_peak_gflops": round(peak, 1),
+        "update_vs_matmul_peak": round(update_gflops / peak, 3),
     }
+
+
+def update_flops(p) -> float:
+    """Matrix-product FLOPs of one PPO update (``PPOConfig`` p) of the residual policy: per
+    minibatch, each network's forward (2 FLOPs per weight and sample) and backward (twice
+    that), actor and critic, on ``minibatch_size`` samples, ``minibatches_per_iteration`` times.
+    GAE's critic pass over the batch and the elementwise work are left out (a lower bound)."""
+    from research.algos.residual import POLICY_INPUT_SIZE
+
+    def weights(out_size: int) -> int:
+        sizes = (POLICY_INPUT_SIZE, *p.hidden, out_size)
+        return sum(a * b for a, b in zip(sizes[:-1], sizes[1:]))
+
+    per_sample = 6 * (weights(6) + weights(1))
+    return float(per_sample * p.minibatch_size * p.minibatches_per_iteration)
+
+
+def matmul_peak_gflops(p, dtype=torch.float32, repeats: int = 50) -> float:
+    """GFLOP/s of a (minibatch x hidden) @ (hidden x hidden) product in ``dtype`` on torch's
+    threads: the rate the update's layers could reach on this machine, best of 3."""
+    a = torch.randn(p.minibatch_size, p.hidden[0]).to(dtype)
+    b = torch.randn(p.hidden[0], p.hidden[0]).to(dtype)
+    for _ in range(5):
+        a @ b
+    best = math.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        for _ in range(repeats):
+            a @ b
+        best = min(best, time.perf_counter() - t0)
+    return 2.0 * p.minibatch_size * p.hidden[0] ** 2 * repeats / best / 1e9
 
 
 def _bench_collector(trainer, batches: int) -> float:
