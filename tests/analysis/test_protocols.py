@@ -25,8 +25,9 @@ def test_an_escalation_stops_at_the_first_fall():
 
 
 def test_an_escalation_steps_the_force_and_ends_at_its_cap():
-    # 50 N then 75 N rearward: small pushes the core recovers from; the cap ends the trial.
-    esc = Escalation(first_n=50.0, step_n=25.0, max_n=75.0, settle_s=2.0, min_gap_s=1.0, hold_s=0.5, jitter_s=0.2)
+    # 50 N then 75 N rearward: small pushes the core recovers from; the cap ends the trial. The
+    # unpushed speed is measured once the commanded-speed ramp (speed.py) has reached 1.0 m/s.
+    esc = Escalation(first_n=50.0, step_n=25.0, max_n=75.0, settle_s=4.0, min_gap_s=1.0, hold_s=0.5, jitter_s=0.2)
     res = impact.run_escalation("core-clipped", [1.8], [-math.pi / 2], [0], esc, progress=False)
     assert res["outcome"].tolist() == ["cap"]
     assert res["max_force_survived_n"][0] == 75.0 and res["impacts_survived"][0] == 2

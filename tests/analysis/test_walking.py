@@ -39,8 +39,9 @@ def test_touchdown_target_error_measures_how_far_the_sole_lands_from_the_target(
     from dataclasses import replace
 
     from research.control.core import load_params
+    from research.control.speed import SpeedParams
 
-    base = load_params()
+    base = replace(load_params(), speed=SpeedParams())  # the metric's test, on the gait it was measured on
     # The committed swing leg's PD lags its trajectory and overshoots the target forward; the
     # full inverse-dynamics feedforward tracks it (measured, 20 s x 4 seeds: 9.3 cm and 1.8 cm).
     exact = replace(base, swing_inertia_ff=1.0)
