@@ -92,10 +92,13 @@ class LocalLayer:
         heights_m: (B,) statures.
         controller: ``core-clipped`` or ``raw-core`` (the core under the residuals).
         bounds: LocalBounds.
+        params: the core's ``CoreParams`` (default: the committed file's for ``controller``).
     """
 
-    def __init__(self, heights_m, controller: str = "core-clipped", bounds: LocalBounds = LocalBounds()):
-        self.core = CoreController(heights_m, load_params(controller))
+    def __init__(self, heights_m, controller: str = "core-clipped", bounds: LocalBounds = LocalBounds(),
+                 params=None):
+        self.params = load_params(controller) if params is None else params
+        self.core = CoreController(heights_m, self.params)
         self.batch, self.bounds = self.core.batch, bounds
 
     def initial_state(self, obs: TensorDict) -> ControllerState:

@@ -33,7 +33,7 @@ from __future__ import annotations
 import copy
 import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -183,7 +183,7 @@ class LocalTrainer(RunBase):
     def policy(self) -> dict:
         """What evaluation needs (``policy.LocalPolicy``): both actors, their normalisers, the config."""
         return {"method": "local", "config": self.cfg.to_dict(), "iteration": self.iteration,
-                "env_steps": self.env_steps,
+                "env_steps": self.env_steps, "core_params": asdict(self.layer.params),
                 **{f"{k}_{part}": getattr(net, part).state_dict() for k, net in self.nets.items()
                    for part in ("actor", "norm")}}
 

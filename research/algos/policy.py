@@ -16,6 +16,7 @@ from tensordict import TensorDict
 from research.algos.networks import ObsNorm, make_actor
 from research.algos.residual import POLICY_INPUT_SIZE, LayerState, ResidualLayer
 from research.algos.config import TrainConfig
+from research.control.core import PARAMS_DIR, CoreParams, load_params
 
 CHECKPOINT_DIR = Path(__file__).with_name("checkpoints")
 DEFAULT_CHECKPOINTS = {"global": CHECKPOINT_DIR / "global_sym_explore.pt", "local": CHECKPOINT_DIR / "local.pt"}
@@ -48,6 +49,17 @@ def load_policy_file(path: str | Path) -> dict:
 
 
 LOCAL_KEYS = {"step_actor", "step_norm", "stance_actor", "stance_norm", "config"}
+LEGACY_CORE_PARAMS = PARAMS_DIR / "core_1.8m_before_speed_regulation.json"
+"""The committed core parameters until 2026-12-21 (the speed regulation off): the core of the
+policy files that do not carry their own (``core_params``), which were trained on it."""
+
+
+def core_params(data: dict, controller: str):
+    """The core parameters a policy file's policy trained on: its ``core_params``, or for a file
+    from before they were stored, ``LEGACY_CORE_PARAMS``."""
+    if "core_params" in data:
+        return CoreParams.from_dict(dict(data["core_params"]))
+    return load_params(controller, LEGACY_CORE_PARAMS)
 
 
 def load_policy(heights_m, checkpoint: str | Path | None = None, method: str = "global"):
@@ -73,7 +85,8 @@ class GlobalPolicy:
         data = load_policy_file(self.checkpoint)
         cfg = TrainConfig.from_dict(data["config"])
         self.config, self.iteration = cfg, data.get("iteration")
-        self.layer = ResidualLayer(heights_m, cfg.controller, cfg.bounds, steer=cfg.steer, symmetric=cfg.symmetric)
+        self.layer = ResidualLayer(heights_m, cfg.controller, cfg.bounds, steer=cfg.steer, symmetric=cfg.symmetric,
+                                   params=core_params(data, cfg.controller))
         self.batch = self.layer.batch
         self.norm = ObsNorm(POLICY_INPUT_SIZE)
         self.norm.load_state_dict(data["norm"])
@@ -118,7 +131,7 @@ class LocalPolicy:
         data = load_policy_file(self.checkpoint)
         cfg = TrainConfig.from_dict(data["config"])
         self.config, self.iteration = cfg, data.get("iteration")
-        self.layer = LocalLayer(heights_m, cfg.controller, cfg.local_bounds)
+        self.layer = LocalLayer(heights_m, cfg.controller, cfg.local_bounds, params=core_params(data, cfg.controller))
         self.batch = self.layer.batch
         self.nets = {}
         for name, size, act in (("step", STEP_INPUT_SIZE, STEP_ACTION_SIZE), ("stance", STANCE_INPUT_SIZE,

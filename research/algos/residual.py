@@ -170,11 +170,13 @@ class ResidualLayer:
             in stance (the last tick's), the input is mirrored left-right and the action
             mirrored back (``mirror_input``, ``mirror_action``), so that one network serves both
             legs and the policy is left-right symmetric by construction.
+        params: the core's ``CoreParams`` (default: the committed file's for ``controller``).
     """
 
     def __init__(self, heights_m, controller: str = "core-clipped", bounds: ResidualBounds = ResidualBounds(),
-                 compile: bool = False, steer: float = 0.0, symmetric: bool = False):
-        self.core = CoreController(heights_m, load_params(controller), compile=compile)
+                 compile: bool = False, steer: float = 0.0, symmetric: bool = False, params=None):
+        self.params = load_params(controller) if params is None else params
+        self.core = CoreController(heights_m, self.params, compile=compile)
         self.batch, self.bounds, self.steer = self.core.batch, bounds, float(steer)
         self.symmetric = bool(symmetric)
 

@@ -27,7 +27,7 @@ import json
 import math
 import pickle
 import time
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -225,9 +225,12 @@ def trainer_class(cfg: TrainConfig):
 
 
 def policy_state(trainer: Trainer) -> dict:
-    """What evaluation needs: the actor, the frozen normaliser and the config."""
+    """What evaluation needs: the actor, the frozen normaliser, the config and the core's
+    parameters it trained on (``policy.core_params``)."""
+    layer = getattr(trainer.env, "layer", None)  # a gym task has no core
     return {"actor": trainer.actor.state_dict(), "norm": trainer.norm.state_dict(), "config": trainer.cfg.to_dict(),
-            "iteration": trainer.iteration, "env_steps": trainer.env_steps}
+            "iteration": trainer.iteration, "env_steps": trainer.env_steps,
+            **({"core_params": asdict(layer.params)} if layer is not None else {})}
 
 
 # ---- entry points -------------------------------------------------------------------------------

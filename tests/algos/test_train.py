@@ -315,3 +315,18 @@ def test_wandb_keys_group_losses_reward_terms_and_rollout_charts():
     assert wandb_key("ratio_dev_first_minibatch") == "losses/ratio_dev_first_minibatch"
     assert wandb_key("reward_target_fixed") == "reward/target_fixed"
     assert wandb_key("falls") == "charts/falls" and wandb_key("mean_step_reward") == "charts/mean_step_reward"
+
+
+def test_a_policy_runs_on_the_core_it_trained_on(tiny_run):
+    from dataclasses import asdict
+
+    from research.algos.policy import LEGACY_CORE_PARAMS, core_params
+    from research.control.core import load_params
+
+    data = torch.load(tiny_run / "policy.pt", weights_only=True)
+    assert data["core_params"] == asdict(load_params("core-clipped"))  # the committed core of its training
+    assert GlobalPolicy([1.8], tiny_run / "policy.pt").layer.params == load_params("core-clipped")
+    older = torch.load(CHECKPOINT_DIR / "global_sym_explore.pt", weights_only=True)  # from before they were kept
+    assert "core_params" not in older
+    assert core_params(older, "core-clipped") == load_params("core-clipped", LEGACY_CORE_PARAMS)
+    assert not any(core_params(older, "core-clipped").speed.terms().values())
