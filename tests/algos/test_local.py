@@ -168,6 +168,22 @@ def test_the_collection_sums_each_footsteps_travel_discounted_from_its_liftoff(t
     assert checked >= 6
 
 
+def test_the_local_core_only_baseline_walks_the_core_and_learns_nothing(tmp_path):
+    cfg = resolve("local", iterations=2, num_envs=2, steps_per_env=20, minibatches_per_iteration=1,
+                  minibatch_size=16, schedule_block=1, threads=1, core_only=True)
+    trainer = LocalTrainer(cfg, tmp_path, progress=False)
+    start = {k: {n: v.clone() for n, v in net.actor.state_dict().items()} for k, net in trainer.nets.items()}
+    commands = []
+    real_act = trainer.layer.act
+    trainer.layer.act = lambda obs, state, a_step, a_st: commands.append((a_step.abs().max(), a_st.abs().max())) \
+        or real_act(obs, state, a_step, a_st)
+    rows = [trainer.iterate(), trainer.iterate()]
+    assert all(float(a) == 0.0 and float(b) == 0.0 for a, b in commands)  # the core alone
+    for k, net in trainer.nets.items():
+        assert all(torch.equal(start[k][n], v) for n, v in net.actor.state_dict().items()), k
+    assert [r["phase"] for r in rows] == ["step", "stance"] and all(r["decisions"] == 0 for r in rows)
+
+
 def test_a_resumed_local_run_equals_the_uninterrupted_one(tmp_path):
     from research.algos.train import resume, train
 
