@@ -114,7 +114,7 @@ def recompute(only: list[str], controllers: list[str] | None) -> dict:
     return timings
 
 
-def retrain(runs: Path, names: list[str] | None = None) -> None:
+def retrain(runs: Path, names: list[str] | None = None, wandb_mode: str = "offline") -> None:
     """Train the experiments of ``experiments.CHAIN`` (or ``names``, in chain order) into
     ``runs``: every seed, and each ``baseline`` experiment's core-only runs, with the
     evaluation written every ``eval_every`` iterations; a run already there is resumed to its
@@ -135,9 +135,9 @@ def retrain(runs: Path, names: list[str] | None = None) -> None:
                 print(f"[retrain] {name} seed {seed}{' core-only' if core_only else ''} into {run_dir}", flush=True)
                 if (run_dir / "checkpoint.pt").exists():
                     if not done or done[-1] < cfg.iterations:
-                        resume(run_dir, cfg.iterations, wandb_mode="offline", evaluator=evaluate_policy_file)
+                        resume(run_dir, cfg.iterations, wandb_mode=wandb_mode, evaluator=evaluate_policy_file)
                 else:
-                    train(cfg, run_dir, wandb_mode="offline", evaluator=evaluate_policy_file)
+                    train(cfg, run_dir, wandb_mode=wandb_mode, evaluator=evaluate_policy_file)
         if exp.checkpoint is not None:
             for seed in exp.seeds:
                 target = exp.checkpoint if seed == exp.seeds[0] else exp.checkpoint.replace(".pt", f"_seed{seed}.pt")

@@ -253,3 +253,37 @@ def test_train_rejects_a_bad_push_sector_and_writes_nothing(cli, tmp_path, args,
             "--run-dir", str(tmp_path / "run"), *args)
     assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert not (tmp_path / "run").exists()
+
+
+def test_retrain_runs_the_chain_with_baselines_and_resumes_what_is_there(tmp_path, monkeypatch):
+    reproduce = _reproduce()
+    from research.algos import experiments, policy
+    from research.analysis import training
+
+    tiny = dict(method="global", preset="paper", num_envs=4, steps_per_env=6, minibatches_per_iteration=2,
+                minibatch_size=8, threads=1, eval_every=0)
+    chain = {"parent": experiments.Experiment({**tiny, "iterations": 2, "eval_every": 2}, checkpoint="p.pt",
+                                              baseline=True),
+             "child": experiments.Experiment({**tiny, "iterations": 1}, parent="parent", seeds=(0, 1),
+                                             checkpoint="c.pt")}
+    monkeypatch.setattr(experiments, "EXPERIMENTS", chain)
+    monkeypatch.setattr(experiments, "CHAIN", tuple(chain))
+    monkeypatch.setattr(policy, "CHECKPOINT_DIR", tmp_path / "checkpoints")
+    monkeypatch.setattr(training, "EVAL_SECONDS", 0.5)
+    monkeypatch.setattr(training, "EVAL_SETTLE_S", 0.2)
+    (tmp_path / "checkpoints").mkdir()
+    runs = tmp_path / "runs"
+    reproduce.retrain(runs, wandb_mode="disabled")
+    assert sorted(p.name for p in runs.iterdir()) == ["child_seed0", "child_seed1", "parent_core_seed0", "parent_seed0"]
+    assert sorted(p.name for p in (tmp_path / "checkpoints").iterdir()) == ["c.pt", "c_seed1.pt", "p.pt"]
+    child = json.loads((runs / "child_seed1" / "config.json").read_text())
+    assert child["init_from"] == str(runs / "parent_seed0" / "checkpoint.pt") and child["seed"] == 1
+    assert json.loads((runs / "parent_core_seed0" / "config.json").read_text())["core_only"]
+    assert [r["iteration"] for r in csv.DictReader((runs / "parent_seed0" / "eval.csv").open())] == ["0", "2"]
+    # a second call resumes a run cut short and leaves the finished ones
+    cut = runs / "parent_seed0" / "progress.csv"
+    finished = (runs / "child_seed0" / "progress.csv").read_text()
+    monkeypatch.setitem(chain, "parent", experiments.Experiment({**tiny, "iterations": 3}, checkpoint="p.pt"))
+    reproduce.retrain(runs, ["parent", "child"], wandb_mode="disabled")
+    assert [r["iteration"] for r in csv.DictReader(cut.open())] == ["1", "2", "3"]
+    assert (runs / "child_seed0" / "progress.csv").read_text() == finished
