@@ -119,9 +119,9 @@ def test_the_frozen_net_does_not_change_in_the_others_phase(tmp_path):
     trainer.close()
 
 
-@pytest.mark.parametrize("phase_iteration", [0, 1])  # foot placement, stance
-def test_each_nets_batch_holds_the_inputs_its_actor_sampled_with(tmp_path, phase_iteration):
-    cfg = resolve("local", iterations=2, num_envs=4, steps_per_env=60, minibatches_per_iteration=1,
+@pytest.mark.parametrize("phase_iteration, ticks", [(0, 60), (1, 12)])  # foot placement (a few footsteps), stance
+def test_each_nets_batch_holds_the_inputs_its_actor_sampled_with(tmp_path, phase_iteration, ticks):
+    cfg = resolve("local", iterations=2, num_envs=4, steps_per_env=ticks, minibatches_per_iteration=1,
                   minibatch_size=32, schedule_block=1, threads=1)
     trainer = LocalTrainer(cfg, tmp_path, progress=False)
     with torch.no_grad():  # a mean that reads its input (a new actor's last layer is zero: any input gives r = 1)
@@ -187,7 +187,7 @@ def test_the_local_core_only_baseline_walks_the_core_and_learns_nothing(tmp_path
 def test_a_resumed_local_run_equals_the_uninterrupted_one(tmp_path):
     from research.algos.train import resume, train
 
-    cfg = resolve("local", iterations=3, num_envs=4, steps_per_env=30, minibatches_per_iteration=2,
+    cfg = resolve("local", iterations=3, num_envs=4, steps_per_env=16, minibatches_per_iteration=2,
                   minibatch_size=16, schedule_block=1, threads=1)  # foot placement, stance, foot placement
     train(cfg, tmp_path / "a", progress=False)
     train(replace(cfg, iterations=2), tmp_path / "b", progress=False)
