@@ -25,7 +25,7 @@ heading within the sole's torsional friction; the stance knee bears the body's w
 a Jacobian-transpose feedforward (``stance_knee_support``); the swing leg gets an
 inverse-dynamics feedforward (``swing_inertia_ff``); the core regulates its speed beyond
 Eq. 17 (``speed.py``: a stance-leg virtual force, a cadence, the stance hip-y damping and the
-torso lean by speed, off in the committed file). Experiments that did not earn their
+torso lean by speed, on in the committed file since 2026-12-21). Experiments that did not earn their
 place (push-off, an ankle spring, SIMBICON-like forward terms) are retired (``RETIRED``).
 
 Every float parameter may differ per env (``CoreController(heights, [params, ...])``), so
@@ -82,7 +82,7 @@ class CoreParams:
     gait: gait.GaitParams = field(default_factory=gait.GaitParams)
     """Phase timing."""
     speed: sp.SpeedParams = field(default_factory=sp.SpeedParams)
-    """Correction (off: every term at its neutral default, as in the committed file): speed
+    """Correction (off: every term at its neutral default; on in the committed file): speed
     regulation beyond Eq. 17 (``speed.py``): a reference speed ramping to the command, a
     stance-leg virtual force, a cadence, and the stance hip-y damping and torso lean by speed."""
     clip: bool = True

@@ -1,10 +1,10 @@
 """Speed regulation of the core (issue 29): what lets the core walk faster than about 1 m/s.
 
-The paper's core regulates speed only through Eq. 17's foot placement, and the committed core
-walks about 0.96 m/s whatever the command from 1.0 m/s up (the stance knee's extension is
-the gait's only energy source; the ankle rests at its stop). Four terms, each off at its
-neutral value (``SpeedParams``' defaults, and the committed ``params/core_1.8m.json``),
-read a reference speed ``v_ref`` that ramps towards the command:
+The paper's core regulates speed only through Eq. 17's foot placement, and without these terms
+the core walks about 0.96 m/s whatever the command from 1.0 m/s up (the stance knee's extension
+is the gait's only energy source; the ankle rests at its stop). Four terms, each off at its
+neutral value (``SpeedParams``' defaults; on in the committed ``params/core_1.8m.json`` since
+2026-12-21), read a reference speed ``v_ref`` that ramps towards the command:
 
 * **Reference** (the start): ``v_ref`` begins at the forward COM speed measured at the first
   tick (the launch, ``commands.LAUNCH_SPEED_MPS``, clamped to [0, command]) and moves
