@@ -50,3 +50,17 @@ def test_the_committed_file_of_an_experiment_was_trained_with_its_settings(name,
     env_keys = set(cfg.env.__dataclass_fields__) - CHANGED_SINCE_THE_COMMITTED_FILES - {"num_envs", "threads"}
     for key in sorted(env_keys):
         assert getattr(committed.env, key) == getattr(cfg.env, key), key
+
+
+def test_an_experiment_trains_from_the_command_line_with_its_settings(cli, small_ppo_updates, tmp_path):
+    run_dir = tmp_path / "runs" / "local_core_seed2"
+    r = cli("train", "--experiment", "local", "--seed", "2", "--core-only", "--iterations", "1", "--num-envs", "2",
+            "--steps-per-env", "4", "--threads", "1", "--eval-every", "0", "--run-dir", str(run_dir), "--wandb",
+            "disabled", "--no-progress", "--json")
+    assert r.returncode == 0, r.stderr
+    import json
+
+    config = json.loads((run_dir / "config.json").read_text())
+    assert config["method"] == "local" and config["seed"] == 2 and config["core_only"]
+    assert config["iterations"] == 1 and config["ppo"]["num_envs"] == 2  # the given flags over the experiment's
+    assert config["env"]["target_speed_range_mps"] == [1.0, 1.0]  # the local method's own env
