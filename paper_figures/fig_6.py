@@ -273,6 +273,9 @@ def draw(out: Path, path: Path = DATA, chain_path: Path = CHAIN_DATA, eval_path:
         ax.grid(alpha=0.3)
         if ax.lines:
             ax.legend(loc="upper right" if ax is ax3 else "best", fontsize=7)
+        else:
+            ax.text(0.5, 0.5, "no runs collected yet\n(reproduce.py --retrain, then fig_6.py --collect-runs)",
+                    transform=ax.transAxes, ha="center", va="center", fontsize=8, color="0.4")
     fig.tight_layout()
     out = style.save(fig, out)
     plt.close(fig)
