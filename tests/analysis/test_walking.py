@@ -35,6 +35,7 @@ def test_placement_saturation_is_measured_at_touchdown():
     assert res_low["placement_forward_m"] > 0.0
 
 
+@pytest.mark.slow  # two 5 s walks (12 s); the metric itself: test_metrics.py::test_drift_clearance_placement_and_landing
 def test_touchdown_target_error_measures_how_far_the_sole_lands_from_the_target():
     from dataclasses import replace
 
@@ -81,6 +82,7 @@ def test_per_env_target_speeds_and_their_length_check():
         ExoBipedEnv(EnvConfig(num_envs=3, target_speeds_mps=(0.7, 1.0)))
 
 
+@pytest.mark.slow  # a walk at three speeds (15 s); each measurement on a hand-made array: test_metrics.py
 def test_the_stance_legs_gait_measurements_are_reported():
     """The committed core's trace (shared/probes/speed_ceiling): the knee lands bent, the stance
     ankle rests at its stop, the trailing foot carries little in double support, and the
