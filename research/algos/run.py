@@ -57,7 +57,7 @@ class RunBase:
     """What both trainers share: train to an iteration, summarise, close. A subclass holds
     ``cfg``, ``run_dir``, ``progress``, ``iteration``, ``env_steps``, ``wall_s``, ``env``,
     ``wandb`` and ``log`` (``RunLog``) and defines ``iterate``, ``save`` and ``policy``. ``evaluator``:
-    a function of a policy file to a dict of measurements (``analysis.training.evaluator``), or
+    a function of a policy file to a dict of measurements (``analysis.training.evaluate_policy_file``), or
     None (no eval.csv)."""
 
     evaluator = None

@@ -163,7 +163,7 @@ class Trainer(RunBase):
 
     def save(self) -> None:
         _atomic_save(self.state(), self.run_dir / "checkpoint.pt")
-        policy = policy_state(self)
+        policy = self.policy()
         _atomic_save(policy, self.run_dir / "policy.pt")
         if self.iteration % self.cfg.save_every == 0:
             (self.run_dir / "policies").mkdir(exist_ok=True)
@@ -237,7 +237,8 @@ def policy_state(trainer: Trainer) -> dict:
 def train(cfg: TrainConfig, run_dir: str | Path, wandb_mode: str = "disabled", progress: bool = True,
           evaluator=None) -> dict:
     """A new run in ``run_dir`` (empty or absent) for ``cfg.iterations`` iterations;
-    ``evaluator`` (``analysis.training.evaluator``): the eval.csv measurements of a policy file."""
+    ``evaluator`` (``analysis.training.evaluate_policy_file``): the eval.csv measurements of a
+    policy file."""
     validate(cfg)
     run_dir = Path(run_dir)
     if (run_dir / "config.json").exists() or (run_dir / "checkpoint.pt").exists():

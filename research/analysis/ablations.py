@@ -33,10 +33,11 @@ from pathlib import Path
 
 import numpy as np
 
+from research.analysis import configs
 from research.analysis.training import reward_milestone
 from research.analysis.walking import Push, Trial, run_walk
 
-PUSH_DIRECTIONS = {"forward": math.pi / 2, "rearward": -math.pi / 2, "left": 0.0, "right": math.pi}
+PUSH_DIRECTIONS = configs.PUSH_DIRECTIONS
 PUSH_N, PUSH_SEEDS, PUSH_AFTER_S = 300.0, 6, 5.0
 WALK_SEEDS, WALK_S = 10, 60.0
 STATURES_M = (1.4, 1.5, 1.6, 1.7, 1.8, 1.9, 2.0, 2.1, 2.2)

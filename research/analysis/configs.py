@@ -31,6 +31,9 @@ PATH_LOOKAHEAD_M = 3.0
 """On a path, the target is the first waypoint this far ahead (m; training drew targets 3-6 m)."""
 STATURE_DIRECTIONS = {"forward": math.pi / 2, "rearward": -math.pi / 2, "lateral": 0.0}
 """Fig. 8's three directions (rad, Fig. 7 convention; lateral: towards the left)."""
+PUSH_DIRECTIONS = {"forward": math.pi / 2, "rearward": -math.pi / 2, "left": 0.0, "right": math.pi}
+"""The four directions of the 300 N push trials (rad, Fig. 7 convention): the ablations' and
+the training evaluation's."""
 MAX_SPEED_CMD_MPS = 2.0
 """The fastest speed a trial may command (m/s)."""
 MAX_PUSH_N = 2000.0

@@ -19,12 +19,12 @@ from pathlib import Path
 import numpy as np
 
 from research.algos.train import read_progress
-from research.analysis.configs import Push
+from research.analysis.configs import PUSH_DIRECTIONS, Push
 from research.analysis.walking import Trial, run_walk
 
 EVAL_SPEEDS_MPS = (0.7, 1.0, 1.3)
 """Commands of the unpushed evaluation trials (m/s)."""
-EVAL_PUSHES = {"forward": math.pi / 2, "rearward": -math.pi / 2, "left": 0.0, "right": math.pi}
+EVAL_PUSHES = PUSH_DIRECTIONS
 """Directions of the 300 N evaluation pushes (rad, Fig. 7's convention)."""
 EVAL_PUSH_N = 300.0
 EVAL_PUSH_AT_S = 4.0
@@ -37,8 +37,8 @@ EVAL_SETTLE_S = 4.0
 EVAL_COLUMNS = ("eval_speed_error_mps", *(f"eval_speed_error_{v:.1f}_mps" for v in EVAL_SPEEDS_MPS),
                 "eval_walk_falls", "eval_push_falls", *(f"eval_push_falls_{d}" for d in EVAL_PUSHES))
 """eval.csv's measurements (after ``iteration`` and ``env_steps``): the mean |speed - command|
-over the unpushed trials and per command (m/s; a fallen seed counts its speed before the
-fall), and the seeds that fell, unpushed and pushed (of ``EVAL_SEEDS`` x 3 and x 4)."""
+over the unpushed trials and per command (m/s; over the seeds that did not fall, NaN where
+every seed fell), and the seeds that fell, unpushed and pushed (of ``EVAL_SEEDS`` x 3 and x 4)."""
 
 
 def evaluate(controller: str, checkpoint: str | Path | None = None, progress: bool = False) -> dict:

@@ -73,10 +73,14 @@ def request(args: argparse.Namespace) -> TrainConfig:
         raise ConfigError("give --iterations K or --steps S")
     base = resolve(getattr(args, "method", None), getattr(args, "gym", None), getattr(args, "preset", None),
                    action_space=args.action_space)
-    cfg = from_flags(TrainConfig, args, base=base, exclude=CONFIG_CHOSEN_BY_HAND)
-    if not given("iterations"):
-        cfg = replace(cfg, iterations=-(-args.steps // cfg.ppo.frames_per_iteration))
-    return validate(cfg)
+    return validate(_length(from_flags(TrainConfig, args, base=base, exclude=CONFIG_CHOSEN_BY_HAND), args))
+
+
+def _length(cfg: TrainConfig, args: argparse.Namespace) -> TrainConfig:
+    """``cfg`` trained to --steps S (whole iterations) where --iterations is not given."""
+    if args.steps is None or hasattr(args, "iterations"):
+        return cfg
+    return replace(cfg, iterations=-(-args.steps // cfg.ppo.frames_per_iteration))
 
 
 def _experiment_request(args: argparse.Namespace) -> TrainConfig:
@@ -90,10 +94,7 @@ def _experiment_request(args: argparse.Namespace) -> TrainConfig:
                           + (", ".join(chosen) or "--action-space"))
     runs = args.runs or (str(Path(args.run_dir).parent) if args.run_dir else None)
     base = experiments.config(args.experiment, getattr(args, "seed", None), runs, getattr(args, "core_only", False))
-    cfg = from_flags(TrainConfig, args, base=base, exclude=CONFIG_CHOSEN_BY_HAND)
-    if args.steps is not None and not hasattr(args, "iterations"):
-        cfg = replace(cfg, iterations=-(-args.steps // cfg.ppo.frames_per_iteration))
-    return cfg
+    return _length(from_flags(TrainConfig, args, base=base, exclude=CONFIG_CHOSEN_BY_HAND), args)
 
 
 def _resume_iterations(args: argparse.Namespace, run_dir: Path) -> int | None:

@@ -67,7 +67,8 @@ OBS_SIZES = {
     "com_pos": 3, "com_vel": 3, "joint_pos": 12, "joint_vel": 12, "contact": 2,
     "contact_force": 2, "sole_pos": 6, "target_xy": 2, "target_speed": 1, "time": 1, "sole_grf": 6,
 }
-REWARD_TERMS = ("height", "target", "target_leg", "target_fixed", "speed", "speed_abs", "speed_tracking", "forward_travel", "torso_stability")
+REWARD_TERMS = ("height", "target", "target_leg", "target_fixed", "speed", "speed_abs", "speed_tracking",
+                "forward_travel", "torso_stability")
 
 
 def substeps(config: EnvConfig, timestep_s: float) -> int:
