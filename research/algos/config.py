@@ -223,6 +223,11 @@ class TrainConfig:
     threads: int = 2
     """CPU threads of the physics and of torch (1 lets two runs share a 2-core machine
     without their thread pools contending)."""
+    workers: int = field(default=1, metadata={"metavar": "K"})
+    """Collect in K worker processes of one thread each (TorchRL's ``MultiSyncCollector``;
+    ``algos.collect`` lists what changes: the normaliser frozen per batch, a resume restarts the
+    episodes); 1: the in-process loop. The global method; ``num_envs`` a multiple of K. Pays
+    on a machine with more cores than ``threads``."""
     steer: float = field(default=0.0, metadata={"metavar": "RATE"})
     """> 0: turn the core's walking heading towards the target at most this fast (rad/s;
     control.steering), in training and in every evaluation of the policy; 0: no steering."""
@@ -323,6 +328,16 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     for name in ("iterations", "save_every", "threads", "schedule_block"):
         if getattr(cfg, name) < 1:
             raise ConfigError(f"{field_flag(TrainConfig, name)} must be >= 1, got {getattr(cfg, name)}")
+    if cfg.workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {cfg.workers}")
+    if cfg.workers > 1:
+        if cfg.method != "global":
+            raise ConfigError(f"--workers {cfg.workers} collects for the global method; "
+                              + ("the local method alternates its two nets in one process" if cfg.method == "local"
+                                 else "a gym task trains in one process"))
+        if p.num_envs % cfg.workers:
+            raise ConfigError(f"--num-envs {p.num_envs} must be a multiple of --workers {cfg.workers} "
+                              "(each worker steps an equal share)")
     if cfg.steer < 0:
         raise ConfigError(f"--steer is a turn rate >= 0 rad/s, got {cfg.steer}")
     if cfg.restart_std is not None:

@@ -80,7 +80,8 @@ class RunBase:
     def close(self) -> None:
         if self.wandb is not None:
             self.wandb.finish()
-        self.env.close()
+        if self.env is not None:  # with --workers the envs live in the workers
+            self.env.close()
 
 
 LOSS_COLUMNS = ("policy_loss", "value_loss", "approx_kl", "clip_fraction", "entropy", "ratio_dev_first_minibatch")

@@ -17,7 +17,8 @@ A run directory holds::
     wandb/             the offline wandb run (``--wandb offline``; never the network)
 
 Collection is a plain batched rollout loop over the one batched env (``step_and_maybe_reset``):
-no per-env Python. Transitions whose env blew up numerically (``unstable``) are left out of
+no per-env Python. ``--workers K`` collects in K processes instead (``algos.collect``:
+TorchRL's ``MultiSyncCollector``; what it changes is listed there). Transitions whose env blew up numerically (``unstable``) are left out of
 the loss; they are truncations, so GAE does not carry values across them either.
 """
 
@@ -39,6 +40,7 @@ from research.algos.config import (ACTION_SPACES, METHODS, TrainConfig, resolve,
                                    validate)
 from research.algos.networks import ObsNorm, make_actor, make_critic
 from research.algos.residual import POLICY_INPUT_SIZE
+from research.control.core import load_params
 from research.algos.run import (CSV_COLUMNS, EPISODE_WINDOW, RunBase, RunError, RunLog,  # noqa: F401
                                 _append_csv, _atomic_save, _git_info, _wandb_run, exo_env_config, iteration_row,
                                 make_exo_env, peak_rss_mb, read_progress)
@@ -96,7 +98,10 @@ class Trainer(RunBase):
         torch.manual_seed(cfg.seed)
         np.random.seed(cfg.seed)
         torch.set_num_threads(cfg.threads)
-        self.env = make_env(cfg, cfg.seed)
+        # K worker processes own the envs (``algos.collect``, started at the first collection,
+        # after a resume has set the iteration); else the one env lives here.
+        self.env = make_env(cfg, cfg.seed) if cfg.workers == 1 else None
+        self.workers = None
         obs_size, act_size = _sizes(cfg, self.env)
         p = cfg.ppo
         self.norm = ObsNorm(obs_size)
@@ -108,8 +113,8 @@ class Trainer(RunBase):
         self.optimizer = ppo.make_optimizer(self.actor, self.critic, p)
         self.sampler = torch.Generator().manual_seed(cfg.seed + 1)
         self.iteration, self.env_steps, self.wall_s = 0, 0, 0.0
-        self.td = self.env.reset()
-        self.log = RunLog(self.env.batch_size)
+        self.td = self.env.reset() if self.env is not None else None
+        self.log = RunLog(self.env.batch_size if self.env is not None else (cfg.ppo.num_envs,))
         self.wandb = _wandb_run(cfg, self.run_dir, wandb_mode)
 
     def _init_from(self, path: str) -> None:
@@ -139,8 +144,8 @@ class Trainer(RunBase):
             "iteration": self.iteration, "env_steps": self.env_steps, "wall_s": self.wall_s,
             "actor": self.actor.state_dict(), "critic": self.critic.state_dict(), "norm": self.norm.state_dict(),
             "optimizer": self.optimizer.state_dict(), "torch_rng": torch.get_rng_state(),
-            "sampler_rng": self.sampler.get_state(), "td": self.td.clone(), **self.log.state(),
-            "env": self.env.snapshot() if hasattr(self.env, "snapshot") else None,
+            "sampler_rng": self.sampler.get_state(), "td": None if self.td is None else self.td.clone(),
+            **self.log.state(), "env": self.env.snapshot() if hasattr(self.env, "snapshot") else None,
         }
 
     def load(self, st: dict) -> None:
@@ -155,7 +160,7 @@ class Trainer(RunBase):
         if st["env"] is not None:
             self.env.restore(st["env"])
             self.td = st["td"]
-        else:  # a gymnasium task's state is not saved: its episodes restart
+        elif self.env is not None:  # a gymnasium task's state is not saved: its episodes restart
             self.td = self.env.reset()
 
     def policy(self) -> dict:
@@ -173,8 +178,10 @@ class Trainer(RunBase):
     def collect(self) -> TensorDict:
         """steps_per_env batched env steps with the current policy; the stacked batch [..., T]
         (the ticks' statistics in ``self.log``)."""
-        frames = []
         self.log.start()
+        if self.cfg.workers > 1:
+            return self._collect_in_workers()
+        frames = []
         td = self.td
         with torch.no_grad():
             for _ in range(self.cfg.ppo.steps_per_env):
@@ -190,6 +197,21 @@ class Trainer(RunBase):
                 self.log.observe(nxt)
         self.td = td
         return torch.stack(frames, dim=-1)
+
+    def _collect_in_workers(self) -> TensorDict:
+        from research.algos.collect import WorkerCollection
+
+        if self.workers is None:
+            self.workers = WorkerCollection(self.cfg, self.norm, self.actor, self.iteration)
+        batch = self.workers.collect()
+        for t in range(batch.shape[-1]):  # the ticks' statistics, as the loop logs them
+            self.log.observe(batch[..., t]["next"])
+        return batch
+
+    def close(self) -> None:
+        if self.workers is not None:
+            self.workers.close()
+        super().close()
 
     def iterate(self) -> dict:
         t0 = time.perf_counter()
@@ -208,7 +230,7 @@ class Trainer(RunBase):
 
     def _curriculum_columns(self) -> dict:
         """The push curriculum's weakest and mean force level (N), where there is one."""
-        curriculum = getattr(getattr(self.env, "inner", None), "push_curriculum", None)
+        curriculum = getattr(getattr(self.env, "inner", None), "push_curriculum", None)  # not with workers
         if curriculum is None:
             return {}
         return {"push_level_min_n": float(curriculum.level.min()), "push_level_mean_n": float(curriculum.level.mean())}
@@ -227,10 +249,12 @@ def trainer_class(cfg: TrainConfig):
 def policy_state(trainer: Trainer) -> dict:
     """What evaluation needs: the actor, the frozen normaliser, the config and the core's
     parameters it trained on (``policy.core_params``)."""
-    layer = getattr(trainer.env, "layer", None)  # a gym task has no core
-    return {"actor": trainer.actor.state_dict(), "norm": trainer.norm.state_dict(), "config": trainer.cfg.to_dict(),
+    cfg = trainer.cfg
+    layer = getattr(trainer.env, "layer", None)
+    params = layer.params if layer is not None else None if cfg.gym else load_params(cfg.controller)  # workers: the file's
+    return {"actor": trainer.actor.state_dict(), "norm": trainer.norm.state_dict(), "config": cfg.to_dict(),
             "iteration": trainer.iteration, "env_steps": trainer.env_steps,
-            **({"core_params": asdict(layer.params)} if layer is not None else {})}
+            **({"core_params": asdict(params)} if params is not None else {})}
 
 
 # ---- entry points -------------------------------------------------------------------------------

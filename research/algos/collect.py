@@ -1,0 +1,116 @@
+"""Collection in K worker processes through TorchRL's ``MultiSyncCollector`` (``--workers K``).
+
+    research train --method global --workers 4 --iterations 300 --seed 0 --run-dir runs/g0
+
+Each worker owns a ``ResidualEnv`` of ``num_envs / K`` envs (its share of the training
+statures, in order) on one thread, and runs the policy, the normaliser in front of the actor,
+for ``steps_per_env`` steps; the trainer receives their batches concatenated along the env
+dimension, [N, T], as the in-process loop collects them, and updates the networks while the
+workers wait (``MultiSyncCollector`` sends its workers "continue" only when the next batch is
+asked for: the data stay on-policy).
+
+What differs from the in-process loop (``--workers 1``, ``train.Trainer.collect``):
+
+- **The normaliser is frozen for a batch.** Every worker normalises with the statistics the
+  trainer sent, and the batch's observations are folded into them after the batch (not tick by
+  tick). The stored ``obs_norm`` and log-probabilities are what the loss sees, so the
+  probability ratio is 1 before the first step, as in the loop.
+- **Its random streams.** Worker k seeds its env and torch with ``worker_seed(seed, k, start)``;
+  worker 0 of a new run uses the run's seed, but its envs are fewer, so no trajectory equals
+  the loop's.
+- **A resume restarts the episodes.** The workers' env states stay in the workers; a resumed
+  run starts fresh episodes (their random start ages decorrelate them again) with seeds from
+  the iteration it resumes at, and keeps everything else (networks, normaliser, optimiser,
+  random states of the update).
+- **No push-curriculum columns** in progress.csv: each worker's curriculum is its own.
+
+On a machine with few cores this pays nothing: on 2 cores, 2 workers of one thread stepped the
+256 envs no faster than one process on two threads (the update runs while the workers wait).
+The lever is a machine with many cores, where K workers step K slices at once.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+
+import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule, TensorDictSequential
+
+from research.algos.config import TrainConfig
+
+
+def worker_seed(seed: int, worker: int, start_iteration: int = 0) -> int:
+    """Worker ``worker``'s env and torch seed for a collector started at ``start_iteration``
+    (a new run: 0, and worker 0 gets ``seed`` itself)."""
+    return seed + 100_003 * worker + 1_000_003 * start_iteration
+
+
+def worker_env(cfg: TrainConfig, worker: int, workers: int, seed: int):
+    """Worker ``worker``'s share of the training env (built in the worker process)."""
+    from dataclasses import replace
+
+    from research.algos.residual_env import ResidualEnv
+    from research.algos.run import exo_env_config
+
+    torch.set_num_threads(1)
+    torch.manual_seed(seed)  # the policy's exploration noise in this worker
+    full = exo_env_config(cfg)
+    n = full.num_envs // workers
+    env = replace(full, num_envs=n, heights_m=full.heights_m[worker * n:(worker + 1) * n], threads=1)
+    return ResidualEnv(env, seed=seed, controller=cfg.controller, bounds=cfg.bounds, compile=cfg.compile,
+                       steer=cfg.steer, symmetric=cfg.symmetric)
+
+
+class _ZeroAction(torch.nn.Module):
+    """The core-only baseline's action: the samples drawn, then replaced by zeros."""
+
+    def forward(self, action: torch.Tensor) -> torch.Tensor:
+        return torch.zeros_like(action)
+
+
+def rollout_policy(norm, actor, core_only: bool = False) -> TensorDictSequential:
+    """What a worker runs: ``observation`` -> ``obs_norm`` (the trainer's normaliser) -> the
+    actor's sample, ``action_log_prob``, ``loc``, ``scale``."""
+    modules = [TensorDictModule(norm, in_keys=["observation"], out_keys=["obs_norm"]), actor]
+    if core_only:
+        modules.append(TensorDictModule(_ZeroAction(), in_keys=["action"], out_keys=["action"]))
+    return TensorDictSequential(*modules)
+
+
+class WorkerCollection:
+    """K worker processes collecting one iteration's batch each time ``collect`` is called.
+
+    Args:
+        cfg: the run's TrainConfig (``workers`` >= 2; ``num_envs`` a multiple of it).
+        norm: the trainer's ``ObsNorm`` (frozen during a batch, updated after it here).
+        actor: the trainer's actor.
+        start_iteration: the run's iteration when the workers start (seeds, ``worker_seed``).
+    """
+
+    def __init__(self, cfg: TrainConfig, norm, actor, start_iteration: int = 0):
+        from torchrl.collectors import MultiSyncCollector
+        from torchrl.weight_update import SharedMemWeightSyncScheme
+
+        k, n, t = cfg.workers, cfg.ppo.num_envs, cfg.ppo.steps_per_env
+        self.norm = norm
+        fns = [partial(worker_env, cfg, w, k, worker_seed(cfg.seed, w, start_iteration)) for w in range(k)]
+        self.collector = MultiSyncCollector(fns, rollout_policy(norm, actor, cfg.core_only), frames_per_batch=n * t,
+                                            total_frames=-1, cat_results=0, num_sub_threads=1,
+                                            num_threads=cfg.threads,  # the update runs while the workers wait
+                                            # a private copy in each worker, refreshed by update_policy_weights_()
+                                            weight_sync_schemes={"policy": SharedMemWeightSyncScheme(atomic=True)})
+        self._batches = iter(self.collector)
+
+    def collect(self) -> TensorDict:
+        """One batch [N, T] with the current networks: ``obs_norm`` of the next states with the
+        statistics the workers used, then the batch's observations folded into the normaliser."""
+        self.collector.update_policy_weights_()  # the actor's last update and the normaliser's statistics
+        batch = next(self._batches)
+        with torch.no_grad():
+            batch["next", "obs_norm"] = self.norm(batch["next", "observation"])
+            self.norm.update(batch["observation"])
+        return batch.exclude("collector")
+
+    def close(self) -> None:
+        self.collector.shutdown()

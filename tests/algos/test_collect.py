@@ -1,0 +1,68 @@
+"""Collection in worker processes (``--workers K``, ``algos.collect``): the batch is on-policy,
+each worker explores with its own noise and steps its own share of the statures, and a run
+trains and resumes; the requests it cannot serve exit 2."""
+
+import copy
+
+import pytest
+import torch
+
+from research.algos.train import Trainer, read_progress, resolve, resume, train
+from research.configs import ConfigError
+
+TINY = dict(num_envs=4, steps_per_env=6, minibatches_per_iteration=3, minibatch_size=8, threads=1)
+
+
+def test_two_workers_collect_an_on_policy_batch_of_their_own_noise_and_statures(tmp_path):
+    cfg = resolve("global", iterations=2, workers=2, **TINY)
+    trainer = Trainer(cfg, tmp_path, progress=False)
+    try:
+        assert trainer.env is None  # the envs live in the workers
+        first = trainer.collect()
+        assert first.shape == (4, 6)
+        assert trainer.norm.count.item() == 4 * 6  # the batch's observations, folded in after it
+        # The stored inputs are those the workers normalised with: the ratio is 1 before a step.
+        row = trainer.iterate()
+        assert row["ratio_dev_first_minibatch"] < 1e-4 and row["env_steps"] == 24
+        # ... and they normalised that batch with the trainer's statistics, not a stale copy.
+        frozen = copy.deepcopy(trainer.norm)  # the statistics the workers get for the next batch
+        second = trainer.collect()
+        assert torch.allclose(second["obs_norm"], frozen(second["observation"]), atol=1e-6)
+        assert not torch.allclose(frozen(second["observation"]), frozen.__class__(frozen.mean.numel())(second["observation"]))
+        # Each worker draws its own exploration noise (one torch seed per worker).
+        noise = first["action"] - first["loc"]
+        assert not torch.allclose(noise[:2], noise[2:])
+        # Worker k steps the k-th share of the run's statures, in order: the torso starts higher on a taller body.
+        heights = torch.tensor(trainer.cfg.env.heights_m[:4] if len(trainer.cfg.env.heights_m) >= 4 else
+                               [trainer.cfg.env.heights_m[i % len(trainer.cfg.env.heights_m)] for i in range(4)])
+        z = first["torso_pos"][:, 0, 2]
+        assert torch.equal(torch.argsort(z), torch.argsort(heights)) or len(set(heights.tolist())) == 1
+    finally:
+        trainer.close()
+    assert trainer.workers is not None
+
+
+@pytest.mark.slow
+def test_a_run_with_two_workers_trains_and_resumes(tmp_path):
+    train(resolve("global", iterations=2, workers=2, **TINY), tmp_path / "run", progress=False)
+    out = resume(tmp_path / "run", 3, progress=False)
+    rows = read_progress(tmp_path / "run" / "progress.csv")
+    assert out["iterations"] == 3 and [r["iteration"] for r in rows] == [1, 2, 3]
+    assert all(r["ratio_dev_first_minibatch"] < 1e-4 for r in rows)
+    ckpt = torch.load(tmp_path / "run" / "checkpoint.pt", weights_only=False)
+    assert ckpt["env"] is None and ckpt["norm"]["count"].item() == 3 * 4 * 6
+    policy = torch.load(tmp_path / "run" / "policy.pt", weights_only=True)
+    assert "core_params" in policy and policy["config"]["workers"] == 2
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (dict(method="local", workers=2), "the local method alternates"),
+    (dict(workers=3), "must be a multiple of --workers 3"),
+    (dict(workers=0), "--workers must be >= 1"),
+])
+def test_requests_workers_cannot_serve_are_refused(overrides, message):
+    method = overrides.pop("method", "global")
+    with pytest.raises(ConfigError, match=message):
+        resolve(method, iterations=1, **{**TINY, **overrides})
+    with pytest.raises(ConfigError, match="a gym task trains in one process"):
+        resolve(None, "Hopper-v5", iterations=1, workers=2)
