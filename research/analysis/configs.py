@@ -379,6 +379,9 @@ class ImpactScanConfig:
     payload_kg: float = 0.0
     """mass added to the backpack, kg, 0-50: the same body for every controller, which does not
     model it"""
+    workers: int = 1
+    """processes that share the trials (one thread each; every trial draws from its own stream,
+    so the rows are those of one process): as many as the machine has cores"""
 
     def validate(self) -> None:
         _common(self)
@@ -388,6 +391,7 @@ class ImpactScanConfig:
         for d in _items(self, "directions_rad"):
             _number(self, "directions_rad", -math.inf, unit="rad", value=d)
         _count(self, "repeats", 1)
+        _count(self, "workers", 1)
         self.escalation.validate()
 
 
@@ -417,6 +421,9 @@ class StatureScanConfig:
     payload_kg: float = 0.0
     """mass added to the backpack, kg, 0-50: the same body for every controller, which does not
     model it"""
+    workers: int = 1
+    """processes that share the trials (one thread each; every trial draws from its own stream,
+    so the rows are those of one process): as many as the machine has cores"""
 
     def validate(self) -> None:
         _common(self)
@@ -424,6 +431,7 @@ class StatureScanConfig:
         _statures(self, "heights_m")
         _speeds(self, "speed_mps")
         _count(self, "repeats", 1)
+        _count(self, "workers", 1)
         self.escalation.validate()
 
 

@@ -8,6 +8,11 @@ hit different gait phases; every later one a random 0-``jitter_s`` s after the b
 recovered (so that recovery, which tends to complete at one gait phase, does not fix the
 phase of the next impact).
 
+**Every trial draws from its own random stream**, seeded with (seed, its index in the scan):
+its start (``EnvConfig.trial_index0``) and its jitters. So a trial's draws do not depend on
+the batch it runs in, and ``workers`` K > 1 splits the trials into K contiguous shares, each
+a batched env of its own in a process of its own (one thread each), with the same draws.
+
 **Recovery** from an impact, judged from the simulation: at least ``min_gap_s`` after the
 impact ended, the biped has walked normally for ``hold_s`` without a break, where normal is
 a torso angle P below ``max_angle_rad`` and a 1 s COM path speed within ``speed_band_mps``
@@ -32,6 +37,7 @@ import math
 from dataclasses import asdict
 
 import numpy as np
+from tqdm import tqdm
 
 from research.analysis import configs
 from research.analysis.configs import (PATH_LOOKAHEAD_M, STATURE_DIRECTIONS, Escalation, ImpactScanConfig,
@@ -59,11 +65,14 @@ def direction_range(start: float, stop: float, step: float) -> np.ndarray:
 class _Escalator:
     """Per-trial escalation state, advanced once per control step (all arrays (N,))."""
 
-    def __init__(self, env, heights, directions, repeats_idx, esc: Escalation, seed: int):
+    def __init__(self, env, heights, directions, repeats_idx, esc: Escalation, seed: int, trial_index0: int = 0):
         n = len(heights)
         self.env, self.esc, self.n = env, esc, n
         self.directions = np.asarray(directions, float)
-        self.rng = np.random.default_rng(seed + 7919)
+        impacts = 2 + int((esc.max_n - esc.first_n) // esc.step_n)
+        # Trial i's jitters, drawn from its own stream: the same in any batch (the module docstring).
+        self.jitters = np.array([np.random.default_rng([seed + 7919, trial_index0 + i]).uniform(0.0, esc.jitter_s, impacts)
+                                 for i in range(n)]).reshape(n, impacts)
         self.survival = Survival(heights)
         self.window = int(round(1.0 / CONTROL_DT))
         self.xy = np.zeros((self.window + 1, n, 2))  # ring buffer of COM xy, 1 s
@@ -129,7 +138,7 @@ class _Escalator:
             ids = ids[self.force[ids] + esc.step_n <= esc.max_n + 1e-9]
             if ids.size:
                 self.force[ids] += esc.step_n
-                self.impact_start[ids] = t + CONTROL_DT + self.rng.uniform(0.0, esc.jitter_s, ids.size)
+                self.impact_start[ids] = t + CONTROL_DT + self.jitters[ids, self.impacts[ids]]
                 self.env.perturbations.clear(ids)  # their last impact is over
                 self.env.perturbations.add(ids, self.force[ids], self.directions[ids], self.impact_start[ids],
                                            esc.duration_s)
@@ -137,18 +146,43 @@ class _Escalator:
 
 def run_escalation(controller: str, heights, directions, repeats_idx, esc: Escalation = Escalation(),
                    speed_mps: float = 1.0, seed0: int = 0, checkpoint=None, progress: bool = True,
-                   desc: str = "impact scan", payload_kg: float = 0.0) -> dict[str, np.ndarray]:
+                   desc: str = "impact scan", payload_kg: float = 0.0, workers: int = 1) -> dict[str, np.ndarray]:
     """Escalate every trial (one env each: ``heights``, ``directions``, ``repeats_idx`` per trial)
-    until its end, ``payload_kg`` on every backpack; returns per-trial arrays (the module
-    docstring's quantities)."""
+    until its end, ``payload_kg`` on every backpack, in one batch or split across ``workers``
+    processes; returns per-trial arrays (the module docstring's quantities)."""
     esc.validate()
     n = len(heights)
     if not (len(directions) == len(repeats_idx) == n) or n == 0:
         raise ValueError("give one stature, direction and repeat index per trial (at least one trial)")
-    env, ctrl, obs = start_trials(controller, heights, [speed_mps] * n, seed0, checkpoint, path="straight",
-                                  lookahead_m=PATH_LOOKAHEAD_M, payload_kg=payload_kg)
-    esc_state = _Escalator(env, heights, directions, repeats_idx, esc, seed0)
     steps = int(math.ceil(esc.max_seconds(int(np.max(repeats_idx)) + 1) / CONTROL_DT))
+    args = (controller, esc, speed_mps, seed0, checkpoint, payload_kg, steps)
+    heights, directions, repeats_idx = (np.asarray(a) for a in (heights, directions, repeats_idx))
+    if workers <= 1:
+        return _escalate(*args, heights, directions, repeats_idx, 0, desc, progress)
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    bounds = np.linspace(0, n, min(workers, n) + 1).round().astype(int)
+    shares = [(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+    with ProcessPoolExecutor(len(shares), mp_context=get_context("spawn")) as pool:
+        futures = [pool.submit(_escalate, *args, heights[a:b], directions[a:b], repeats_idx[a:b], a, desc, False,
+                               threads=1) for a, b in shares]
+        parts = [f.result() for f in tqdm(futures, desc=f"{desc} ({len(shares)} workers)", disable=not progress)]
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def _escalate(controller, esc, speed_mps, seed0, checkpoint, payload_kg, steps, heights, directions, repeats_idx,
+              trial_index0, desc, progress, threads=None) -> dict[str, np.ndarray]:
+    """``run_escalation``'s trials ``trial_index0``, ``trial_index0 + 1``, ... in one batched env."""
+    if threads is not None:  # a worker process: one thread, as many workers as cores
+        import torch
+
+        torch.set_num_threads(threads)
+    n = len(heights)
+    env, ctrl, obs = start_trials(controller, heights, [speed_mps] * n, seed0, checkpoint, path="straight",
+                                  lookahead_m=PATH_LOOKAHEAD_M, payload_kg=payload_kg, trial_index0=trial_index0,
+                                  threads=threads)
+    esc_state = _Escalator(env, heights, directions, repeats_idx, esc, seed0, trial_index0)
     trial_loop(env, ctrl, obs, steps, esc_state, desc, progress, stop=lambda: bool(esc_state.done.all()))
     env.close()
     s = esc_state
@@ -193,7 +227,7 @@ def impact_scan(cfg: ImpactScanConfig | str | None = None, *args, progress: bool
     reps = np.tile(np.arange(repeats), len(directions))
     heights = np.full(dirs.size, cfg.height_m)
     res = run_escalation(cfg.controller, heights, dirs, reps, esc, cfg.speed_mps, cfg.seed0, cfg.checkpoint, progress,
-                         f"impact scan {cfg.controller} {cfg.height_m} m", cfg.payload_kg)
+                         f"impact scan {cfg.controller} {cfg.height_m} m", cfg.payload_kg, cfg.workers)
     rows = _rows(cfg.controller, heights, dirs, [""] * dirs.size, reps, res)
     if cfg.out is not None:
         write_csv(cfg.out, IMPACT_COLUMNS, [[r[c] for c in IMPACT_COLUMNS] for r in rows])
@@ -226,7 +260,7 @@ def stature_scan(cfg: StatureScanConfig | str | None = None, *args, progress: bo
     dirs = np.array([STATURE_DIRECTIONS[c] for c in dnames])
     reps = np.array([c[2] for c in combos])
     res = run_escalation(cfg.controller, heights, dirs, reps, esc, cfg.speed_mps, cfg.seed0, cfg.checkpoint, progress,
-                         f"stature scan {cfg.controller}", cfg.payload_kg)
+                         f"stature scan {cfg.controller}", cfg.payload_kg, cfg.workers)
     rows = _rows(cfg.controller, heights, dirs, dnames, reps, res)
     if cfg.out is not None:
         write_csv(cfg.out, IMPACT_COLUMNS, [[r[c] for c in IMPACT_COLUMNS] for r in rows])

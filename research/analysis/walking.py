@@ -137,14 +137,17 @@ class Trial:
 
 def start_trials(controller: str, heights, speeds, seed0: int = 0, checkpoint=None, params_path=None, params=None,
                  launch_speed_mps: float | None = LAUNCH_SPEED_MPS, path: str | None = None,
-                 lookahead_m: float = 0.0, steer: bool = False, payload_kg: float = 0.0):
+                 lookahead_m: float = 0.0, steer: bool = False, payload_kg: float = 0.0,
+                 trial_index0: int | None = None, threads: int | None = None):
     """One batched env with an env per trial (``heights`` and ``speeds``: one stature and target
     speed per env), the controller for it and the reset observations: ``env, ctrl, obs``.
     Launch as the module docstring says; ``path``: None for random targets (as in training),
     or a waypoint path of ``commands.ALL_PATHS`` with its target ``lookahead_m`` ahead;
     ``steer``: the controller's walking heading turned towards the target
     (``control.steering.SteerToTarget``; a policy trained on the steered core steers at its
-    training's rate whether asked or not); ``payload_kg``: added to every env's backpack."""
+    training's rate whether asked or not); ``payload_kg``: added to every env's backpack;
+    ``trial_index0``: each env's random draws from its own stream (``EnvConfig.trial_index0``);
+    ``threads``: the physics threads (default: EnvConfig's)."""
     heights, speeds = list(heights), list(speeds)
     if len(heights) != len(speeds):
         raise ValueError(f"one stature and one speed per trial: got {len(heights)} and {len(speeds)}")
@@ -152,7 +155,8 @@ def start_trials(controller: str, heights, speeds, seed0: int = 0, checkpoint=No
     launch = min(speeds) if launch_speed_mps is None else min(min(speeds), launch_speed_mps)
     cfg = EnvConfig(num_envs=len(heights), heights_m=tuple(heights), target_speeds_mps=tuple(speeds),
                     init_forward_speed_mps=(launch, launch), max_forward_m=1e6, max_episode_steps=10**9,
-                    path=path, path_lookahead_m=lookahead_m, payload_kg=payload_kg)
+                    path=path, path_lookahead_m=lookahead_m, payload_kg=payload_kg, trial_index0=trial_index0,
+                    **({} if threads is None else {"threads": threads}))
     env = ExoBipedEnv(cfg, seed=seed0)
     obs = env.reset()
     if steer and not getattr(ctrl, "steers", False):  # a policy trained on the steered core steers itself

@@ -77,6 +77,11 @@ class EnvConfig:
     the same newtons at every stature, as the stress tests push."""
     threads: int = 2
     """Threads stepping the physics."""
+    trial_index0: int | None = None
+    """None: every reset draws from the env's one random stream (training). An int: env i
+    draws its resets from a stream of its own, seeded with (seed, ``trial_index0`` + i), so that a
+    trial starts alike in whichever batch it runs (the impact scans split their trials across
+    processes: ``analysis.impact``)."""
     payload_kg: float = 0.0
     """Mass added to every env's backpack (kg, 0-50, ``body.check_payload``): a load the
     controllers do not model (the paper's backpack claim)."""

@@ -135,6 +135,18 @@ def zero_command(n: int) -> TensorDict:
     return TensorDict({"q_target": z, "qd_target": z.clone(), "tau_ff": z.clone(), "kp": kp, "kd": kd}, batch_size=[n])
 
 
+class _TrialDraws:
+    """``Generator.uniform`` for k envs of their own streams (``EnvConfig.trial_index0``): row i
+    of a (k, ...) draw comes from generator i."""
+
+    def __init__(self, generators):
+        self.generators = generators
+
+    def uniform(self, low, high, size):
+        size = (size,) if np.isscalar(size) else tuple(size)
+        return np.array([g.uniform(low, high, size[1:]) for g in self.generators]).reshape(size)
+
+
 class ExoBipedEnv(EnvBase):
     """N exo-bipeds in one process. See the module docstring for keys and units."""
 
@@ -190,36 +202,40 @@ class ExoBipedEnv(EnvBase):
 
     def _set_seed(self, seed: int | None) -> None:
         self.rng = np.random.default_rng(seed)
+        first = self.config.trial_index0
+        self.trial_rngs = None if first is None else \
+            [np.random.default_rng([seed or 0, first + i]) for i in range(self.config.num_envs)]
 
     # ---- reset ------------------------------------------------------------------------------
     def _reset_envs(self, ids: np.ndarray) -> None:
         """Randomized initial state, commands and an empty force table for envs ``ids``."""
         cfg, k = self.config, len(ids)
+        rng = self.rng if self.trial_rngs is None else _TrialDraws([self.trial_rngs[i] for i in ids])
         qpos = self.physics.default_qpos()[ids]
-        qpos[:, 7:] += self.rng.uniform(-cfg.init_joint_noise_rad, cfg.init_joint_noise_rad, (k, 12))
-        yaw = self.rng.uniform(-cfg.init_yaw_noise_rad, cfg.init_yaw_noise_rad, k)
+        qpos[:, 7:] += rng.uniform(-cfg.init_joint_noise_rad, cfg.init_joint_noise_rad, (k, 12))
+        yaw = rng.uniform(-cfg.init_yaw_noise_rad, cfg.init_yaw_noise_rad, k)
         qpos[:, 3:7] = np.stack([np.cos(yaw / 2), 0 * yaw, 0 * yaw, np.sin(yaw / 2)], axis=-1)
         qvel = np.zeros((k, self.physics.nv))
-        speed = self.rng.uniform(*cfg.init_forward_speed_mps, k)
+        speed = rng.uniform(*cfg.init_forward_speed_mps, k)
         qvel[:, 0], qvel[:, 1] = speed * np.cos(yaw), speed * np.sin(yaw)
         self.physics.set_state(ids, qpos, qvel)
         # Drop the body so that its lowest sole sits 1 mm above the ground.
         soles = np.stack([self.physics.sensor("left_sole_pos")[ids, 2], self.physics.sensor("right_sole_pos")[ids, 2]])
         qpos[:, 2] -= soles.min(axis=0) - 0.001
         self.physics.set_state(ids, qpos, self.physics.feet_at_rest(ids, qpos, qvel))
-        self.target_speed[ids] = commands.sample_target_speed(self.rng, k, cfg.target_speed_range_mps)
+        self.target_speed[ids] = commands.sample_target_speed(rng, k, cfg.target_speed_range_mps)
         if cfg.target_speeds_mps is not None:
             self.target_speed[ids] = np.asarray(cfg.target_speeds_mps, dtype=np.float64)[ids]
-        self.target_xy[ids] = self._new_targets(ids)
+        self.target_xy[ids] = self._new_targets(ids, rng)
         self.step_count[ids] = 0
         self.perturbations.clear(ids)
         if self.push_curriculum is not None:
             self.push_curriculum.forget(ids)
 
-    def _new_targets(self, ids: np.ndarray) -> np.ndarray:
+    def _new_targets(self, ids: np.ndarray, rng=None) -> np.ndarray:
         self.target_origin[ids] = self.physics.qpos[ids, :2]
         if self.path is None:
-            return commands.sample_targets(self.rng, self.physics.qpos[ids, :2])
+            return commands.sample_targets(self.rng if rng is None else rng, self.physics.qpos[ids, :2])
         ahead = self.physics.qpos[ids, 0] + self.config.path_lookahead_m
         self.waypoint_index[ids] = np.searchsorted(self.path[:, 0], ahead, side="right")
         return self.path[np.minimum(self.waypoint_index[ids], len(self.path) - 1)]

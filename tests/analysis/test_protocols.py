@@ -1,6 +1,7 @@
 """The stress-test protocols (impact scans, persistent force, waypoints, speed range) on tiny batches."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -45,6 +46,31 @@ def test_impact_scan_writes_one_row_per_trial(tmp_path):
     assert [d["direction_rad"] for d in r["directions"]] == [0.0, 1.0]
     assert {"mean_n", "min_n", "max_n", "eq14_engaged_fraction"} <= set(r["directions"][0])
     assert lines[0].split(",")[-1] == "eq14_engaged_fraction"
+
+
+SHORT = Escalation(first_n=300.0, step_n=300.0, max_n=600.0, settle_s=3.0, min_gap_s=1.0, hold_s=0.5, timeout_s=2.0,
+                  jitter_s=0.5)
+
+
+@pytest.mark.parametrize("controller", [pytest.param("core-clipped", marks=pytest.mark.slow), "global"])
+def test_a_trial_scores_alike_alone_and_in_a_batch(controller):
+    # Every trial draws its start and its jitters from its own stream (seed, its index): the
+    # second of two trials, run alone as trial 1, gives the same row, to the bit. This is what
+    # lets --workers split a scan without changing a number.
+    args = (controller, SHORT, 1.0, 0, None, 0.0, int(math.ceil(SHORT.max_seconds(2) / impact.CONTROL_DT)))
+    both = impact._escalate(*args, np.array([1.8, 1.8]), np.array([0.0, -1.5]), np.array([0, 1]), 0, "", False)
+    alone = impact._escalate(*args, np.array([1.8]), np.array([-1.5]), np.array([1]), 1, "", False)
+    for key, value in alone.items():
+        np.testing.assert_array_equal(value, both[key][1:], err_msg=key)
+    assert both["impacts_survived"].sum() > 0  # the jitters were drawn
+
+
+@pytest.mark.slow
+def test_an_impact_scan_in_two_workers_writes_the_rows_of_one(tmp_path):
+    cfg = ImpactScanConfig(directions_rad=(0.0, 1.5), repeats=2, escalation=SHORT)
+    impact.impact_scan(replace(cfg, out=str(tmp_path / "one.csv")), progress=False)
+    impact.impact_scan(replace(cfg, out=str(tmp_path / "two.csv"), workers=2), progress=False)
+    assert (tmp_path / "one.csv").read_text() == (tmp_path / "two.csv").read_text()
 
 
 def test_direction_range_of_fig_7_and_bad_ranges():
