@@ -1,6 +1,9 @@
-"""Collection in K worker processes through TorchRL's ``MultiSyncCollector`` (``--workers K``).
+"""Collection in K worker processes: TorchRL's ``MultiSyncCollector`` on this machine
+(``--workers K``), or its ``RayCollector`` on a Ray cluster (``--ray ADDRESS|local``, K remote
+collectors; ``pip install -e ".[distributed]"``).
 
     research train --method global --workers 4 --iterations 300 --seed 0 --run-dir runs/g0
+    research train --method global --workers 8 --ray 10.0.0.5:6379 --iterations 300 --run-dir runs/g0
 
 Each worker owns a ``ResidualEnv`` of ``num_envs / K`` envs (its share of the training
 statures, in order) on one thread, and runs the policy, the normaliser in front of the actor,
@@ -78,6 +81,29 @@ def rollout_policy(norm, actor, core_only: bool = False) -> TensorDictSequential
     return TensorDictSequential(*modules)
 
 
+def check_ray() -> None:
+    """A ``RunError`` unless Ray can be imported (before a run writes anything)."""
+    import importlib.util
+
+    if importlib.util.find_spec("ray") is None:
+        from research.algos.run import RunError
+
+        raise RunError('--ray needs Ray, an optional extra: pip install -e ".[distributed]"')
+
+
+def ray_collector(cfg: TrainConfig, fns, policy, frames: int):
+    """TorchRL's ``RayCollector`` of ``len(fns)`` remote collectors, one CPU each, in sync mode
+    (one batch from each per call, the workers idle in between: on-policy); ``cfg.ray`` is
+    ``local`` (a Ray instance started here, as many CPUs as workers) or a cluster's address."""
+    check_ray()
+    from torchrl.collectors.distributed import RayCollector
+
+    init = {"num_cpus": len(fns), "include_dashboard": False, "log_to_driver": False} if cfg.ray == "local" \
+        else {"address": cfg.ray, "log_to_driver": False}
+    return RayCollector(fns, policy, frames_per_batch=frames, total_frames=2**62, sync=True, num_collectors=len(fns),
+                        ray_init_config=init, remote_configs={"num_cpus": 1, "memory": 2 * 1024**3})
+
+
 class WorkerCollection:
     """K worker processes collecting one iteration's batch each time ``collect`` is called.
 
@@ -95,6 +121,11 @@ class WorkerCollection:
         k, n, t = cfg.workers, cfg.ppo.num_envs, cfg.ppo.steps_per_env
         self.norm = norm
         fns = [partial(worker_env, cfg, w, k, worker_seed(cfg.seed, w, start_iteration)) for w in range(k)]
+        self.steps, self.batches = t, 0
+        if cfg.ray:
+            self.collector = ray_collector(cfg, fns, rollout_policy(norm, actor, cfg.core_only), n * t)
+            self._batches = iter(self.collector)
+            return
         self.collector = MultiSyncCollector(fns, rollout_policy(norm, actor, cfg.core_only), frames_per_batch=n * t,
                                             total_frames=-1, cat_results=0, num_sub_threads=1,
                                             num_threads=cfg.threads,  # the update runs while the workers wait
@@ -105,8 +136,10 @@ class WorkerCollection:
     def collect(self) -> TensorDict:
         """One batch [N, T] with the current networks: ``obs_norm`` of the next states with the
         statistics the workers used, then the batch's observations folded into the normaliser."""
-        self.collector.update_policy_weights_()  # the actor's last update and the normaliser's statistics
-        batch = next(self._batches)
+        if self.batches:  # the workers start with the networks as they are now
+            self.collector.update_policy_weights_()  # the actor's last update and the normaliser's statistics
+        self.batches += 1
+        batch = next(self._batches).reshape(-1, self.steps)  # Ray stacks its collectors' [n, T]: [K, n, T]
         with torch.no_grad():
             batch["next", "obs_norm"] = self.norm(batch["next", "observation"])
             self.norm.update(batch["observation"])

@@ -228,6 +228,9 @@ class TrainConfig:
     ``algos.collect`` lists what changes: the normaliser frozen per batch, a resume restarts the
     episodes); 1: the in-process loop. The global method; ``num_envs`` a multiple of K. Pays
     on a machine with more cores than ``threads``."""
+    ray: str | None = field(default=None, metadata={"metavar": "ADDRESS|local"})
+    """Collect through TorchRL's ``RayCollector`` instead: ``--workers`` remote collectors on the
+    Ray cluster at ADDRESS, or on one started here (``local``); ``pip install -e ".[distributed]"``."""
     steer: float = field(default=0.0, metadata={"metavar": "RATE"})
     """> 0: turn the core's walking heading towards the target at most this fast (rad/s;
     control.steering), in training and in every evaluation of the policy; 0: no steering."""
@@ -330,9 +333,11 @@ def validate(cfg: TrainConfig) -> TrainConfig:
             raise ConfigError(f"{field_flag(TrainConfig, name)} must be >= 1, got {getattr(cfg, name)}")
     if cfg.workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {cfg.workers}")
-    if cfg.workers > 1:
+    if cfg.ray is not None and not cfg.ray:
+        raise ConfigError("--ray takes a Ray cluster's address or local")
+    if cfg.workers > 1 or cfg.ray:
         if cfg.method != "global":
-            raise ConfigError(f"--workers {cfg.workers} collects for the global method; "
+            raise ConfigError(f"--workers {cfg.workers}{' --ray' if cfg.ray else ''} collects for the global method; "
                               + ("the local method alternates its two nets in one process" if cfg.method == "local"
                                  else "a gym task trains in one process"))
         if p.num_envs % cfg.workers:

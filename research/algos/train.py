@@ -100,7 +100,7 @@ class Trainer(RunBase):
         torch.set_num_threads(cfg.threads)
         # K worker processes own the envs (``algos.collect``, started at the first collection,
         # after a resume has set the iteration); else the one env lives here.
-        self.env = make_env(cfg, cfg.seed) if cfg.workers == 1 else None
+        self.env = make_env(cfg, cfg.seed) if cfg.workers == 1 and not cfg.ray else None
         self.workers = None
         obs_size, act_size = _sizes(cfg, self.env)
         p = cfg.ppo
@@ -179,7 +179,7 @@ class Trainer(RunBase):
         """steps_per_env batched env steps with the current policy; the stacked batch [..., T]
         (the ticks' statistics in ``self.log``)."""
         self.log.start()
-        if self.cfg.workers > 1:
+        if self.cfg.workers > 1 or self.cfg.ray:
             return self._collect_in_workers()
         frames = []
         td = self.td
@@ -269,6 +269,10 @@ def train(cfg: TrainConfig, run_dir: str | Path, wandb_mode: str = "disabled", p
         raise RunError(f"{run_dir} already holds a run; use --resume {run_dir} to continue it")
     if wandb_mode not in ("offline", "disabled"):
         raise RunError(f"wandb mode must be offline or disabled, got {wandb_mode!r}")
+    if cfg.ray:
+        from research.algos.collect import check_ray
+
+        check_ray()
     trainer = trainer_class(cfg)(cfg, run_dir, wandb_mode="disabled", progress=progress)  # builds first
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2))

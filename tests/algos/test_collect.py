@@ -55,10 +55,36 @@ def test_a_run_with_two_workers_trains_and_resumes(tmp_path):
     assert "core_params" in policy and policy["config"]["workers"] == 2
 
 
+@pytest.mark.slow
+def test_a_run_on_a_local_ray_cluster_collects_what_two_local_workers_do(tmp_path):
+    pytest.importorskip("ray")
+    # Two remote collectors (TorchRL's RayCollector) with the workers' seeds: the batches, and
+    # so the curve, of --workers 2 on this machine; then a resume.
+    train(resolve("global", iterations=2, workers=2, ray="local", **TINY), tmp_path / "ray", progress=False)
+    resume(tmp_path / "ray", 3, progress=False)
+    train(resolve("global", iterations=2, workers=2, **TINY), tmp_path / "mp", progress=False)
+    ray_rows, mp_rows = (read_progress(tmp_path / d / "progress.csv") for d in ("ray", "mp"))
+    assert [r["iteration"] for r in ray_rows] == [1, 2, 3]
+    assert [r["mean_step_reward"] for r in ray_rows[:2]] == pytest.approx([r["mean_step_reward"] for r in mp_rows],
+                                                                         abs=1e-6)
+    assert all(r["ratio_dev_first_minibatch"] < 1e-4 for r in ray_rows)
+
+
+def test_ray_without_its_extra_exits_2_and_writes_nothing(cli, tmp_path, monkeypatch):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "ray" else real(name, *a))
+    r = cli("train", "--method", "global", "--ray", "local", "--iterations", "1", "--run-dir", str(tmp_path / "run"))
+    assert r.returncode == 2 and "pip install -e" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "run").exists()
+
+
 @pytest.mark.parametrize("overrides, message", [
     (dict(method="local", workers=2), "the local method alternates"),
     (dict(workers=3), "must be a multiple of --workers 3"),
     (dict(workers=0), "--workers must be >= 1"),
+    (dict(method="local", ray="local"), "--ray collects for the global method"),
 ])
 def test_requests_workers_cannot_serve_are_refused(overrides, message):
     method = overrides.pop("method", "global")
