@@ -17,7 +17,9 @@ What differs from the in-process loop (``--workers 1``, ``train.Trainer.collect`
 - **The normaliser is frozen for a batch.** Every worker normalises with the statistics the
   trainer sent, and the batch's observations are folded into them after the batch (not tick by
   tick). The stored ``obs_norm`` and log-probabilities are what the loss sees, so the
-  probability ratio is 1 before the first step, as in the loop.
+  probability ratio is 1 before the first step, as in the loop. A new run's first batch is
+  normalised by the empty statistics (mean 0, variance 1); a new actor's mean is zero
+  whatever its input, so only the critic's first update sees raw inputs.
 - **Its random streams.** Worker k seeds its env and torch with ``worker_seed(seed, k, start)``;
   worker 0 of a new run uses the run's seed, but its envs are fewer, so no trajectory equals
   the loop's.
