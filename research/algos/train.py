@@ -18,7 +18,25 @@ A run directory holds::
 
 Collection is a plain batched rollout loop over the one batched env (``step_and_maybe_reset``):
 no per-env Python. ``--workers K`` collects in K processes instead (``algos.collect``:
-TorchRL's ``MultiSyncCollector``; what it changes is listed there). Transitions whose env blew up numerically (``unstable``) are left out of
+TorchRL's ``MultiSyncCollector``; what it changes is listed there).
+
+TorchRL's parts used: the env (``EnvBase``, specs that ``check_env_specs`` accepts), the actor
+and critic modules, ``ClipPPOLoss``, ``GAE``, ``group_optimizers``, and the collectors for
+``--workers`` / ``--ray``. Hand-written, each for one reason:
+
+- the in-process rollout loop: it folds each tick into the normaliser before the actor reads
+  it, and it measured as fast as ``Collector`` on the same env and policy (4547 against 4468
+  steps/s; results.md, training throughput);
+- ``networks.ObsNorm``: exact running (Welford) statistics, which ``VecNormV2``'s moving
+  average is not; the committed policies' normalisers are Welford sums;
+- the minibatches (``ppo.update``): one permutation per pass, sliced, as
+  ``SamplerWithoutReplacement`` would draw them, without a gather per minibatch;
+- ``run.RunLog``: falls, numerical restarts, speed and target errors and every reward term per
+  iteration, which ``RewardSum`` and ``StepCounter`` do not give;
+- progress.csv and the wandb run (``run.py``): one CSV row per iteration (``CSVLogger`` writes
+  a file per scalar) and an offline run that leaves the process's environment alone
+  (``WandbLogger`` sets ``WANDB_MODE`` for the process);
+- no padding masks: every batch is [N, T], unpadded. Transitions whose env blew up numerically (``unstable``) are left out of
 the loss; they are truncations, so GAE does not carry values across them either.
 """
 
