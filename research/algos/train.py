@@ -36,8 +36,10 @@ and critic modules, ``ClipPPOLoss``, ``GAE``, ``group_optimizers``, and the coll
 - progress.csv and the wandb run (``run.py``): one CSV row per iteration (``CSVLogger`` writes
   a file per scalar) and an offline run that leaves the process's environment alone
   (``WandbLogger`` sets ``WANDB_MODE`` for the process);
-- no padding masks: every batch is [N, T], unpadded. Transitions whose env blew up numerically (``unstable``) are left out of
-the loss; they are truncations, so GAE does not carry values across them either.
+- no padding masks: every batch is [N, T], unpadded.
+
+Transitions whose env blew up numerically (``unstable``) are left out of the loss; they are
+truncations, so GAE does not carry values across them either.
 """
 
 from __future__ import annotations
@@ -58,10 +60,10 @@ from research.algos.config import (ACTION_SPACES, METHODS, TrainConfig, resolve,
                                    validate)
 from research.algos.networks import ObsNorm, make_actor, make_critic
 from research.algos.residual import POLICY_INPUT_SIZE
-from research.control.core import load_params
 from research.algos.run import (CSV_COLUMNS, EPISODE_WINDOW, RunBase, RunError, RunLog,  # noqa: F401
                                 _append_csv, _atomic_save, _git_info, _wandb_run, exo_env_config, iteration_row,
                                 make_exo_env, peak_rss_mb, read_progress)
+from research.control.core import load_params
 
 def grow_actions(source: dict, target: dict, init_std: float) -> dict:
     """An actor's state dict for ``target``'s action size from ``source``'s, which may have
