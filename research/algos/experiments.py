@@ -84,6 +84,13 @@ EXPERIMENTS: dict[str, Experiment] = {
              random_push_mass_scaled=True, **WAYPOINTS, **PUSHES),
         parent="global_sym_explore", parent_file="policy.pt", checkpoint="global_sym_mass_pushes.pt",
         doc="An ablation: the pushes scaled with the stature's mass, the critic fresh."),
+    "global_sym_payload": Experiment(
+        dict(method="global", preset="paper", heights_m=STATURES, symmetric=True, iterations=150,
+             random_payload_kg=(0.0, 20.0), **WAYPOINTS, **PUSHES),
+        parent="global_sym_explore", seeds=(0, 1, 2),
+        doc="An arm beyond the paper's training: the committed default fine-tuned with a backpack load of 0-20 kg "
+            "drawn per env (dynamics randomisation), for the payload claim; three training seeds (no committed "
+            "file yet)."),
 }
 """The committed policies' experiments and the ablation arms, in training order."""
 CHAIN = tuple(EXPERIMENTS)

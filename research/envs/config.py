@@ -85,3 +85,7 @@ class EnvConfig:
     payload_kg: float = 0.0
     """Mass added to every env's backpack (kg, 0-50, ``body.check_payload``): a load the
     controllers do not model (the paper's backpack claim)."""
+    random_payload_kg: tuple[float, float] = field(default=(0.0, 0.0), metadata={"flag": "--payload-range"})
+    """Training: each env's backpack also carries a payload drawn uniformly from this range
+    (kg, in 0.5 kg steps), once, when the env is built (a body of its own, as the statures):
+    dynamics randomisation over the loads the policy should carry. (0, 0): none."""

@@ -90,6 +90,10 @@ def _validate(config: EnvConfig) -> np.ndarray:
     for h in heights:
         check_height(h)
     check_payload(config.payload_kg)
+    low, high = config.random_payload_kg
+    if not 0 <= low <= high:
+        raise ValueError(f"random_payload_kg must satisfy 0 <= LOW <= HIGH kg, got {config.random_payload_kg}")
+    check_payload(config.payload_kg + high)
     if config.reward not in rewards.REWARD_PRESETS:
         raise ValueError(f"unknown reward preset {config.reward!r}; choose one of {', '.join(rewards.REWARD_PRESETS)}")
     if config.path is not None:
@@ -135,6 +139,16 @@ def zero_command(n: int) -> TensorDict:
     return TensorDict({"q_target": z, "qd_target": z.clone(), "tau_ff": z.clone(), "kp": kp, "kd": kd}, batch_size=[n])
 
 
+def random_payloads(config: EnvConfig, seed: int) -> np.ndarray:
+    """(N,) each env's random payload (``EnvConfig.random_payload_kg``), in 0.5 kg steps (so that
+    envs share compiled models), from a stream of its own: the env's other draws are as without."""
+    low, high = config.random_payload_kg
+    if high == 0:
+        return np.zeros(config.num_envs)
+    draws = np.random.default_rng([seed, 0x9A710AD]).uniform(low, high, config.num_envs)
+    return np.clip(np.round(draws * 2) / 2, low, high)
+
+
 class _TrialDraws:
     """``Generator.uniform`` for k envs of their own streams (``EnvConfig.trial_index0``): row i
     of a (k, ...) draw comes from generator i."""
@@ -154,9 +168,11 @@ class ExoBipedEnv(EnvBase):
         heights = _validate(config)
         super().__init__(device=device, batch_size=torch.Size([config.num_envs]))
         self.config = config
+        self.payload_kg = config.payload_kg + random_payloads(config, seed)
+        """(N,) the mass added to each env's backpack (kg)."""
         self.physics = BatchedMujoco(
             heights, substeps=substeps(config, TIMESTEP_S), threads=min(config.threads, config.num_envs),
-            payload_kg=config.payload_kg)
+            payload_kg=self.payload_kg)
         self.heights = heights
         self.scale = heights / NOMINAL_HEIGHT_M
         self.perturbations = Perturbations(config.num_envs)

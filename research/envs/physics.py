@@ -64,12 +64,14 @@ class BatchedMujoco:
         heights_m: (N,) statures (m).
         substeps: physics steps per control step.
         threads: worker threads for ``mujoco.rollout``.
-        payload_kg: mass added to every env's backpack (kg, ``mjcf.build_mjcf``).
+        payload_kg: mass added to the backpack (kg, ``mjcf.build_mjcf``): one for every env, or
+            (N,) one per env.
     """
 
-    def __init__(self, heights_m, substeps: int, threads: int = 2, payload_kg: float = 0.0):
+    def __init__(self, heights_m, substeps: int, threads: int = 2, payload_kg=0.0):
         self.heights = np.asarray(heights_m, dtype=np.float64).reshape(-1)
-        self.models = [cached_model(float(h), float(payload_kg)) for h in self.heights]
+        payloads = np.broadcast_to(np.asarray(payload_kg, dtype=np.float64), self.heights.shape)
+        self.models = [cached_model(float(h), float(m)) for h, m in zip(self.heights, payloads)]
         m = self.models[0]
         self.num_envs, self.substeps, self.threads = len(self.models), int(substeps), int(threads)
         self.nq, self.nv, self.nu, self.nbody = m.nq, m.nv, m.nu, m.nbody

@@ -124,3 +124,28 @@ def test_a_payload_adds_exactly_its_mass_to_the_backpack_of_the_simulated_model(
     for bad in (-1.0, math.nan, 50.01):
         with pytest.raises(ValueError, match=r"^payload .* kg is outside the supported range \[0, 50\] kg$"):
             ExoBipedEnv(EnvConfig(num_envs=1, payload_kg=bad))
+
+
+def test_random_payloads_give_each_env_its_own_load_and_leave_the_other_draws_alone():
+    import numpy as np
+
+    from research.envs.exo_env import EnvConfig, ExoBipedEnv
+
+    cfg = EnvConfig(num_envs=6, heights_m=(1.8,), random_payload_kg=(0.0, 20.0))
+    env = ExoBipedEnv(cfg, seed=3)
+    base = float(load_model(1.8).body_subtreemass[0])
+    added = np.array([float(m.body_subtreemass[0]) - base for m in env.physics.models])
+    np.testing.assert_allclose(added, env.payload_kg, atol=1e-9)
+    assert ((0.0 <= added) & (added <= 20.0)).all() and len(set(added.round(6))) > 1
+    assert np.allclose(env.payload_kg * 2, np.round(env.payload_kg * 2))  # 0.5 kg steps
+    np.testing.assert_array_equal(ExoBipedEnv(cfg, seed=3).payload_kg, env.payload_kg)  # from the seed
+    # The loads come from a stream of their own: the resets draw as without them.
+    plain = ExoBipedEnv(EnvConfig(num_envs=6, heights_m=(1.8,)), seed=3)
+    env.reset(), plain.reset()
+    np.testing.assert_array_equal(env.physics.qpos[:, 7:], plain.physics.qpos[:, 7:])
+    for e in (env, plain):
+        e.close()
+    with pytest.raises(ValueError, match="random_payload_kg must satisfy"):
+        ExoBipedEnv(EnvConfig(num_envs=1, random_payload_kg=(5.0, 1.0)))
+    with pytest.raises(ValueError, match="outside the supported range"):
+        ExoBipedEnv(EnvConfig(num_envs=1, payload_kg=40.0, random_payload_kg=(0.0, 20.0)))
