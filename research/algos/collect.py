@@ -96,7 +96,10 @@ def check_ray() -> None:
 def ray_collector(cfg: TrainConfig, fns, policy, frames: int):
     """TorchRL's ``RayCollector`` of ``len(fns)`` remote collectors, one CPU each, in sync mode
     (one batch from each per call, the workers idle in between: on-policy); ``cfg.ray`` is
-    ``local`` (a Ray instance started here, as many CPUs as workers) or a cluster's address."""
+    ``local`` (a Ray instance started here, as many CPUs as workers) or a cluster's address.
+    The weights go by TorchRL's default for Ray (a Gloo group set up at the first update),
+    whose 60 s rendezvous timed out in 2 of 4 test runs on a loaded 2-core machine (results.md,
+    throughput)."""
     check_ray()
     from torchrl.collectors.distributed import RayCollector
 
