@@ -55,16 +55,14 @@ def worker_env(cfg: TrainConfig, worker: int, workers: int, seed: int):
     """Worker ``worker``'s share of the training env (built in the worker process)."""
     from dataclasses import replace
 
-    from research.algos.residual_env import ResidualEnv
-    from research.algos.run import exo_env_config
+    from research.algos.train import exo_env_config, make_env
 
     torch.set_num_threads(1)
     torch.manual_seed(seed)  # the policy's exploration noise in this worker
     full = exo_env_config(cfg)
     n = full.num_envs // workers
-    env = replace(full, num_envs=n, heights_m=full.heights_m[worker * n:(worker + 1) * n], threads=1)
-    return ResidualEnv(env, seed=seed, controller=cfg.controller, bounds=cfg.bounds, compile=cfg.compile,
-                       steer=cfg.steer, symmetric=cfg.symmetric)
+    return make_env(cfg, seed, replace(full, num_envs=n, heights_m=full.heights_m[worker * n:(worker + 1) * n],
+                                       threads=1))
 
 
 class _ZeroAction(torch.nn.Module):
@@ -124,26 +122,25 @@ class WorkerCollection:
         from torchrl.weight_update import SharedMemWeightSyncScheme
 
         k, n, t = cfg.workers, cfg.ppo.num_envs, cfg.ppo.steps_per_env
-        self.norm = norm
+        self.norm, self.steps, self.collected = norm, t, 0
         fns = [partial(worker_env, cfg, w, k, worker_seed(cfg.seed, w, start_iteration)) for w in range(k)]
-        self.steps, self.batches = t, 0
+        policy = rollout_policy(norm, actor, cfg.core_only)
         if cfg.ray:
-            self.collector = ray_collector(cfg, fns, rollout_policy(norm, actor, cfg.core_only), n * t)
-            self._batches = iter(self.collector)
-            return
-        self.collector = MultiSyncCollector(fns, rollout_policy(norm, actor, cfg.core_only), frames_per_batch=n * t,
-                                            total_frames=-1, cat_results=0, num_sub_threads=1,
-                                            num_threads=cfg.threads,  # the update runs while the workers wait
-                                            # a private copy in each worker, refreshed by update_policy_weights_()
-                                            weight_sync_schemes={"policy": SharedMemWeightSyncScheme(atomic=True)})
+            self.collector = ray_collector(cfg, fns, policy, n * t)
+        else:
+            self.collector = MultiSyncCollector(fns, policy, frames_per_batch=n * t, total_frames=-1, cat_results=0,
+                                                num_sub_threads=1,
+                                                num_threads=cfg.threads,  # the update runs while the workers wait
+                                                # a private copy in each worker, refreshed by update_policy_weights_()
+                                                weight_sync_schemes={"policy": SharedMemWeightSyncScheme(atomic=True)})
         self._batches = iter(self.collector)
 
     def collect(self) -> TensorDict:
         """One batch [N, T] with the current networks: ``obs_norm`` of the next states with the
         statistics the workers used, then the batch's observations folded into the normaliser."""
-        if self.batches:  # the workers start with the networks as they are now
+        if self.collected:  # the workers start with the networks as they are now
             self.collector.update_policy_weights_()  # the actor's last update and the normaliser's statistics
-        self.batches += 1
+        self.collected += 1
         batch = next(self._batches).reshape(-1, self.steps)  # Ray stacks its collectors' [n, T]: [K, n, T]
         with torch.no_grad():
             batch["next", "obs_norm"] = self.norm(batch["next", "observation"])

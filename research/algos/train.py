@@ -85,8 +85,9 @@ def grow_actions(source: dict, target: dict, init_std: float) -> dict:
 
 
 # ---- env ----------------------------------------------------------------------------------------
-def make_env(cfg: TrainConfig, seed: int):
-    """The training env: the residual env (batch [N]) or a gymnasium task (batch [])."""
+def make_env(cfg: TrainConfig, seed: int, exo_env=None):
+    """The training env: the residual env (batch [N]; ``exo_env``: its inner EnvConfig, default
+    ``exo_env_config(cfg)``, a worker's share in ``algos.collect``) or a gymnasium task (batch [])."""
     if cfg.gym:
         from torchrl.envs import DoubleToFloat, GymEnv, TransformedEnv
 
@@ -98,7 +99,7 @@ def make_env(cfg: TrainConfig, seed: int):
         return TransformedEnv(env, DoubleToFloat())  # MuJoCo tasks observe float64
     from research.algos.residual_env import ResidualEnv
 
-    return ResidualEnv(exo_env_config(cfg), seed=seed, controller=cfg.controller, bounds=cfg.bounds,
+    return ResidualEnv(exo_env or exo_env_config(cfg), seed=seed, controller=cfg.controller, bounds=cfg.bounds,
                        compile=cfg.compile, steer=cfg.steer, symmetric=cfg.symmetric)
 
 
@@ -199,7 +200,7 @@ class Trainer(RunBase):
         """steps_per_env batched env steps with the current policy; the stacked batch [..., T]
         (the ticks' statistics in ``self.log``)."""
         self.log.start()
-        if self.cfg.workers > 1 or self.cfg.ray:
+        if self.env is None:  # --workers / --ray
             return self._collect_in_workers()
         frames = []
         td = self.td
