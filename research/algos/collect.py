@@ -55,7 +55,7 @@ def worker_env(cfg: TrainConfig, worker: int, workers: int, seed: int):
     """Worker ``worker``'s share of the training env (built in the worker process)."""
     from dataclasses import replace
 
-    from research.algos.train import exo_env_config, make_env
+    from research.algos.run import exo_env_config, make_env
 
     torch.set_num_threads(1)
     torch.manual_seed(seed)  # the policy's exploration noise in this worker

@@ -46,6 +46,24 @@ def exo_env_config(cfg: TrainConfig):
                    threads=cfg.threads)
 
 
+def make_env(cfg: TrainConfig, seed: int, exo_env=None):
+    """The training env: the residual env (batch [N]; ``exo_env``: its inner EnvConfig, default
+    ``exo_env_config(cfg)``, a worker's share in ``algos.collect``) or a gymnasium task (batch [])."""
+    if cfg.gym:
+        from torchrl.envs import DoubleToFloat, GymEnv, TransformedEnv
+
+        try:
+            env = GymEnv(cfg.gym)
+        except Exception as e:  # gymnasium raises several types for unknown or broken ids
+            raise RunError(f"cannot make {cfg.task}: {e}") from None
+        env.set_seed(seed)
+        return TransformedEnv(env, DoubleToFloat())  # MuJoCo tasks observe float64
+    from research.algos.residual_env import ResidualEnv  # noqa: PLC0415  (built only when a run starts)
+
+    return ResidualEnv(exo_env or exo_env_config(cfg), seed=seed, controller=cfg.controller, bounds=cfg.bounds,
+                       compile=cfg.compile, steer=cfg.steer, symmetric=cfg.symmetric)
+
+
 def make_exo_env(cfg: TrainConfig, seed: int):
     """The bare exo env of a residual run (the local method drives the core itself)."""
     from research.envs.exo_env import ExoBipedEnv  # noqa: PLC0415  (the env is built only when a run starts)

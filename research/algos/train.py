@@ -62,7 +62,7 @@ from research.algos.networks import ObsNorm, make_actor, make_critic
 from research.algos.residual import POLICY_INPUT_SIZE
 from research.algos.run import (CSV_COLUMNS, EPISODE_WINDOW, RunBase, RunError, RunLog,  # noqa: F401
                                 _append_csv, _atomic_save, _git_info, _wandb_run, exo_env_config, iteration_row,
-                                make_exo_env, peak_rss_mb, read_progress)
+                                make_env, make_exo_env, peak_rss_mb, read_progress)
 from research.control.core import load_params
 
 def grow_actions(source: dict, target: dict, init_std: float) -> dict:
@@ -82,25 +82,6 @@ def grow_actions(source: dict, target: dict, init_std: float) -> dict:
             else torch.zeros_like(value[old.shape[0]:])
         grown[key] = torch.cat([old, fill])
     return grown
-
-
-# ---- env ----------------------------------------------------------------------------------------
-def make_env(cfg: TrainConfig, seed: int, exo_env=None):
-    """The training env: the residual env (batch [N]; ``exo_env``: its inner EnvConfig, default
-    ``exo_env_config(cfg)``, a worker's share in ``algos.collect``) or a gymnasium task (batch [])."""
-    if cfg.gym:
-        from torchrl.envs import DoubleToFloat, GymEnv, TransformedEnv
-
-        try:
-            env = GymEnv(cfg.gym)
-        except Exception as e:  # gymnasium raises several types for unknown or broken ids
-            raise RunError(f"cannot make {cfg.task}: {e}") from None
-        env.set_seed(seed)
-        return TransformedEnv(env, DoubleToFloat())  # MuJoCo tasks observe float64
-    from research.algos.residual_env import ResidualEnv
-
-    return ResidualEnv(exo_env or exo_env_config(cfg), seed=seed, controller=cfg.controller, bounds=cfg.bounds,
-                       compile=cfg.compile, steer=cfg.steer, symmetric=cfg.symmetric)
 
 
 def _sizes(cfg: TrainConfig, env) -> tuple[int, int]:
