@@ -201,8 +201,16 @@ class ResidualLayer:
     def observe(self, obs: TensorDict, state: LayerState) -> tuple[torch.Tensor, LayerState]:
         """The policy's input (B, POLICY_INPUT_SIZE) at ``obs``, and the state with ``obs`` in
         its history. Call once per tick, before ``act``."""
+        return self.observe_where(obs, state, None)
+
+    def observe_where(self, obs: TensorDict, state: LayerState,
+                      mask: torch.Tensor | None) -> tuple[torch.Tensor, LayerState]:
+        """``observe``, with ``obs`` entering the history of the envs in ``mask`` (B,) bool
+        only (None: all): after a partial reset, the other envs already hold this tick's frame."""
         rotation = _yaw_rotation(obs["torso_quat"])
         history = torch.cat([state.history[:, 1:], frame(obs, rotation)[:, None]], 1)
+        if mask is not None:
+            history = torch.where(mask.reshape(-1, 1, 1), history, state.history)
         c, s, _ = rotation
         target = _to_heading(obs["target_xy"] - obs["torso_pos"][:, :2], c, s)
         x = torch.cat([history.reshape(self.batch, -1), state.core_raw, target, obs["target_speed"]], -1)

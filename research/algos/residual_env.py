@@ -72,11 +72,12 @@ class ResidualEnv(EnvBase):
         inner_in = None if mask is None else TensorDict({"_reset": mask}, batch_size=self.batch_size)
         obs = self.inner._reset(inner_in)
         if self._state is None or mask is None:
-            self._state = self.layer.initial_state(obs)
+            self._state, mask = self.layer.initial_state(obs), None
         else:
             self._state = self.layer.reset_where(self._state, mask.reshape(-1), obs)
         self._obs = obs
-        x, self._state = self.layer.observe(obs, self._state)
+        # The envs not reset took this tick's frame into their history at the step.
+        x, self._state = self.layer.observe_where(obs, self._state, mask)
         return self._out(obs, x, ("done", "terminated", "truncated"))
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:

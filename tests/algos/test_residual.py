@@ -98,6 +98,19 @@ def test_policy_input_history_shifts_and_resets():
     assert float(env._state.core.gait.steps[0]) == 0
 
 
+def test_a_partial_reset_leaves_the_other_envs_history_alone():
+    """Resetting env 0 must not push a frame into envs 1-3's history: their next input is the
+    one an uninterrupted env gets (the same physics, the same actions)."""
+    envs = [ResidualEnv(CFG, seed=2) for _ in range(2)]
+    tds = [e.reset() for e in envs]
+    for _ in range(3):
+        tds = [e.step(td.update({"action": torch.zeros(4, 6)}))["next"] for e, td in zip(envs, tds)]
+    tds[1] = envs[1].reset(tds[1].set("_reset", torch.tensor([True, False, False, False])[:, None]))
+    tds = [e.step(td.update({"action": torch.zeros(4, 6)}))["next"] for e, td in zip(envs, tds)]
+    assert torch.equal(tds[0]["observation"][1:], tds[1]["observation"][1:])
+    assert not torch.equal(tds[0]["observation"][0], tds[1]["observation"][0])
+
+
 def test_residual_env_specs():
     from torchrl.envs.utils import check_env_specs
 
