@@ -93,8 +93,10 @@ EXPERIMENTS: dict[str, Experiment] = {
             "file yet)."),
 }
 """The committed policies' experiments and the ablation arms, in training order."""
-CHAIN = tuple(EXPERIMENTS)
-"""``reproduce.py --retrain``'s order: every parent before its children."""
+CHAIN = ("global_sym_statures", "global_sym_steered", "global_sym_pushes", "global_sym_explore", "global_sym_payload",
+         "global_sym_mass_pushes", "local", "global_1.8m_ablation")
+"""``reproduce.py --retrain``'s order: every parent before its children, the committed policy's
+chain and its payload arm before the ablation arms."""
 
 
 def run_dir(runs: str | Path, name: str, seed: int, core_only: bool = False) -> Path:

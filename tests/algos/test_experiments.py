@@ -14,6 +14,7 @@ episode ages) before the committed files were retrained with them (issue 29)."""
 
 def test_every_parent_comes_before_its_children_and_the_defaults_are_experiments():
     chain = list(experiments.CHAIN)
+    assert sorted(chain) == sorted(experiments.EXPERIMENTS)  # each experiment once
     for k, name in enumerate(chain):
         parent = experiments.EXPERIMENTS[name].parent
         assert parent is None or parent in chain[:k], name
