@@ -36,7 +36,11 @@ and critic modules, ``ClipPPOLoss``, ``GAE``, ``group_optimizers``, and the coll
 - progress.csv and the wandb run (``run.py``): one CSV row per iteration (``CSVLogger`` writes
   a file per scalar) and an offline run that leaves the process's environment alone
   (``WandbLogger`` sets ``WANDB_MODE`` for the process);
-- no padding masks: every batch is [N, T], unpadded.
+- no padding masks: every batch is [N, T], unpadded;
+- the local method's loop (``local_train``): a semi-MDP whose foot-placement decisions span a
+  varying number of ticks, assembled per env into [N, K] between lift-offs, which a
+  collector's fixed [N, T] ticks do not give; it steps the bare ``ExoBipedEnv`` in process
+  (``--workers`` refuses the method).
 
 Transitions whose env blew up numerically (``unstable``) are left out of the loss; they are
 truncations, so GAE does not carry values across them either.
