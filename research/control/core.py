@@ -25,7 +25,8 @@ heading within the sole's torsional friction; the stance knee bears the body's w
 a Jacobian-transpose feedforward (``stance_knee_support``); the swing leg gets an
 inverse-dynamics feedforward (``swing_inertia_ff``); the core regulates its speed beyond
 Eq. 17 (``speed.py``: a stance-leg virtual force, a cadence, the stance hip-y damping and the
-torso lean by speed, on in the committed file since 2026-12-21). Experiments that did not earn their
+torso lean by speed, on in the committed file since 2026-12-21; a one-sided lag force, off
+in it). Experiments that did not earn their
 place (push-off, an ankle spring, SIMBICON-like forward terms) are retired (``RETIRED``).
 
 Every float parameter may differ per env (``CoreController(heights, [params, ...])``), so
@@ -314,6 +315,9 @@ class ControllerState:
     speed_ref: torch.Tensor | None = None
     """(B,) the speed regulation's reference speed (``speed.reference``), m/s: the forward COM
     speed at reset (within [0, command]), ramping to the command where regulation is on."""
+    speed_avg: torch.Tensor | None = None
+    """(B,) the low-passed forward COM speed of the lag force (``speed.filtered_speed``), m/s:
+    the forward COM speed at reset."""
 
 
 def _held(state: ControllerState, batch: int, dtype) -> torch.Tensor:
@@ -413,6 +417,8 @@ class _Frame:
     """(B, 12, 3) joint axes in the world."""
     speed_ref: torch.Tensor | None = None
     """(B,) the speed regulation's reference speed, m/s (``speed.reference``; None: regulation off)."""
+    speed_avg: torch.Tensor | None = None
+    """(B,) the low-passed forward COM speed, m/s (``speed.filtered_speed``; None: no lag force)."""
 
 
 class CoreController:
@@ -483,7 +489,8 @@ class CoreController:
         forward_speed = (obs["com_vel"] + obs["torso_linvel"])[:, 0].to(self.dtype)  # the heading is world +x
         return ControllerState(gait=gait.GaitState.initial(self.batch), q_des=q.clone(), liftoff_xf=z3,
                                heading=torch.zeros(self.batch, dtype=self.dtype), step=z3.clone(),
-                               speed_ref=sp.launch_reference(forward_speed, obs["target_speed"][:, 0].to(self.dtype)))
+                               speed_ref=sp.launch_reference(forward_speed, obs["target_speed"][:, 0].to(self.dtype)),
+                               speed_avg=forward_speed.clone())
 
     def reset_where(self, state: ControllerState, mask: torch.Tensor, obs: TensorDict) -> ControllerState:
         """Fresh state for the envs in ``mask`` (B,) bool, e.g. after the env reset them."""
@@ -496,6 +503,7 @@ class CoreController:
             heading=torch.where(m, fresh.heading, state.heading),
             step=torch.where(m[:, None], fresh.step, _held(state, self.batch, self.dtype)),
             speed_ref=fresh.speed_ref if state.speed_ref is None else torch.where(m, fresh.speed_ref, state.speed_ref),
+            speed_avg=fresh.speed_avg if state.speed_avg is None else torch.where(m, fresh.speed_avg, state.speed_avg),
         )
 
     # ---- the tick -----------------------------------------------------------------------------
@@ -517,7 +525,7 @@ class CoreController:
             r = {arg: getattr(residual, f).to(self.dtype) for f, arg in names.items() if getattr(residual, f) is not None}
         action, new_state, raw = self._tick_fn(inputs, gait_state, state.q_des, state.liftoff_xf, state.heading,
                                                held_step=_held(state, self.batch, self.dtype),
-                                               speed_ref=state.speed_ref, **r)
+                                               speed_ref=state.speed_ref, speed_avg=state.speed_avg, **r)
         new_state = ControllerState(gait=gait.GaitState(**new_state.pop("gait")), **new_state)
         return TensorDict(action, batch_size=[self.batch]), new_state, raw
 
@@ -525,7 +533,8 @@ class CoreController:
               liftoff_xf: torch.Tensor, heading: torch.Tensor, foot_residual: torch.Tensor | None = None,
               stance_qd_residual: torch.Tensor | None = None, held_step: torch.Tensor | None = None,
               swing_s_residual: torch.Tensor | None = None, stance_ankle: torch.Tensor | None = None,
-              step: torch.Tensor | None = None, speed_ref: torch.Tensor | None = None):
+              step: torch.Tensor | None = None, speed_ref: torch.Tensor | None = None,
+              speed_avg: torch.Tensor | None = None):
         """The tick on plain tensors: the observations ``_OBS_KEYS`` (and ``contact_force``
         with ``heading_hold``), the state's fields and the residual's (None: none); returns the
         action's, the new state's (``gait`` a dict of the GaitState's fields) and the raw
@@ -543,6 +552,9 @@ class CoreController:
         f = self._measure(obs, state)
         if any(self._speed.values()):  # the regulation's reference, this tick (``speed.py``)
             f = replace(f, speed_ref=sp.reference(speed_ref, f.speed_cmd, self.p.speed, self.dt))
+        if self._speed["lag"]:  # the lag force's low-passed forward speed, this tick
+            f = replace(f, speed_avg=sp.filtered_speed(speed_avg, sp.forward_speed(f.com_vel, f.cy, f.sy),
+                                                       self.p.speed, self.dt))
         g_state, swing_s, held_step = self._phase(f, state, swing_s_residual, held_step, step)
         f = self._with_kinematics(f, state, g_state)
         stance, swing_side, single = g_state.stance, g_state.swing, g_state.swinging()
@@ -562,7 +574,8 @@ class CoreController:
         new_state = dict(gait={name: getattr(g_state, name) for name in _GAIT_FIELDS}, q_des=q_des,
                          liftoff_xf=torch.where(g_state.liftoff[:, None], xf_now, state.liftoff_xf),
                          heading=state.heading, step=held_step,
-                         speed_ref=speed_ref if f.speed_ref is None else f.speed_ref)
+                         speed_ref=speed_ref if f.speed_ref is None else f.speed_ref,
+                         speed_avg=speed_avg if f.speed_avg is None else f.speed_avg)
         f32 = torch.float32
         action = {
             "q_target": cmd["q"].clamp(self.q_low, self.q_high).to(f32),
@@ -725,9 +738,9 @@ class CoreController:
         st_kd[:, ANKLE_Y:] = p.ankle_level_kd[:, None]
         if stance_ankle is not None:
             st_tau[:, ANKLE_Y] = st_tau[:, ANKLE_Y] + stance_ankle
-        if self._speed["force"]:  # the virtual force at the hip, by the knee and ankle (``speed.py``)
+        if self._speed["force"] or self._speed["lag"]:  # the virtual force at the hip, by the knee and ankle
             st_tau = st_tau + sp.stance_force_torques(kin, R, stance, single, f.speed_ref, f.com_vel, f.cy, f.sy,
-                                                      p.speed)[0]
+                                                      p.speed, f.speed_avg)[0]
         return {"q": st_q, "qd": st_qd, "tau": st_tau, "kp": st_kp, "kd": st_kd}, hip_tau
 
     def _trailing_hold(self, f: "_Frame", state, side):

@@ -2,7 +2,7 @@
 
 The paper's core regulates speed only through Eq. 17's foot placement, and without these terms
 the core walks about 0.96 m/s whatever the command from 1.0 m/s up (the stance knee's extension
-is the gait's only energy source; the ankle rests at its stop). Four terms, each off at its
+is the gait's only energy source; the ankle rests at its stop). Five terms, each off at its
 neutral value (``SpeedParams``' defaults; on in the committed ``params/core_1.8m.json`` since
 2026-12-21), read a reference speed ``v_ref`` that ramps towards the command:
 
@@ -26,6 +26,13 @@ neutral value (``SpeedParams``' defaults; on in the committed ``params/core_1.8m
   hip torques stay the torso stabiliser's (Eqs. 9-14), Pratt's split of a virtual force
   between the leg and the body. In single support only (in double support the trailing
   leg's load would be unknown).
+* **Lag force** (one-sided velocity tuning): added to F's magnitude before its clip,
+  ``k_lag max(v_ref - v_avg - d, 0)`` (N), with v_avg the forward COM speed low-passed over
+  ``lag_filter_s`` (a step's speed, not its within-step swing) and d ``lag_deadband_mps``.
+  It pushes only when the body lags its reference by more than d, at every speed: a load
+  the controller does not model (a backpack) keeps the launch in a crouch behind the stance
+  foot, and this is what carried it (paper_figures/results.md, payload); in normal walking
+  the step's speed stays within d of the reference and the term is zero.
 * **Cadence from the command**: the nominal swing (Sec. 5.1) shortened by
   ``clamp(c (v_ref - v_fast0), 0, max_swing_shortening_s)`` (s; c in s per m/s), i.e. only
   above ``fast_from_mps``, where the faster body must step sooner.
@@ -74,6 +81,12 @@ class SpeedParams:
     """v_k0: the gain is at its floor at and below this reference (m/s)."""
     force_gain_full_mps: float = 1.0
     """v_k1: the gain is k0 from this reference up (m/s)."""
+    lag_gain_n_s_per_m: float = 0.0
+    """k_lag: forward force per m/s of lag beyond the deadband (N s/m); 0: no lag force."""
+    lag_deadband_mps: float = 0.1
+    """d: the lag (reference minus the low-passed speed, m/s) below which the lag force is zero."""
+    lag_filter_s: float = 0.3
+    """Time constant of the low-passed forward speed v_avg (s)."""
     fast_from_mps: float = 1.0
     """v_fast0: the cadence, hip-damping and lean terms start above this reference (m/s)."""
     fast_full_mps: float = 1.3
@@ -88,9 +101,9 @@ class SpeedParams:
     """Eq. 9's forward torso lean at full blend (rad); 0: off."""
 
     def terms(self) -> dict[str, bool]:
-        """Which terms act in any env (the parameters are fixed): force, cadence, hip_y, lean."""
+        """Which terms act in any env (the parameters are fixed): force, lag, cadence, hip_y, lean."""
         on = lambda name, neutral: bool(torch.as_tensor(getattr(self, name) != neutral).any())  # noqa: E731
-        return {"force": on("force_gain_n_s_per_m", 0.0), "cadence": on("swing_shortening_s_per_mps", 0.0),
+        return {"force": on("force_gain_n_s_per_m", 0.0), "lag": on("lag_gain_n_s_per_m", 0.0), "cadence": on("swing_shortening_s_per_mps", 0.0),
                 "hip_y": on("fast_hip_y_kd_scale", 1.0), "lean": on("fast_torso_lean_rad", 0.0)}
 
 
@@ -131,9 +144,23 @@ def force_gain(v_ref: torch.Tensor, p: SpeedParams) -> torch.Tensor:
     return p.force_gain_n_s_per_m * _ramp(v_ref, p.force_gain_from_mps, p.force_gain_full_mps, p.force_gain_floor)
 
 
-def forward_force(v_ref: torch.Tensor, v_fwd: torch.Tensor, p: SpeedParams) -> torch.Tensor:
-    """(B,) the virtual force along the heading (N): clip(k(v_ref) (v_ref - v_fwd), +-F_max)."""
+def filtered_speed(previous: torch.Tensor | None, v_fwd: torch.Tensor, p: SpeedParams, dt: float) -> torch.Tensor:
+    """(B,) v_avg this tick: ``previous`` (B,) moved towards the forward COM speed ``v_fwd``
+    (B,) m/s by dt / ``lag_filter_s`` of the gap (first order); ``v_fwd`` where there is no
+    previous value (a state from before the field existed)."""
+    if previous is None:
+        return v_fwd
+    alpha = torch.clamp(dt / torch.as_tensor(p.lag_filter_s, dtype=v_fwd.dtype), max=1.0)
+    return previous + alpha * (v_fwd - previous)
+
+
+def forward_force(v_ref: torch.Tensor, v_fwd: torch.Tensor, p: SpeedParams,
+                  v_avg: torch.Tensor | None = None) -> torch.Tensor:
+    """(B,) the virtual force along the heading (N): clip(k(v_ref) (v_ref - v_fwd) + lag, +-F_max),
+    lag = k_lag max(v_ref - v_avg - d, 0) where ``v_avg`` (B,) is given (the lag term on)."""
     f = force_gain(v_ref, p) * (v_ref - v_fwd)
+    if v_avg is not None:
+        f = f + p.lag_gain_n_s_per_m * (v_ref - v_avg - p.lag_deadband_mps).clamp(min=0.0)
     return torch.maximum(torch.minimum(f, torch.as_tensor(p.force_max_n, dtype=f.dtype)),
                          -torch.as_tensor(p.force_max_n, dtype=f.dtype))
 
@@ -159,12 +186,18 @@ def virtual_force_torques(kin, R: torch.Tensor, stance: torch.Tensor, force_worl
     return tau * leg_only
 
 
-def stance_force_torques(kin, R, stance, single, v_ref, com_vel, cy, sy, p: SpeedParams):
+def forward_speed(com_vel: torch.Tensor, cy: torch.Tensor, sy: torch.Tensor) -> torch.Tensor:
+    """(B,) the COM's speed along the heading (m/s): ``com_vel`` (B, 3) world, ``cy``, ``sy`` (B,)."""
+    return cy * com_vel[:, 0] + sy * com_vel[:, 1]
+
+
+def stance_force_torques(kin, R, stance, single, v_ref, com_vel, cy, sy, p: SpeedParams, v_avg=None):
     """(B, 6) the stance leg's virtual-force torques (N m) and (B,) the force along the heading
     (N): ``single`` (B,) bool single support (zero elsewhere), ``com_vel`` (B, 3) world m/s,
-    ``cy``, ``sy`` (B,) the heading's cosine and sine."""
-    v_fwd = cy * com_vel[:, 0] + sy * com_vel[:, 1]
-    f = forward_force(v_ref, v_fwd, p) * single.to(v_ref.dtype)
+    ``cy``, ``sy`` (B,) the heading's cosine and sine, ``v_avg`` (B,) the low-passed forward
+    speed (None: no lag term)."""
+    v_fwd = forward_speed(com_vel, cy, sy)
+    f = forward_force(v_ref, v_fwd, p, v_avg) * single.to(v_ref.dtype)
     force_world = torch.stack([cy * f, sy * f, torch.zeros_like(f)], -1)
     return virtual_force_torques(kin, R, stance, force_world), f
 

@@ -54,7 +54,8 @@ def test_regulation_off_is_the_core_of_today_bitwise(monkeypatch):
     def forbidden(*args, **kwargs):
         raise AssertionError("speed regulation called while off")
 
-    for name in ("reference", "stance_force_torques", "swing_shortening", "stance_hip_y_kd", "torso_lean"):
+    for name in ("reference", "stance_force_torques", "swing_shortening", "stance_hip_y_kd", "torso_lean",
+                 "filtered_speed"):
         monkeypatch.setattr(sp, name, forbidden)
     got, want = record(), np.load(REFERENCE)
     if not all(np.array_equal(got[k], want[k]) for k in KEYS):
@@ -65,7 +66,7 @@ def test_regulation_off_is_the_core_of_today_bitwise(monkeypatch):
 def test_terms_at_zero_strength_leave_the_actions_bitwise():
     """Every term computed (switched on) at a strength that adds nothing: the same actions, so
     where the terms enter the tick leaves the core's arithmetic alone."""
-    idle = sp.SpeedParams(ramp_mps2=0.5, force_gain_n_s_per_m=1000.0, force_max_n=0.0,
+    idle = sp.SpeedParams(ramp_mps2=0.5, force_gain_n_s_per_m=1000.0, force_max_n=0.0, lag_gain_n_s_per_m=1000.0,
                           swing_shortening_s_per_mps=1e-9, max_swing_shortening_s=0.0,
                           fast_hip_y_kd_scale=1.0 - 1e-9, fast_full_mps=1e9, fast_torso_lean_rad=1e-30)
     params = replace(PARAMS_46EE243, speed=idle)
@@ -118,6 +119,50 @@ def test_forward_force_is_clipped_and_scheduled_with_the_reference():
     f = sp.forward_force(v_ref, v_fwd, p)
     # gains: 1000 x 0.3 (floor, below 0.7), x 0.5 (midway 0.7-1.0), x 1 (from 1.0)
     assert f.tolist() == pytest.approx([30.0, 25.0, 50.0, 250.0, -250.0], abs=1e-4)
+
+
+def test_the_lag_force_pushes_only_beyond_the_deadband_and_never_brakes():
+    """k_lag max(v_ref - v_avg - d, 0) on top of the scheduled force: zero within d of the
+    reference and when the body is ahead of it, linear beyond, clipped with the rest."""
+    p = sp.SpeedParams(force_gain_n_s_per_m=0.0, lag_gain_n_s_per_m=2000.0, lag_deadband_mps=0.1, force_max_n=250.0)
+    v_ref = torch.full((5,), 1.0, dtype=torch.float64)
+    v_avg = torch.tensor([1.0, 0.95, 0.85, 0.5, 1.4], dtype=torch.float64)
+    f = sp.forward_force(v_ref, v_avg, p, v_avg)
+    assert f.tolist() == pytest.approx([0.0, 0.0, 100.0, 250.0, 0.0])
+    assert torch.equal(sp.forward_force(v_ref, v_avg, p), torch.zeros(5, dtype=torch.float64))  # no v_avg: off
+    assert sp.SpeedParams(lag_gain_n_s_per_m=1.0).terms()["lag"] and not sp.SpeedParams().terms()["lag"]
+
+
+def test_the_filtered_speed_is_first_order_and_zero_time_constant_follows_at_once():
+    v = torch.tensor([1.0], dtype=torch.float64)
+    prev = torch.tensor([0.0], dtype=torch.float64)
+    slow = sp.filtered_speed(prev, v, sp.SpeedParams(lag_filter_s=0.2), dt=0.02)
+    assert float(slow) == pytest.approx(0.1)
+    assert float(sp.filtered_speed(prev, v, sp.SpeedParams(lag_filter_s=0.0), dt=0.02)) == 1.0
+    assert sp.filtered_speed(None, v, sp.SpeedParams(), dt=0.02) is v
+
+
+def test_the_controller_carries_the_filtered_speed_from_the_launch():
+    """The state's speed_avg starts at the measured forward COM speed and, with the lag term on,
+    follows the body's forward speed with the time constant; off, it is carried unchanged."""
+    committed = load_params("core-clipped")
+    on = replace(committed, speed=replace(committed.speed, lag_gain_n_s_per_m=1000.0, lag_filter_s=0.1))
+    for params, moves in ((on, True), (OFF, False)):
+        env = ExoBipedEnv(EnvConfig(num_envs=1, target_speeds_mps=(1.0,), init_forward_speed_mps=(0.2, 0.2)), seed=3)
+        obs = env.reset()
+        ctrl = CoreController([1.8], params)
+        state = ctrl.initial_state(obs)
+        forward = lambda o: float((o["com_vel"] + o["torso_linvel"])[0, 0])  # noqa: E731  (heading: world +x)
+        expected = start = forward(obs)
+        assert float(state.speed_avg[0]) == pytest.approx(expected)
+        for _ in range(15):
+            action, state, _ = ctrl(obs, state)
+            if moves:
+                expected += min(CONTROL_DT / 0.1, 1.0) * (forward(obs) - expected)
+            assert float(state.speed_avg[0]) == pytest.approx(expected, abs=1e-6)
+            obs = env.step(obs.update(action))["next"]
+        assert moves == (abs(expected - start) > 1e-3)  # the body's speed changed, and the filter with it
+        env.close()
 
 
 def _single_support(speed_mps: float, params):
