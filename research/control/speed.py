@@ -27,12 +27,14 @@ neutral value (``SpeedParams``' defaults; on in the committed ``params/core_1.8m
   between the leg and the body. In single support only (in double support the trailing
   leg's load would be unknown).
 * **Lag force** (one-sided velocity tuning): added to F's magnitude before its clip,
-  ``k_lag max(v_ref - v_avg - d, 0)`` (N), with v_avg the forward COM speed low-passed over
-  ``lag_filter_s`` (a step's speed, not its within-step swing) and d ``lag_deadband_mps``.
-  It pushes only when the body lags its reference by more than d, at every speed: a load
-  the controller does not model (a backpack) keeps the launch in a crouch behind the stance
-  foot, and this is what carried it (paper_figures/results.md, payload); in normal walking
-  the step's speed stays within d of the reference and the term is zero.
+  ``k_lag max(v_ref - max(v_fwd, v_avg) - d, 0)`` (N), with v_avg the forward COM speed
+  low-passed over ``lag_filter_s`` and d ``lag_deadband_mps``. It pushes only when the body
+  has lagged its reference by more than d both now and over the filter's time, at every
+  speed: the launch's own acceleration (the body ahead of the filter) and a step's trough
+  (the filter ahead of the body) hold it off. A load the controller does not model (a
+  backpack) keeps the launch in a crouch behind the stance foot, and this is what carried it;
+  it costs sagittal push recoveries (paper_figures/results.md, payload). Off in the
+  committed file.
 * **Cadence from the command**: the nominal swing (Sec. 5.1) shortened by
   ``clamp(c (v_ref - v_fast0), 0, max_swing_shortening_s)`` (s; c in s per m/s), i.e. only
   above ``fast_from_mps``, where the faster body must step sooner.
@@ -157,10 +159,10 @@ def filtered_speed(previous: torch.Tensor | None, v_fwd: torch.Tensor, p: SpeedP
 def forward_force(v_ref: torch.Tensor, v_fwd: torch.Tensor, p: SpeedParams,
                   v_avg: torch.Tensor | None = None) -> torch.Tensor:
     """(B,) the virtual force along the heading (N): clip(k(v_ref) (v_ref - v_fwd) + lag, +-F_max),
-    lag = k_lag max(v_ref - v_avg - d, 0) where ``v_avg`` (B,) is given (the lag term on)."""
+    lag = k_lag max(v_ref - max(v_fwd, v_avg) - d, 0) where ``v_avg`` (B,) is given (the lag term on)."""
     f = force_gain(v_ref, p) * (v_ref - v_fwd)
-    if v_avg is not None:
-        f = f + p.lag_gain_n_s_per_m * (v_ref - v_avg - p.lag_deadband_mps).clamp(min=0.0)
+    if v_avg is not None:  # the lag: the smaller of the instantaneous and the low-passed one
+        f = f + p.lag_gain_n_s_per_m * (v_ref - torch.maximum(v_fwd, v_avg) - p.lag_deadband_mps).clamp(min=0.0)
     return torch.maximum(torch.minimum(f, torch.as_tensor(p.force_max_n, dtype=f.dtype)),
                          -torch.as_tensor(p.force_max_n, dtype=f.dtype))
 

@@ -122,7 +122,7 @@ def test_forward_force_is_clipped_and_scheduled_with_the_reference():
 
 
 def test_the_lag_force_pushes_only_beyond_the_deadband_and_never_brakes():
-    """k_lag max(v_ref - v_avg - d, 0) on top of the scheduled force: zero within d of the
+    """k_lag max(v_ref - max(v_fwd, v_avg) - d, 0) on top of the scheduled force: zero within d of the
     reference and when the body is ahead of it, linear beyond, clipped with the rest."""
     p = sp.SpeedParams(force_gain_n_s_per_m=0.0, lag_gain_n_s_per_m=2000.0, lag_deadband_mps=0.1, force_max_n=250.0)
     v_ref = torch.full((5,), 1.0, dtype=torch.float64)
@@ -130,6 +130,10 @@ def test_the_lag_force_pushes_only_beyond_the_deadband_and_never_brakes():
     f = sp.forward_force(v_ref, v_avg, p, v_avg)
     assert f.tolist() == pytest.approx([0.0, 0.0, 100.0, 250.0, 0.0])
     assert torch.equal(sp.forward_force(v_ref, v_avg, p), torch.zeros(5, dtype=torch.float64))  # no v_avg: off
+    # the smaller lag counts: ahead now (a launch) or ahead over the filter (a step's trough)
+    now, filtered = torch.tensor([0.5, 1.2], dtype=torch.float64), torch.tensor([1.2, 0.5], dtype=torch.float64)
+    assert sp.forward_force(v_ref[:2], now, p, filtered).tolist() == [0.0, 0.0]
+    assert sp.forward_force(v_ref[:2], now, p, torch.full_like(now, 0.5)).tolist() == [250.0, 0.0]
     assert sp.SpeedParams(lag_gain_n_s_per_m=1.0).terms()["lag"] and not sp.SpeedParams().terms()["lag"]
 
 
