@@ -86,6 +86,9 @@ SEARCH_SPACE = {
     "speed.max_swing_shortening_s": (0.02, 0.15, False),
     "speed.fast_hip_y_kd_scale": (0.0, 1.0, False),
     "speed.fast_torso_lean_rad": (0.0, 0.15, False),
+    "speed.lag_gain_n_s_per_m": (0.0, 4000.0, False),
+    "speed.lag_deadband_mps": (0.05, 0.3, False),
+    "speed.lag_filter_s": (0.0, 2.0, False),
 }
 """name: (low, high, log-scale). ``gait.x`` entries live in ``CoreParams.gait``, ``speed.x``
 ones in ``CoreParams.speed`` (the speed regulation, ``control/speed.py``)."""
@@ -103,6 +106,10 @@ PUSH_START_S = 4.0
 SETTLE_S = 3.0
 """Speed, steps and drift are measured after this much of a trial (s): the trials launch at
 ``commands.LAUNCH_SPEED_MPS`` and accelerate to the command."""
+
+
+class TuningLogError(ValueError):
+    """An ``--out-dir`` whose tuning log has other columns than this search space (exit 2)."""
 
 
 def _get(params: CoreParams, name: str) -> float:
@@ -150,15 +157,16 @@ UNMEASURED_LANDING_ERROR_M = 0.3
 
 def evaluate(params, seconds: float, seeds: int, speed: float = 1.0, seed0: int = 0, push: Push | None = None,
              placement_weight: float = 0.0, fall_weight: float = 0.0, torso_weight: float = 0.0,
-             landing_weight: float = 0.0, speed_weight: float = 0.5, max_cadence: float = 140.0):
+             landing_weight: float = 0.0, speed_weight: float = 0.5, max_cadence: float = 140.0,
+             payload_kg: float = 0.0):
     """The objective of one candidate (see module docstring) and its trial's summary; for a
     list of candidates, a list of (cost, summary), all walked in one batch. With a ``push``,
-    the cost is the fraction of pushed seeds that fell."""
+    or a ``payload_kg`` on the backpack, the cost is the fraction of seeds that fell."""
     many = isinstance(params, (list, tuple))
     trial = Trial("core-clipped", 1.8, speed, seconds, seeds, push=push, seed0=seed0, settle_s=SETTLE_S,
-                  params=list(params) if many else params)
+                  params=list(params) if many else params, payload_kg=payload_kg)
     res = run_walk(trial, progress=False, stop_when_all_fell=True)
-    score = (lambda r: r["falls"] / seeds) if push is not None else (
+    score = (lambda r: r["falls"] / seeds) if push is not None or payload_kg > 0 else (
         lambda r: _cost(r, seconds, speed, placement_weight, fall_weight, torso_weight, landing_weight,
                         speed_weight, max_cadence))
     out = [(score(r), r) for r in (res if many else [res])]
@@ -186,19 +194,21 @@ def _cost(res: dict, seconds: float, speed: float, placement_weight: float = 0.0
 
 
 def _candidate_costs(candidates, seconds, seeds, seed0, speeds, pushes, placement_weight, fall_weight,
-                     torso_weight, landing_weight=0.0, speed_weight=0.5, max_cadence=140.0):
+                     torso_weight, landing_weight=0.0, speed_weight=0.5, max_cadence=140.0, payloads=()):
     """Each candidate's cost (module docstring; averaged over ``speeds``, plus one fall
-    fraction per push) and its first speed's trial summary with every trial's falls."""
+    fraction per push and per payload) and its first speed's trial summary with every
+    walking trial's falls."""
     per_speed = [evaluate(candidates, seconds, seeds, speed=v, seed0=seed0, placement_weight=placement_weight,
                           fall_weight=fall_weight, torso_weight=torso_weight, landing_weight=landing_weight,
-                          speed_weight=speed_weight, max_cadence=max_cadence)
+                          speed_weight=speed_weight, max_cadence=max_cadence, payloads=tuple(payloads))
                  for v in speeds]
     per_push = [evaluate(candidates, seconds, seeds, seed0=seed0, push=Push(f, d, start_s=PUSH_START_S))
                 for f, d in pushes]
+    per_payload = [evaluate(candidates, seconds, seeds, seed0=seed0, payload_kg=kg) for kg in payloads]
     out = []
     for k in range(len(candidates)):
         cost = float(np.mean([trials[k][0] for trials in per_speed]))
-        cost += float(sum(trials[k][0] for trials in per_push))
+        cost += float(sum(trials[k][0] for trials in (*per_push, *per_payload)))
         res = per_speed[0][k][1]
         res = {**res, "fell_at_s": [f for trials in per_speed for f in trials[k][1]["fell_at_s"]]}
         out.append((cost, res))
@@ -210,13 +220,15 @@ def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: 
          speeds: tuple[float, ...] = (1.0,), pushes: tuple[tuple[float, float], ...] = (),
          search: tuple[str, ...] | None = None, placement_weight: float = 0.0, fall_weight: float = 0.0,
          torso_weight: float = 0.0, confirm_seeds: int = 0, landing_weight: float = 0.0,
-         speed_weight: float = 0.5, max_cadence: float = MAX_CADENCE_PER_MIN) -> dict:
+         speed_weight: float = 0.5, max_cadence: float = MAX_CADENCE_PER_MIN,
+         payloads: tuple[float, ...] = ()) -> dict:
     """Run CMA-ES from the current parameter file (or the defaults); return the best cost and parameters.
 
     A candidate's cost is the mean of its costs at the commanded ``speeds``, plus, for each
     (force N, direction rad) of ``pushes``, the fraction of its seeds that fall after a 0.1 s
-    push at 1 m/s (at 4 s + 0.07 s per seed, within the trial). Each generation walks all
-    its candidates and seeds in one batch per speed and per push. ``search`` names the
+    push at 1 m/s (at 4 s + 0.07 s per seed, within the trial), and for each mass (kg) of
+    ``payloads`` the fraction that fall at 1 m/s with it on the backpack. Each generation
+    walks all its candidates and seeds in one batch per speed, push and payload. ``search`` names the
     SEARCH_SPACE entries to vary (default: all); the others keep the starting file's values.
     ``placement_weight`` adds that weight times the fraction of touchdowns at which Eq. 17's
     forward target was clamped at the COM (``walking.run_walk``'s
@@ -236,16 +248,24 @@ def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: 
     """
     _space(search)  # validates the names before any trial
     base = load_params("core-clipped", out_dir / "core_1.8m.json")
+    log_path = out_dir / "tuning_log.csv"
+    header = ["stage_seconds", "generation", "candidate", "cost", "mean_survival_s", "mean_speed_mps",
+              "step_length_m", "cadence_steps_per_min", *SEARCH_SPACE]
+    if log_path.exists():
+        with log_path.open(newline="") as f:
+            old = next(csv.reader(f), None)
+        if old is not None and old != header:
+            raise TuningLogError(f"{log_path} was written with other columns (a search space of {len(old) - 8} "
+                             f"parameters, now {len(SEARCH_SPACE)}): give a new --out-dir")
     out_dir.mkdir(parents=True, exist_ok=True)
     es = cma.CMAEvolutionStrategy(encode(base, search), sigma,
                                   {"popsize": popsize, "bounds": [0.0, 1.0], "seed": seed + 1, "verbose": -9})
     best_cost, best = math.inf, base
-    log_path = out_dir / "tuning_log.csv"
     new_log = not log_path.exists()
     t0 = time.time()
     trials = dict(seconds=seconds, speeds=speeds, pushes=pushes, placement_weight=placement_weight,
                   fall_weight=fall_weight, torso_weight=torso_weight, landing_weight=landing_weight,
-                  speed_weight=speed_weight, max_cadence=max_cadence)
+                  speed_weight=speed_weight, max_cadence=max_cadence, payloads=tuple(payloads))
 
     def log(writer, gen, k, cost, res, params):
         surv = np.mean([seconds if v is None else v for v in res["fell_at_s"]])
@@ -256,8 +276,7 @@ def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: 
     with log_path.open("a", newline="") as f:
         writer = csv.writer(f)
         if new_log:
-            writer.writerow(["stage_seconds", "generation", "candidate", "cost", "mean_survival_s", "mean_speed_mps",
-                             "step_length_m", "cadence_steps_per_min", *SEARCH_SPACE])
+            writer.writerow(header)
         for gen in range(generations):
             xs = es.ask()
             candidates = [decode(x, base, search) for x in xs]

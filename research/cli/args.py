@@ -7,7 +7,7 @@ import argparse
 import math
 from pathlib import Path
 
-from research.envs.body import HeightOutOfRangeError, check_height
+from research.envs.body import HeightOutOfRangeError, check_height, check_payload
 
 
 def height(text: str) -> float:
@@ -80,6 +80,19 @@ def push_list(text: str) -> tuple[tuple[float, float], ...]:
     if not all(math.isfinite(f) and math.isfinite(d) and f >= 0 for f, d in pushes):
         raise argparse.ArgumentTypeError(f"push forces must be finite and >= 0 N, got {text!r}")
     return pushes
+
+
+def payload_list(text: str) -> tuple[float, ...]:
+    """``KG[,...]``: payloads on the backpack, each in (0, ``body.MAX_PAYLOAD_KG``] kg."""
+    try:
+        masses = tuple(float(m) for m in text.split(","))
+        for m in masses:
+            check_payload(m)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"expected KG[,...] within the supported payloads, got {text!r} ({e})") from None
+    if not all(m > 0 for m in masses):
+        raise argparse.ArgumentTypeError(f"payloads must be > 0 kg (0 is the walking trial), got {text!r}")
+    return masses
 
 
 def arm(text: str) -> tuple[str, list[str]]:

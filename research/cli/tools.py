@@ -5,10 +5,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
-from research.cli.args import (height, nonnegative_float, nonnegative_int, positive_float, positive_int, push_list,
-                               speed_list)
+from research.cli.args import (height, nonnegative_float, nonnegative_int, payload_list, positive_float, positive_int,
+                               push_list, speed_list)
 
 
 def model_summary(height_m: float) -> dict:
@@ -99,16 +100,20 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_tune_core(args: argparse.Namespace) -> int:
-    from research.analysis.tune import tune
+    from research.analysis.tune import TuningLogError, tune
 
     out_dir = Path(args.out_dir) if args.out_dir else None
     kwargs = {"out_dir": out_dir} if out_dir else {}
-    result = tune(args.generations, args.popsize, args.seconds, args.seeds, budget_s=args.budget_s,
-                  speeds=args.speeds, sigma=args.sigma, pushes=args.pushes, search=args.search,
-                  placement_weight=args.placement_weight, fall_weight=args.fall_weight,
-                  torso_weight=args.torso_weight, confirm_seeds=args.confirm_seeds,
-                  landing_weight=args.landing_weight, speed_weight=args.speed_weight,
-                  max_cadence=args.max_cadence, **kwargs)
+    try:
+        result = tune(args.generations, args.popsize, args.seconds, args.seeds, budget_s=args.budget_s,
+                      speeds=args.speeds, sigma=args.sigma, pushes=args.pushes, search=args.search,
+                      placement_weight=args.placement_weight, fall_weight=args.fall_weight,
+                      torso_weight=args.torso_weight, confirm_seeds=args.confirm_seeds,
+                      landing_weight=args.landing_weight, speed_weight=args.speed_weight,
+                      max_cadence=args.max_cadence, payloads=args.payloads, **kwargs)
+    except TuningLogError as e:  # found before any trial
+        print(f"research: error: {e}", file=sys.stderr)
+        return 2
     print(json.dumps(result, indent=2))
     return 0
 
@@ -162,6 +167,9 @@ def add_tune_parser(sub) -> None:
                    help="commanded speeds, m/s, comma-separated; the cost is their mean (default 1.0)")
     p.add_argument("--pushes", type=push_list, default=(),
                    help="push trials FORCE@DIRECTION (N @ rad), comma-separated, e.g. 300@1.5708,300@0; "
+                        "each adds the fraction of seeds that fall to the cost")
+    p.add_argument("--payloads", type=payload_list, default=(),
+                   help="payload trials, kg on the backpack at 1 m/s, comma-separated, e.g. 10,20; "
                         "each adds the fraction of seeds that fall to the cost")
     p.add_argument("--placement-weight", type=nonnegative_float, default=0.0,
                    help="cost per unit fraction of touchdowns with Eq. 17's forward target clamped (default 0)")

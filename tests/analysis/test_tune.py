@@ -142,3 +142,41 @@ def test_confirmation_rewalks_the_generation_best_on_other_seeds(tmp_path, monke
     result = tune_module.tune(generations=1, popsize=2, seconds=1.0, seeds=2, sigma=0.05, out_dir=plain)
     rows = list(csv.DictReader((plain / "tuning_log.csv").open()))
     assert [r["candidate"] for r in rows] == ["0", "1"] and result["best_cost"] == -5.0
+
+
+def test_a_payload_trial_is_scored_by_its_falls_and_enters_the_cost(monkeypatch):
+    import research.analysis.tune as tune_module
+
+    score, res = evaluate(CoreParams(), seconds=0.4, seeds=2, payload_kg=20.0)
+    assert res["payload_kg"] == 20.0 and score == res["falls"] / 2  # the walking cost of 0.4 s would be < 0
+    asked = []
+
+    def fake_evaluate(candidates, seconds, seeds, speed=1.0, seed0=0, push=None, payload_kg=0.0, **_):
+        asked.append(payload_kg)
+        return [(0.25 * payload_kg / 10 if payload_kg else -1.0, {"fell_at_s": [None] * seeds})
+                for _ in candidates]
+
+    monkeypatch.setattr(tune_module, "evaluate", fake_evaluate)
+    (cost, res), = tune_module._candidate_costs([CoreParams()], 1.0, 2, 0, (1.0,), (), 0.0, 0.0, 0.0,
+                                                payloads=(10.0, 20.0))
+    assert asked == [0.0, 10.0, 20.0] and cost == pytest.approx(-1.0 + 0.25 + 0.5)
+    assert res["fell_at_s"] == [None, None]  # the walking trials' falls only
+
+
+def test_a_log_with_other_columns_is_refused_before_any_trial(tmp_path, monkeypatch):
+    import research.analysis.tune as tune_module
+    from research.cli import main
+
+    (tmp_path / "tuning_log.csv").write_text("stage_seconds,generation,candidate,cost,a,b\n")
+    monkeypatch.setattr(tune_module, "_candidate_costs", lambda *a, **k: pytest.fail("a trial ran"))
+    assert main(["tune-core", "--generations", "1", "--out-dir", str(tmp_path)]) == 2
+    assert (tmp_path / "tuning_log.csv").read_text() == "stage_seconds,generation,candidate,cost,a,b\n"
+
+
+@pytest.mark.parametrize("text", ["0", "-5", "nan", "60", "10,x"])
+def test_bad_payload_lists_exit_2(text):
+    from research.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["tune-core", "--payloads", text])
+    assert e.value.code == 2
