@@ -200,7 +200,7 @@ def _candidate_costs(candidates, seconds, seeds, seed0, speeds, pushes, placemen
     walking trial's falls."""
     per_speed = [evaluate(candidates, seconds, seeds, speed=v, seed0=seed0, placement_weight=placement_weight,
                           fall_weight=fall_weight, torso_weight=torso_weight, landing_weight=landing_weight,
-                          speed_weight=speed_weight, max_cadence=max_cadence, payloads=tuple(payloads))
+                          speed_weight=speed_weight, max_cadence=max_cadence)
                  for v in speeds]
     per_push = [evaluate(candidates, seconds, seeds, seed0=seed0, push=Push(f, d, start_s=PUSH_START_S))
                 for f, d in pushes]

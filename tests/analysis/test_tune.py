@@ -144,14 +144,16 @@ def test_confirmation_rewalks_the_generation_best_on_other_seeds(tmp_path, monke
     assert [r["candidate"] for r in rows] == ["0", "1"] and result["best_cost"] == -5.0
 
 
-def test_a_payload_trial_is_scored_by_its_falls_and_enters_the_cost(monkeypatch):
+def test_a_payload_trial_is_scored_by_its_falls_and_enters_the_cost(monkeypatch, tmp_path):
     import research.analysis.tune as tune_module
 
     score, res = evaluate(CoreParams(), seconds=0.4, seeds=2, payload_kg=20.0)
     assert res["payload_kg"] == 20.0 and score == res["falls"] / 2  # the walking cost of 0.4 s would be < 0
     asked = []
 
-    def fake_evaluate(candidates, seconds, seeds, speed=1.0, seed0=0, push=None, payload_kg=0.0, **_):
+    def fake_evaluate(candidates, seconds, seeds, speed=1.0, seed0=0, push=None, placement_weight=0.0,
+                      fall_weight=0.0, torso_weight=0.0, landing_weight=0.0, speed_weight=0.5, max_cadence=140.0,
+                      payload_kg=0.0):  # evaluate's own signature: a keyword it does not take fails here
         asked.append(payload_kg)
         return [(0.25 * payload_kg / 10 if payload_kg else -1.0, {"fell_at_s": [None] * seeds})
                 for _ in candidates]
@@ -161,6 +163,15 @@ def test_a_payload_trial_is_scored_by_its_falls_and_enters_the_cost(monkeypatch)
                                                 payloads=(10.0, 20.0))
     assert asked == [0.0, 10.0, 20.0] and cost == pytest.approx(-1.0 + 0.25 + 0.5)
     assert res["fell_at_s"] == [None, None]  # the walking trials' falls only
+    calls = []
+
+    def fake_costs(candidates, **kw):
+        calls.append(kw["payloads"])
+        return [(0.0, {"fell_at_s": [None]})] * len(candidates)
+
+    monkeypatch.setattr(tune_module, "_candidate_costs", fake_costs)
+    tune_module.tune(generations=1, popsize=2, seconds=1.0, seeds=1, out_dir=tmp_path, payloads=(10.0,))
+    assert calls == [(10.0,)]  # tune hands its payloads to every generation's costs
 
 
 def test_a_log_with_other_columns_is_refused_before_any_trial(tmp_path, monkeypatch):
