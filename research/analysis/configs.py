@@ -261,6 +261,9 @@ class PushConfig:
     """first seed"""
     checkpoint: str | None = None
     """policy file of a learned controller (default: the committed one)"""
+    params: str | None = None
+    """parameter file of a core controller, CoreParams JSON (default: the committed
+    research/control/params/core_1.8m.json)"""
     path: str | None = field(default=None, metadata={"choices": ("straight",)})
     """straight: walk along the line y = 0 (the protocols' path), not towards random targets"""
     force_n: float = field(default=300.0, metadata={"flag": "--force"})
@@ -299,6 +302,7 @@ class PushConfig:
         _number(self, "direction_rad", -math.inf, unit="rad")
         _number(self, "duration_s", 0.0, 1.0, "s", low_open=True)
         _number(self, "after_s", 0.0, unit="s", low_open=True)
+        _core_params(self)
         _payload(self)
 
 

@@ -486,7 +486,7 @@ def push(cfg: PushConfig, progress: bool = True):
     cfg.validate()
     trial = Trial(cfg.controller, _one_or_list(cfg.height_m), _one_or_list(cfg.speed_mps), cfg.seconds(), cfg.seeds,
                   push=cfg.push(), seed0=cfg.seed0, checkpoint=cfg.checkpoint, path=cfg.path,
-                  payload_kg=cfg.payload_kg)
+                  params_path=cfg.params, payload_kg=cfg.payload_kg)
     result = run_walk(trial, progress=progress, video_path=cfg.video)
     pick = lambda r: {k: r[k] for k in PUSH_KEYS}  # noqa: E731
     return [pick(r) for r in result] if isinstance(result, list) else pick(result)

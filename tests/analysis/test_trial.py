@@ -69,6 +69,8 @@ def test_the_configs_keep_the_command_lines_flags():
     (WalkConfig(controller="global", params="research/control/params/core_1.8m.json"),
      r"--params is for a core controller \(core-clipped, raw-core\), not global"),
     (WalkConfig(params="/nonexistent/core.json"), "--params: no such file '/nonexistent/core.json'"),
+    (PushConfig(params="/nonexistent/core.json"), "--params: no such file '/nonexistent/core.json'"),
+    (PushConfig(controller="global", params="research/control/params/core_1.8m.json"), "--params is for a core"),
     (WalkConfig(payload_kg=-1.0), r"^--payload-kg must be a finite number in \[0, 50\] kg, got -1.0$"),
     (WalkConfig(payload_kg=math.nan), r"^--payload-kg must be a finite number in \[0, 50\] kg, got nan$"),
     (PushConfig(payload_kg=50.5), r"^--payload-kg must be a finite number in \[0, 50\] kg, got 50.5$"),
@@ -130,3 +132,18 @@ def test_a_trial_record_and_its_fields_walk_alike():
     assert record == fields and record["falls"] == 0 and record["mean_speed_mps"] > 0
     with pytest.raises(TypeError, match="not both"):
         walking.run_walk(Trial(), seconds=1.0)
+
+
+def test_push_walks_the_core_of_its_params_file(monkeypatch):
+    """``research push --params F`` hands F to the trial (the same core file ``walk`` takes)."""
+    from research.analysis import walking
+
+    seen = {}
+
+    def fake_run_walk(trial, progress=True, video_path=None):
+        seen["params_path"] = trial.params_path
+        return {k: 0 for k in walking.PUSH_KEYS}
+
+    monkeypatch.setattr(walking, "run_walk", fake_run_walk)
+    walking.push(PushConfig(params="research/control/params/core_1.8m.json", seeds=1), progress=False)
+    assert seen["params_path"] == "research/control/params/core_1.8m.json"
