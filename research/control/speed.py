@@ -4,7 +4,7 @@ The paper's core regulates speed only through Eq. 17's foot placement, and witho
 the core walks about 0.96 m/s whatever the command from 1.0 m/s up (the stance knee's extension
 is the gait's only energy source; the ankle rests at its stop). Five terms, each off at its
 neutral value (``SpeedParams``' defaults; on in the committed ``params/core_1.8m.json`` since
-2026-12-21), read a reference speed ``v_ref`` that ramps towards the command:
+2026-12-21 but for the lag force), read a reference speed ``v_ref`` that ramps towards the command:
 
 * **Reference** (the start): ``v_ref`` begins at the forward COM speed measured at the first
   tick (the launch, ``commands.LAUNCH_SPEED_MPS``, clamped to [0, command]) and moves
@@ -86,7 +86,8 @@ class SpeedParams:
     lag_gain_n_s_per_m: float = 0.0
     """k_lag: forward force per m/s of lag beyond the deadband (N s/m); 0: no lag force."""
     lag_deadband_mps: float = 0.1
-    """d: the lag (reference minus the low-passed speed, m/s) below which the lag force is zero."""
+    """d: the lag (the reference minus the larger of the speed and its low-passed value, m/s) below
+    which the lag force is zero."""
     lag_filter_s: float = 0.3
     """Time constant of the low-passed forward speed v_avg (s)."""
     fast_from_mps: float = 1.0
@@ -105,8 +106,9 @@ class SpeedParams:
     def terms(self) -> dict[str, bool]:
         """Which terms act in any env (the parameters are fixed): force, lag, cadence, hip_y, lean."""
         on = lambda name, neutral: bool(torch.as_tensor(getattr(self, name) != neutral).any())  # noqa: E731
-        return {"force": on("force_gain_n_s_per_m", 0.0), "lag": on("lag_gain_n_s_per_m", 0.0), "cadence": on("swing_shortening_s_per_mps", 0.0),
-                "hip_y": on("fast_hip_y_kd_scale", 1.0), "lean": on("fast_torso_lean_rad", 0.0)}
+        return {"force": on("force_gain_n_s_per_m", 0.0), "lag": on("lag_gain_n_s_per_m", 0.0),
+                "cadence": on("swing_shortening_s_per_mps", 0.0), "hip_y": on("fast_hip_y_kd_scale", 1.0),
+                "lean": on("fast_torso_lean_rad", 0.0)}
 
 
 FLOAT_FIELDS = tuple(f.name for f in fields(SpeedParams))
