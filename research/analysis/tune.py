@@ -255,8 +255,8 @@ def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: 
         with log_path.open(newline="") as f:
             old = next(csv.reader(f), None)
         if old is not None and old != header:
-            raise TuningLogError(f"{log_path} was written with other columns (a search space of {len(old) - 8} "
-                             f"parameters, now {len(SEARCH_SPACE)}): give a new --out-dir")
+            raise TuningLogError(f"{log_path} has other columns ({len(old)}) than this search space writes "
+                                 f"({len(header)}): give a new --out-dir")
     out_dir.mkdir(parents=True, exist_ok=True)
     es = cma.CMAEvolutionStrategy(encode(base, search), sigma,
                                   {"popsize": popsize, "bounds": [0.0, 1.0], "seed": seed + 1, "verbose": -9})
