@@ -221,8 +221,9 @@ class TrainConfig:
     compile: bool = False
     """Compile the core controller's tick (about a minute first; faster after)."""
     threads: int = 2
-    """CPU threads of the physics and of torch (1 lets two runs share a 2-core machine
-    without their thread pools contending)."""
+    """CPU threads of the physics and of torch. Measure before running two runs side by side:
+    on a 2-core AMD EPYC (AVX2) one run trained as fast with 1 thread as with 2, and two
+    1-thread runs at once each ran 5 times slower (paper_figures/results.md, throughput)."""
     workers: int = field(default=1, metadata={"metavar": "K"})
     """Collect in K worker processes of one thread each (TorchRL's ``MultiSyncCollector``;
     ``algos.collect`` lists what changes: the normaliser frozen per batch, a resume restarts the
