@@ -15,7 +15,9 @@ and rewrites its CSV (and its summary JSON in ``data/summaries/``); ``--only`` a
 ``--controllers`` pick a subset, whose rows replace those of the same controllers in the
 CSV. ``--retrain`` first retrains the committed policies, the named experiments of
 ``research/algos/experiments.py`` (hours on a 2-core CPU), into ``--runs`` (resuming what is
-there) and copies them over the committed checkpoints.
+there) and copies them over the committed checkpoints; after the whole chain it writes Fig. 6's
+CSVs from those runs (``fig_6.py --collect-runs``: the training and core-only curves, the
+evaluations, the chain).
 """
 
 from __future__ import annotations
@@ -206,6 +208,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.retrain:
             retrain(args.runs, None if args.experiments is None else args.experiments.split(","))
+            if args.experiments is None:  # the whole chain: Fig. 6's CSVs from its runs
+                import fig_6
+
+                print("wrote " + ", ".join(str(p) for p in fig_6.collect_runs(args.runs)), flush=True)
         if args.recompute:
             print(json.dumps(recompute(only, controllers), indent=2))
         draw_all(args.out, args.quick)

@@ -287,3 +287,25 @@ def test_retrain_runs_the_chain_with_baselines_and_resumes_what_is_there(tmp_pat
     reproduce.retrain(runs, ["parent", "child"], wandb_mode="disabled")
     assert [r["iteration"] for r in csv.DictReader(cut.open())] == ["1", "2", "3"]
     assert (runs / "child_seed0" / "progress.csv").read_text() == finished
+
+
+def test_reproduce_retrain_writes_fig_6_from_the_whole_chain_only(tmp_path, monkeypatch):
+    reproduce = _reproduce()
+    import fig_6
+
+    calls = []
+    monkeypatch.setattr(reproduce, "retrain", lambda runs, names: calls.append(("retrain", runs, names)))
+    monkeypatch.setattr(fig_6, "collect_runs", lambda runs: calls.append(("collect", runs)) or [runs / "t.csv"])
+    monkeypatch.setattr(reproduce, "draw_all", lambda out, quick: calls.append(("draw", out)))
+    runs = tmp_path / "runs"
+    assert reproduce.main(["--retrain", "--runs", str(runs), "--out", str(tmp_path)]) == 0
+    assert calls == [("retrain", runs, None), ("collect", runs), ("draw", tmp_path)]
+    calls.clear()  # a few experiments only: Fig. 6's committed CSVs stay
+    assert reproduce.main(["--retrain", "--runs", str(runs), "--experiments", "local", "--out", str(tmp_path)]) == 0
+    assert calls == [("retrain", runs, ["local"]), ("draw", tmp_path)]
+
+    def missing(runs):
+        raise FileNotFoundError(f"no ablation runs under {runs}")
+
+    monkeypatch.setattr(fig_6, "collect_runs", missing)
+    assert reproduce.main(["--retrain", "--runs", str(runs), "--out", str(tmp_path)]) == 2
