@@ -45,8 +45,11 @@ neutral value (``SpeedParams``' defaults; on in the committed ``params/core_1.8m
     scaled by ``1 - b (1 - fast_hip_y_kd_scale)``: on the joint rate it drags the torso
     forward as the stance leg rotates over the foot, which pitches the torso at speed;
     hip-x keeps the full damping (without it seeds fall);
-  - Eq. 9's torso angle reference leaned forward by ``b fast_torso_lean_rad`` (rad): the
-    lean that the hip-y damping gave by dragging, now explicit and steady.
+  - Eq. 9's torso angle reference leaned forward by ``b^n fast_torso_lean_rad`` (rad, n
+    ``fast_torso_lean_power``): the lean that the hip-y damping gave by dragging, now explicit
+    and steady. With n = 1 the full lean's fraction at 1.15-1.2 m/s, where the body is slower
+    than at 1.3, pitched it into a fall (3-4 of 10 seeds in 20 s); n = 2 keeps the lean of
+    1.3 m/s and walks 1.05-1.3 m/s (results.md, speed regulation).
 
 Measured against the committed core: paper_figures/results.md (corrections to the paper's
 structure, speed regulation).
@@ -102,6 +105,8 @@ class SpeedParams:
     """The stance hip-y damping's fraction at full blend (1: unchanged, off; 0: none)."""
     fast_torso_lean_rad: float = 0.0
     """Eq. 9's forward torso lean at full blend (rad); 0: off."""
+    fast_torso_lean_power: float = 1.0
+    """n: the lean grows as b^n with the blend (1: linear)."""
 
     def terms(self) -> dict[str, bool]:
         """Which terms act in any env (the parameters are fixed): force, lag, cadence, hip_y, lean."""
@@ -218,5 +223,5 @@ def stance_hip_y_kd(kd, v_ref: torch.Tensor, p: SpeedParams) -> torch.Tensor:
 
 
 def torso_lean(v_ref: torch.Tensor, p: SpeedParams) -> torch.Tensor:
-    """(B,) Eq. 9's added forward lean (rad): b fast_torso_lean_rad."""
-    return fast_blend(v_ref, p) * p.fast_torso_lean_rad
+    """(B,) Eq. 9's added forward lean (rad): b^n fast_torso_lean_rad."""
+    return fast_blend(v_ref, p) ** p.fast_torso_lean_power * p.fast_torso_lean_rad

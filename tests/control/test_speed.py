@@ -247,6 +247,16 @@ def test_the_controller_carries_the_ramp_and_the_terms_follow_it():
     assert hip_y_kd[0] == pytest.approx(params.stance_hip_kd, rel=1e-6) and hip_y_kd[-1] == 0.0
 
 
+def test_the_lean_grows_as_the_blend_to_its_power_and_power_one_is_the_linear_lean():
+    v = torch.tensor([0.7, 1.0, 1.075, 1.15, 1.225, 1.3, 1.5])
+    b = sp.fast_blend(v, PROBE_BEST)
+    assert torch.allclose(b, torch.tensor([0.0, 0.0, 0.25, 0.5, 0.75, 1.0, 1.0]))
+    assert torch.equal(sp.torso_lean(v, PROBE_BEST), b * 0.078)  # the default power 1, bitwise
+    squared = sp.torso_lean(v, replace(PROBE_BEST, fast_torso_lean_power=2.0))
+    assert torch.allclose(squared, torch.tensor([0.0, 0.0, 0.0625, 0.25, 0.5625, 1.0, 1.0]) * 0.078)
+    assert squared[:2].eq(0.0).all()  # at and below fast_from_mps, no lean either way
+
+
 def test_the_virtual_force_enters_only_the_stance_knee_and_ankle_in_single_support():
     """The tick with the force on against the same tick with it off: the feedforward torques
     differ by J^T F (``stance_force_torques`` at the tick's kinematics) on the stance knee and
