@@ -31,7 +31,11 @@ generation (the file ``core.load_params`` reads), and appends every evaluation t
 other seeds before it can become the written best (see ``tune``): with 6 seeds per push
 trial, the lowest of 16 noisy costs is often a lucky draw.
 
-    .venv/bin/research tune-core --generations 40 --popsize 12 --seconds 6 --seeds 4 --speeds 0.7,1.0,1.3
+    .venv/bin/research tune-core --generations 40 --popsize 12 --seconds 6 --seeds 4 --speeds 0.7,1.0,1.15,1.3
+
+Give a command between 1.0 and 1.3 m/s too: the speed regulation's terms blend in there, and a
+lean tuned at 1.0 and 1.3 m/s alone felled the core at 1.15-1.2 (paper_figures/results.md,
+"Between the commands").
 """
 
 from __future__ import annotations
@@ -89,6 +93,7 @@ SEARCH_SPACE = {
     "speed.lag_gain_n_s_per_m": (0.0, 4000.0, False),
     "speed.lag_deadband_mps": (0.05, 0.3, False),
     "speed.lag_filter_s": (0.0, 2.0, False),
+    "speed.fast_torso_lean_power": (0.5, 4.0, False),
 }
 """name: (low, high, log-scale). ``gait.x`` entries live in ``CoreParams.gait``, ``speed.x``
 ones in ``CoreParams.speed`` (the speed regulation, ``control/speed.py``)."""
