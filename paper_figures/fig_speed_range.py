@@ -46,6 +46,8 @@ def draw(out: Path, path: Path = DATA) -> Path:
                             xytext=(3, -10), textcoords="offset points")
     lo, hi = 0.6, 1.4
     ax.plot([lo, hi], [lo, hi], "k:", lw=0.8, label="walked = commanded")
+    ax.fill_between([lo, hi], [lo - 0.1, hi - 0.1], [lo + 0.1, hi + 0.1], color="0.92", lw=0, zorder=0,
+                    label="within 0.1 m/s (issue 29's criterion)")
     ax.set(xlabel="commanded speed (m/s)", ylabel="walked speed (m/s)", xlim=(lo, hi), ylim=(lo, hi),
            title="Speed range, 1.8 m")
     ax.legend(loc="upper left")
