@@ -34,13 +34,14 @@ from pathlib import Path
 
 import numpy as np
 
+from research.analysis.configs import PushConfig
 from research.analysis.walking import Push, Trial, run_walk
 
 SPEEDS_MPS = (0.7, 1.0, 1.15, 1.3)
 STATURES_M = tuple(round(1.4 + 0.1 * i, 1) for i in range(9))
 PAYLOADS_KG = (10.0, 20.0)
 PUSH_DIRECTIONS = {"forward": math.pi / 2, "rearward": -math.pi / 2, "left": 0.0, "right": math.pi}
-PUSH_N, PUSH_SEEDS, PUSH_AFTER_S = 300.0, 6, 5.0
+PUSH_N, PUSH_SEEDS = 300.0, 6
 SEED0 = 100
 ROWS = ("speeds", "statures", "payload", "pushes")
 CORE = "core"
@@ -71,7 +72,7 @@ def measure(row: str, controller: str, checkpoint: Path | None, seeds: int, seco
     if row == "pushes":
         pushes = tuple(Push(PUSH_N, d) for d in PUSH_DIRECTIONS.values())
         res = _walk(controller, checkpoint, height_m=1.8, speed_mps=1.0, seeds=PUSH_SEEDS, path="straight",
-                    push=pushes, seconds=pushes[0].start_s + pushes[0].phase_step_s * PUSH_SEEDS + PUSH_AFTER_S)
+                    push=pushes, seconds=PushConfig(seeds=PUSH_SEEDS).seconds())  # research push's trial length
         return [{"group": name, "survived": PUSH_SEEDS - r["falls"], **r} for name, r in zip(PUSH_DIRECTIONS, res)]
     raise ValueError(f"unknown row {row!r}; choose from {', '.join(ROWS)}")
 
@@ -96,13 +97,14 @@ def table(results: dict[str, dict[str, list[dict]]], files: list[str]) -> str:
              + " | mean (min-max) | core | met in every file |", "|" + " --- |" * (len(files) + 5)]
     for row, per in results.items():
         core = per[CORE]
+        met_by_file = {f: met(row, per[f], core) for f in files}
         for j, c in enumerate(core):
             vals = [value(row, per[f][j]) for f in files]
             falls = [per[f][j]["falls"] for f in files]
             cells = [f"{v:.3f}" if row in ("speeds", "payload") else f"{v:g}" for v in vals]
             if row in ("speeds", "payload"):
                 cells = [f"{c_} ({n} fell)" for c_, n in zip(cells, falls)]
-            ok = all(met(row, per[f], core)[j] for f in files)
+            ok = all(met_by_file[f][j] for f in files)
             spread = f"{np.mean(vals):.3f} ({np.min(vals):.3f}-{np.max(vals):.3f})"
             core_cell = f"{value(row, c):.3f} ({c['falls']} fell)" if row in ("speeds", "payload") else f"{value(row, c):g}"
             lines.append(f"| {row} | {c['group']} | " + " | ".join(cells) + f" | {spread} | {core_cell} | "
