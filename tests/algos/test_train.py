@@ -3,6 +3,7 @@ round trip, wandb offline files, and bad inputs."""
 
 import json
 import os
+import re
 
 import pytest
 import torch
@@ -148,8 +149,11 @@ def test_wandb_keeps_one_offline_run_per_training_run_and_leaves_the_environment
     run_id = (run_dir / "wandb_id.txt").read_text().strip()
     resume(run_dir, 2, wandb_mode="offline", progress=False)
     assert (run_dir / "wandb_id.txt").read_text().strip() == run_id
+    # wandb names a run's directory offline-run-TIME-ID, with "-N" added when a resume starts
+    # within the same second as the run before it; the log file inside is run-ID.wandb.
     runs = sorted((run_dir / "wandb").glob("offline-run-*"))
-    assert runs and all(r.name.endswith(run_id) for r in runs) and all(list(r.glob("*.wandb")) for r in runs)
+    assert runs and all(re.fullmatch(rf"offline-run-\d{{8}}_\d{{6}}-{run_id}(-\d+)?", r.name) for r in runs), runs
+    assert all((r / f"run-{run_id}.wandb").exists() for r in runs), runs
 
 
 @pytest.mark.parametrize("args, message", [
