@@ -17,7 +17,7 @@ CSV. ``--retrain`` first retrains the committed policies, the named experiments 
 ``research/algos/experiments.py`` (hours on a 2-core CPU), into ``--runs`` (resuming what is
 there) and copies them over the committed checkpoints; after the whole chain it writes Fig. 6's
 CSVs from those runs (``fig_6.py --collect-runs``: the training and core-only curves, the
-evaluations, the chain).
+evaluations, the chain). ``retrain_state.py`` carries an unfinished chain to another machine.
 """
 
 from __future__ import annotations
@@ -135,9 +135,10 @@ def retrain(runs: Path, names: list[str] | None = None, wandb_mode: str = "offli
                 cfg = experiments.config(name, seed, runs, core_only=core_only)
                 done = [r["iteration"] for r in read_progress(run_dir / "progress.csv")]
                 print(f"[retrain] {name} seed {seed}{' core-only' if core_only else ''} into {run_dir}", flush=True)
+                if done and done[-1] >= cfg.iterations:
+                    continue  # finished (a restored one may lack its checkpoint.pt: retrain_state.py)
                 if (run_dir / "checkpoint.pt").exists():
-                    if not done or done[-1] < cfg.iterations:
-                        resume(run_dir, cfg.iterations, wandb_mode=wandb_mode, evaluator=evaluate_policy_file)
+                    resume(run_dir, cfg.iterations, wandb_mode=wandb_mode, evaluator=evaluate_policy_file)
                 else:
                     train(cfg, run_dir, wandb_mode=wandb_mode, evaluator=evaluate_policy_file)
         if exp.checkpoint is not None:

@@ -255,16 +255,19 @@ def test_train_rejects_a_bad_push_sector_and_writes_nothing(cli, tmp_path, args,
     assert not (tmp_path / "run").exists()
 
 
-def test_retrain_runs_the_chain_with_baselines_and_resumes_what_is_there(tmp_path, monkeypatch):
-    reproduce = _reproduce()
+TINY_RUN = dict(method="global", preset="paper", num_envs=4, steps_per_env=6, minibatches_per_iteration=2,
+                minibatch_size=8, threads=1, eval_every=0)
+
+
+def _tiny_chain(tmp_path, monkeypatch) -> dict:
+    """A two-stage chain of tiny runs in place of the committed one: a parent with its
+    core-only baseline, a child of two seeds fine-tuned from the parent's checkpoint.pt."""
     from research.algos import experiments, policy
     from research.analysis import training
 
-    tiny = dict(method="global", preset="paper", num_envs=4, steps_per_env=6, minibatches_per_iteration=2,
-                minibatch_size=8, threads=1, eval_every=0)
-    chain = {"parent": experiments.Experiment({**tiny, "iterations": 2, "eval_every": 2}, checkpoint="p.pt",
+    chain = {"parent": experiments.Experiment({**TINY_RUN, "iterations": 2, "eval_every": 2}, checkpoint="p.pt",
                                               baseline=True),
-             "child": experiments.Experiment({**tiny, "iterations": 1}, parent="parent", seeds=(0, 1),
+             "child": experiments.Experiment({**TINY_RUN, "iterations": 1}, parent="parent", seeds=(0, 1),
                                              checkpoint="c.pt")}
     monkeypatch.setattr(experiments, "EXPERIMENTS", chain)
     monkeypatch.setattr(experiments, "CHAIN", tuple(chain))
@@ -272,6 +275,15 @@ def test_retrain_runs_the_chain_with_baselines_and_resumes_what_is_there(tmp_pat
     monkeypatch.setattr(training, "EVAL_SECONDS", 0.5)
     monkeypatch.setattr(training, "EVAL_SETTLE_S", 0.2)
     (tmp_path / "checkpoints").mkdir()
+    return chain
+
+
+def test_retrain_runs_the_chain_with_baselines_and_resumes_what_is_there(tmp_path, monkeypatch):
+    reproduce = _reproduce()
+    from research.algos import experiments
+
+    tiny = TINY_RUN
+    chain = _tiny_chain(tmp_path, monkeypatch)
     runs = tmp_path / "runs"
     reproduce.retrain(runs, wandb_mode="disabled")
     assert sorted(p.name for p in runs.iterdir()) == ["child_seed0", "child_seed1", "parent_core_seed0", "parent_seed0"]
@@ -287,6 +299,36 @@ def test_retrain_runs_the_chain_with_baselines_and_resumes_what_is_there(tmp_pat
     reproduce.retrain(runs, ["parent", "child"], wandb_mode="disabled")
     assert [r["iteration"] for r in csv.DictReader(cut.open())] == ["1", "2", "3"]
     assert (runs / "child_seed0" / "progress.csv").read_text() == finished
+
+
+def test_retrain_state_carries_a_cut_chain_to_a_new_runs_folder(tmp_path, monkeypatch):
+    reproduce = _reproduce()
+    import retrain_state
+
+    _tiny_chain(tmp_path, monkeypatch)
+    runs, state = tmp_path / "runs", tmp_path / "state"
+    reproduce.retrain(runs, ["parent"], wandb_mode="disabled")  # the chain cut after its first stage
+    retrain_state.save(runs, state)
+    # the parent's checkpoint.pt goes along while its child has not started; wandb stays behind
+    assert sorted(p.name for p in state.iterdir()) == ["parent_core_seed0", "parent_seed0"]
+    assert (state / "parent_seed0" / "checkpoint.pt").exists() and not (state / "parent_seed0" / "wandb").exists()
+    assert not (state / "parent_core_seed0" / "checkpoint.pt").exists()
+    assert (state / "parent_core_seed0" / "progress.csv").read_bytes() == (
+        runs / "parent_core_seed0" / "progress.csv").read_bytes()
+    # on another machine: restored, the chain goes on from the child and leaves the finished parent
+    fresh = tmp_path / "fresh"
+    assert retrain_state.restore(state, fresh) == [fresh / "parent_core_seed0", fresh / "parent_seed0"]
+    parent_progress = (fresh / "parent_seed0" / "progress.csv").read_text()
+    reproduce.retrain(fresh, wandb_mode="disabled")
+    assert (fresh / "parent_seed0" / "progress.csv").read_text() == parent_progress
+    assert sorted(p.name for p in fresh.iterdir()) == ["child_seed0", "child_seed1", "parent_core_seed0",
+                                                        "parent_seed0"]
+    assert sorted(p.name for p in (tmp_path / "checkpoints").iterdir()) == ["c.pt", "c_seed1.pt", "p.pt"]
+    # the finished chain needs no checkpoint.pt; a restore never overwrites a longer run
+    retrain_state.save(fresh, state)
+    assert not list(state.glob("*/checkpoint.pt"))
+    assert retrain_state.restore(state, fresh) == []
+    assert retrain_state.main(["restore", "--from", str(tmp_path / "nowhere"), "--runs", str(fresh)]) == 2
 
 
 def test_reproduce_retrain_writes_fig_6_from_the_whole_chain_only(tmp_path, monkeypatch):
