@@ -64,7 +64,9 @@ def save(runs: Path, to: Path) -> list[Path]:
     shutil.rmtree(staging, ignore_errors=True)
     written = []
     for run_dir in sorted(p for p in runs.iterdir() if (p / "config.json").exists()):
-        names = KEPT + (("checkpoint.pt",) if run_dir in keep_ckpt else ())
+        # checkpoint.pt first: a run still training writes its CSVs after its checkpoint, so the
+        # copied CSVs reach at least the copied checkpoint's iteration (a resume cuts what is past it)
+        names = (("checkpoint.pt",) if run_dir in keep_ckpt else ()) + KEPT
         for name in names:
             if (run_dir / name).exists():
                 (staging / run_dir.name).mkdir(parents=True, exist_ok=True)
