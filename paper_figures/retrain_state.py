@@ -5,10 +5,10 @@
 
 The chain takes longer than a working session on a 2-core CPU, and a run folder does not
 outlive its machine. ``save`` copies what the chain needs to go on into a folder that can be
-committed: every run's config, CSVs, id files and ``policy.pt``, and a ``checkpoint.pt`` (11 MB:
-actor, critic, Adam, env state) only where the chain still needs it, that is for a run not yet
-finished and for a finished parent whose child (fine-tuned from its ``checkpoint.pt``) has not
-started. wandb's offline folders stay behind (a resumed run opens a new one under the same id).
+committed: every run's config, CSVs, id files and ``policy.pt`` (not a core-only run's: it is
+the untrained actor), and a ``checkpoint.pt`` (11 MB: actor, critic, Adam, env state) only
+where the chain still needs it, that is for a run not yet finished and for a finished parent
+whose child (fine-tuned from its ``checkpoint.pt``) has not started. wandb's offline folders stay behind (a resumed run opens a new one under the same id).
 ``restore`` copies the folder back into the runs folder; ``reproduce.py --retrain`` then
 resumes the unfinished run and leaves the finished ones.
 """
@@ -59,7 +59,11 @@ def save(runs: Path, to: Path) -> list[Path]:
     runs, to = Path(runs), Path(to)
     if not runs.is_dir():
         raise FileNotFoundError(f"no runs folder at {runs}")
+    from research.algos import experiments
+
     keep_ckpt = needed_checkpoints(runs)
+    core_only = {experiments.run_dir(runs, name, seed, True).name for name, exp in experiments.EXPERIMENTS.items()
+                 if exp.baseline for seed in exp.seeds}
     staging = to.with_name(to.name + ".partial")
     shutil.rmtree(staging, ignore_errors=True)
     written = []
@@ -67,6 +71,8 @@ def save(runs: Path, to: Path) -> list[Path]:
         # checkpoint.pt first: a run still training writes its CSVs after its checkpoint, so the
         # copied CSVs reach at least the copied checkpoint's iteration (a resume cuts what is past it)
         names = (("checkpoint.pt",) if run_dir in keep_ckpt else ()) + KEPT
+        if run_dir.name in core_only:  # its policy.pt is the untrained actor the baseline never used
+            names = tuple(n for n in names if n != "policy.pt")
         for name in names:
             if (run_dir / name).exists():
                 (staging / run_dir.name).mkdir(parents=True, exist_ok=True)

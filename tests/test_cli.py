@@ -313,6 +313,7 @@ def test_retrain_state_carries_a_cut_chain_to_a_new_runs_folder(tmp_path, monkey
     assert sorted(p.name for p in state.iterdir()) == ["parent_core_seed0", "parent_seed0"]
     assert (state / "parent_seed0" / "checkpoint.pt").exists() and not (state / "parent_seed0" / "wandb").exists()
     assert not (state / "parent_core_seed0" / "checkpoint.pt").exists()
+    assert not (state / "parent_core_seed0" / "policy.pt").exists()  # the baseline's untrained actor
     assert (state / "parent_core_seed0" / "progress.csv").read_bytes() == (
         runs / "parent_core_seed0" / "progress.csv").read_bytes()
     # on another machine: restored, the chain goes on from the child and leaves the finished parent
