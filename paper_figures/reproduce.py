@@ -116,6 +116,30 @@ def recompute(only: list[str], controllers: list[str] | None) -> dict:
     return timings
 
 
+RECIPE_FREE = ("iterations", "init_from", "eval_every", "save_every", "threads", "workers", "ray", "compile")
+"""TrainConfig fields a run there may differ in from its experiment and still be resumed: a
+chain lengthened, a runs folder moved (a resumed run loads its own checkpoint), and how often
+it is measured and saved or where it runs."""
+
+
+def _check_same_recipe(run_dir: Path, cfg) -> None:
+    """Refuse a run folder trained with other settings than ``cfg`` (an older recipe left in
+    ``runs``, or restored from ``retrain_state.py``): resuming or skipping it would mix recipes."""
+    from research.algos.train import RunError, TrainConfig
+
+    if not (run_dir / "config.json").exists():
+        return
+    flat = lambda d, pre="": {k2: v2 for k, v in d.items() for k2, v2 in (  # noqa: E731
+        flat(v, f"{pre}{k}.").items() if isinstance(v, dict) else [(f"{pre}{k}", v)])}
+    there = flat(TrainConfig.from_dict(json.loads((run_dir / "config.json").read_text())).to_dict())
+    wanted = flat(cfg.to_dict())
+    differ = sorted(k for k in wanted.keys() | there.keys()
+                    if k.split(".")[0] not in RECIPE_FREE and there.get(k) != wanted.get(k))
+    if differ:
+        raise RunError(f"{run_dir} was trained with other settings than its experiment ({', '.join(differ)}): "
+                       f"move it aside to train it anew")
+
+
 def retrain(runs: Path, names: list[str] | None = None, wandb_mode: str = "offline") -> None:
     """Train the experiments of ``experiments.CHAIN`` (or ``names``, in chain order) into
     ``runs``: every seed, and each ``baseline`` experiment's core-only runs, with the
@@ -133,6 +157,7 @@ def retrain(runs: Path, names: list[str] | None = None, wandb_mode: str = "offli
             for core_only in (False, True) if exp.baseline else (False,):
                 run_dir = experiments.run_dir(runs, name, seed, core_only)
                 cfg = experiments.config(name, seed, runs, core_only=core_only)
+                _check_same_recipe(run_dir, cfg)
                 done = [r["iteration"] for r in read_progress(run_dir / "progress.csv")]
                 print(f"[retrain] {name} seed {seed}{' core-only' if core_only else ''} into {run_dir}", flush=True)
                 if done and done[-1] >= cfg.iterations:
@@ -206,6 +231,8 @@ def main(argv: list[str] | None = None) -> int:
         bad = [c for c in controllers if c not in CONTROLLERS]
         if bad or not controllers:
             parser.error(f"unknown controllers {bad}; choose from {', '.join(CONTROLLERS)}")
+    from research.algos.train import RunError
+
     try:
         if args.retrain:
             retrain(args.runs, None if args.experiments is None else args.experiments.split(","))
@@ -216,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.recompute:
             print(json.dumps(recompute(only, controllers), indent=2))
         draw_all(args.out, args.quick)
-    except FileNotFoundError as e:
+    except (FileNotFoundError, RunError) as e:
         print(f"reproduce.py: {e}", file=sys.stderr)
         return 2
     return 0

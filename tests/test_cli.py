@@ -330,6 +330,13 @@ def test_retrain_state_carries_a_cut_chain_to_a_new_runs_folder(tmp_path, monkey
     assert not list(state.glob("*/checkpoint.pt"))
     assert retrain_state.restore(state, fresh) == []
     assert retrain_state.main(["restore", "--from", str(tmp_path / "nowhere"), "--runs", str(fresh)]) == 2
+    # a run there of another recipe is refused, not resumed or skipped
+    from research.algos import experiments, train
+
+    monkeypatch.setitem(experiments.EXPERIMENTS, "parent", experiments.Experiment(
+        {**TINY_RUN, "iterations": 2, "eval_every": 2, "held_speed_fraction": 0.5}, checkpoint="p.pt", baseline=True))
+    with pytest.raises(train.RunError, match=r"parent_seed0 was trained with other settings .*env.held_speed_fraction"):
+        reproduce.retrain(fresh, wandb_mode="disabled")
 
 
 def test_reproduce_retrain_writes_fig_6_from_the_whole_chain_only(tmp_path, monkeypatch):

@@ -14,7 +14,8 @@ learning) is part of the record: the no-learning curve beside each from-scratch 
 
 Every stage trains on the committed core (``control/params/core_1.8m.json``) with the
 Markov target term (``eq28_markov``) and random episode ages (``algos.config.training_env``),
-target speeds 0.7-1.3 m/s drawn again with every target.
+target speeds 0.7-1.3 m/s drawn again with every target, except in the half of the envs that
+hold one speed per episode (``HELD_SPEEDS``; the stages at one stature and speed do not).
 """
 
 from __future__ import annotations
@@ -29,6 +30,10 @@ STATURES = (1.4, 1.5, 1.6, 1.7, 1.8, 1.9, 2.0, 2.1, 2.2)
 """The training statures of the global method (m)."""
 PUSHES = dict(random_pushes_per_s=0.5, random_push_range_n=(100.0, 400.0))
 """Random 0.1 s pushes of 100-400 N at 0.5 per second (the push stages)."""
+HELD_SPEEDS = dict(held_speed_fraction=0.5)
+"""Half the envs hold one target speed per episode (the rest draw one with every target): the
+first retrain without it fell at a held 1.3 m/s command (paper_figures/results.md,
+"held-fast-command")."""
 WAYPOINTS = dict(reward="eq28_markov", steer=0.25)
 """The steered stages: the core turns towards the target at most 0.25 rad/s."""
 
@@ -54,21 +59,22 @@ class Experiment:
 
 EXPERIMENTS: dict[str, Experiment] = {
     "global_sym_statures": Experiment(
-        dict(method="global", preset="paper", heights_m=STATURES, symmetric=True, iterations=350),
+        dict(method="global", preset="paper", heights_m=STATURES, symmetric=True, iterations=350, **HELD_SPEEDS),
         checkpoint="global_sym_statures.pt", baseline=True,
         doc="The global method from scratch on nine statures, straight to random targets, symmetric."),
     "global_sym_steered": Experiment(
-        dict(method="global", preset="paper", heights_m=STATURES, symmetric=True, iterations=150, **WAYPOINTS),
+        dict(method="global", preset="paper", heights_m=STATURES, symmetric=True, iterations=150, **HELD_SPEEDS,
+             **WAYPOINTS),
         parent="global_sym_statures", checkpoint="global_sym_steered.pt",
         doc="Fine-tuned with the core steering towards the target."),
     "global_sym_pushes": Experiment(
-        dict(method="global", preset="paper", heights_m=STATURES, symmetric=True, iterations=300, **WAYPOINTS,
-             **PUSHES),
+        dict(method="global", preset="paper", heights_m=STATURES, symmetric=True, iterations=300, **HELD_SPEEDS,
+             **WAYPOINTS, **PUSHES),
         parent="global_sym_steered", checkpoint="global_sym_pushes.pt",
         doc="Fine-tuned with random pushes."),
     "global_sym_explore": Experiment(
         dict(method="global", preset="paper", heights_m=STATURES, symmetric=True, iterations=150, restart_std=0.3,
-             **WAYPOINTS, **PUSHES),
+             **HELD_SPEEDS, **WAYPOINTS, **PUSHES),
         parent="global_sym_pushes", seeds=(0, 1, 2), checkpoint="global_sym_explore.pt", baseline=True,
         doc="The committed default (``policy.DEFAULT_CHECKPOINTS``): fine-tuned with the actor's exploration "
             "reset to 0.3; three training seeds."),
@@ -81,12 +87,12 @@ EXPERIMENTS: dict[str, Experiment] = {
         doc="The global method in the local method's env (1.8 m, 1.0 m/s), for the local-vs-global ablation."),
     "global_sym_mass_pushes": Experiment(
         dict(method="global", preset="paper", heights_m=STATURES, symmetric=True, iterations=150,
-             random_push_mass_scaled=True, **WAYPOINTS, **PUSHES),
+             random_push_mass_scaled=True, **HELD_SPEEDS, **WAYPOINTS, **PUSHES),
         parent="global_sym_explore", parent_file="policy.pt", checkpoint="global_sym_mass_pushes.pt",
         doc="An ablation: the pushes scaled with the stature's mass, the critic fresh."),
     "global_sym_payload": Experiment(
         dict(method="global", preset="paper", heights_m=STATURES, symmetric=True, iterations=150,
-             random_payload_kg=(0.0, 20.0), **WAYPOINTS, **PUSHES),
+             random_payload_kg=(0.0, 20.0), **HELD_SPEEDS, **WAYPOINTS, **PUSHES),
         parent="global_sym_explore", seeds=(0, 1, 2),
         doc="An arm beyond the paper's training: the committed default fine-tuned with a backpack load of 0-20 kg "
             "drawn per env (dynamics randomisation), for the payload claim; three training seeds (no committed "

@@ -31,7 +31,9 @@ EVAL_PUSH_AT_S = 4.0
 EVAL_SEEDS = 2
 """Seeds per evaluation trial (1000, 1001: none of the protocols' seeds)."""
 EVAL_SEED0 = 1000
-EVAL_SECONDS = 10.0
+EVAL_SECONDS = 20.0
+"""Each trial's length (s). 20 s, not 10: the first retrain's policies fell at a held 1.3 m/s
+after 6-19 s (paper_figures/results.md, "held-fast-command"), most of them past 10 s."""
 EVAL_SETTLE_S = 4.0
 """The evaluation's speed is measured after this (s): the launch at 0.2 m/s is behind it."""
 EVAL_COLUMNS = ("eval_speed_error_mps", *(f"eval_speed_error_{v:.1f}_mps" for v in EVAL_SPEEDS_MPS),

@@ -47,6 +47,10 @@ class EnvConfig:
     resample_speed_with_target: bool = False
     """Draw a new target speed with every new random target as well (training: speed changes
     every few metres, not once per episode)."""
+    held_speed_fraction: float = 0.0
+    """With ``resample_speed_with_target``: at each reset, each env holds its target speed for
+    the whole episode with this probability instead (a long walk at one command, as in the
+    60 s trials; a target 3-6 m ahead lasts 2.3-4.6 s at 1.3 m/s). 0: every env redraws."""
     init_joint_noise_rad: float = 0.02
     """Initial joint angles are uniform in +-this (rad)."""
     init_yaw_noise_rad: float = 0.05

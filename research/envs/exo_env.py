@@ -187,6 +187,8 @@ class ExoBipedEnv(EnvBase):
         self.target_origin = np.zeros((n, 2))
         """Torso position when each env's current target was set (m, world)."""
         self.target_speed = np.zeros(n)
+        self.speed_held = np.zeros(n, dtype=bool)
+        """Envs that keep their target speed at a new target (``held_speed_fraction``)."""
         self.waypoint_index = np.zeros(n, dtype=np.int64)
         self.step_count = np.zeros(n, dtype=np.int64)
         self.unstable_count = 0
@@ -240,6 +242,8 @@ class ExoBipedEnv(EnvBase):
         qpos[:, 2] -= soles.min(axis=0) - 0.001
         self.physics.set_state(ids, qpos, self.physics.feet_at_rest(ids, qpos, qvel))
         self.target_speed[ids] = commands.sample_target_speed(rng, k, cfg.target_speed_range_mps)
+        if cfg.held_speed_fraction > 0:  # no draw at 0: the default's random stream is unchanged
+            self.speed_held[ids] = rng.uniform(0.0, 1.0, k) < cfg.held_speed_fraction
         if cfg.target_speeds_mps is not None:
             self.target_speed[ids] = np.asarray(cfg.target_speeds_mps, dtype=np.float64)[ids]
         self.target_xy[ids] = self._new_targets(ids, rng)
@@ -277,7 +281,7 @@ class ExoBipedEnv(EnvBase):
         return {
             "physics_state": ph.state.copy(), "sensordata": ph.sensordata.copy(),
             "target_xy": self.target_xy.copy(), "target_origin": self.target_origin.copy(),
-            "target_speed": self.target_speed.copy(),
+            "target_speed": self.target_speed.copy(), "speed_held": self.speed_held.copy(),
             "waypoint_index": self.waypoint_index.copy(), "step_count": self.step_count.copy(),
             "unstable_count": self.unstable_count, "rng": self.rng.bit_generator.state,
             "perturbations": {k: getattr(pert, k).copy() for k in ("start", "duration", "magnitude", "direction")},
@@ -291,6 +295,7 @@ class ExoBipedEnv(EnvBase):
         for k in ("target_xy", "target_speed", "waypoint_index", "step_count"):
             getattr(self, k)[:] = snap[k]
         self.target_origin[:] = snap.get("target_origin", self.target_origin)
+        self.speed_held[:] = snap.get("speed_held", self.speed_held)  # older snapshots: none held
         self.unstable_count = snap["unstable_count"]
         self.rng.bit_generator.state = snap["rng"]
         for k, v in snap["perturbations"].items():
@@ -331,6 +336,7 @@ class ExoBipedEnv(EnvBase):
             ids = np.nonzero(passed)[0]
             self.target_xy[ids] = self._new_targets(ids)
             if self.config.resample_speed_with_target and self.path is None:
+                ids = ids[~self.speed_held[ids]]
                 self.target_speed[ids] = commands.sample_target_speed(self.rng, len(ids),
                                                                       self.config.target_speed_range_mps)
         fallen = torso[:, 2] < self._fall_height

@@ -7,9 +7,10 @@ from research.algos import experiments
 from research.algos.policy import CHECKPOINT_DIR, DEFAULT_CHECKPOINTS
 from research.configs import ConfigError
 
-CHANGED_SINCE_THE_COMMITTED_FILES = {"reward", "random_start_age"}
+CHANGED_SINCE_THE_COMMITTED_FILES = {"reward", "random_start_age", "held_speed_fraction"}
 """Training-env fields the experiments changed (issue 30: the Markov target term, random
-episode ages) before the committed files were retrained with them (issue 29)."""
+episode ages; issue 29: speeds held per episode) before the committed files were retrained
+with them (issue 29)."""
 
 
 def test_every_parent_comes_before_its_children_and_the_defaults_are_experiments():

@@ -150,6 +150,27 @@ def test_targets_regenerate_when_the_torso_passes_them():
     np.testing.assert_allclose(td["target_xy"].numpy(), env.target_xy, rtol=1e-6)
 
 
+def test_held_envs_keep_their_target_speed_at_a_new_target_and_the_rest_redraw():
+    cfg = dict(num_envs=64, init_forward_speed_mps=(1.0, 1.0), resample_speed_with_target=True)
+    env = ExoBipedEnv(EnvConfig(**cfg, held_speed_fraction=0.5), seed=4)
+    td = env.reset()
+    held, before = env.speed_held.copy(), env.target_speed.copy()
+    assert 16 < held.sum() < 48  # about half
+    snap = env.snapshot()
+    env.target_xy[:, 0] = env.physics.qpos[:, 0] + 0.005  # every target passed within a step
+    env.step(td.update(env.zero_action()))
+    np.testing.assert_array_equal(env.target_speed[held], before[held])
+    assert (env.target_speed[~held] != before[~held]).all()
+    env.restore(snap)
+    np.testing.assert_array_equal(env.speed_held, held)
+    # 0 (the default) draws nothing more: the same initial commands and states as without it
+    a, b = ExoBipedEnv(EnvConfig(**cfg), seed=4), ExoBipedEnv(EnvConfig(**cfg, held_speed_fraction=0.0), seed=4)
+    a.reset(), b.reset()
+    np.testing.assert_array_equal(a.target_speed, b.target_speed)
+    np.testing.assert_array_equal(a.physics.state, b.physics.state)
+    assert not b.speed_held.any()
+
+
 def test_waypoint_path_advances():
     env = ExoBipedEnv(EnvConfig(num_envs=1, path="step", init_forward_speed_mps=(1.0, 1.0)))
     td = env.reset()
