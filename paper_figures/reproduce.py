@@ -129,8 +129,13 @@ def _check_same_recipe(run_dir: Path, cfg) -> None:
 
     if not (run_dir / "config.json").exists():
         return
-    flat = lambda d, pre="": {k2: v2 for k, v in d.items() for k2, v2 in (  # noqa: E731
-        flat(v, f"{pre}{k}.").items() if isinstance(v, dict) else [(f"{pre}{k}", v)])}
+
+    def flat(d: dict, prefix: str = "") -> dict:  # {"env": {"reward": r}} -> {"env.reward": r}
+        out = {}
+        for k, v in d.items():
+            out.update(flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
+        return out
+
     there = flat(TrainConfig.from_dict(json.loads((run_dir / "config.json").read_text())).to_dict())
     wanted = flat(cfg.to_dict())
     differ = sorted(k for k in wanted.keys() | there.keys()
