@@ -68,7 +68,7 @@ OBS_SIZES = {
     "contact_force": 2, "sole_pos": 6, "target_xy": 2, "target_speed": 1, "time": 1, "sole_grf": 6,
 }
 REWARD_TERMS = ("height", "target", "target_leg", "target_fixed", "speed", "speed_abs", "speed_tracking",
-                "forward_travel", "torso_stability")
+                "forward_travel", "torso_stability", "leg_contact")
 
 
 def substeps(config: EnvConfig, timestep_s: float) -> int:
@@ -380,6 +380,7 @@ class ExoBipedEnv(EnvBase):
                                             weight=rewards.SPEED_TRACKING_WEIGHT),
             "forward_travel": rewards.forward_travel(x_before, ph.qpos[:, 0]),
             "torso_stability": rewards.torso_stability(self.torso_angle(), ph.qvel[:, 3:6]),
+            "leg_contact": rewards.leg_contact(ph.leg_touch),
         }
 
     # ---- observations -----------------------------------------------------------------------

@@ -242,10 +242,14 @@ def _sensors() -> str:
     # The ground's whole force on each foot (world frame, N): MuJoCo's contact sensor, floor first.
     grf = "\n    ".join(f'<contact name="{side}_grf" geom1="floor" geom2="{side}_foot" data="force" '
                         f'reduce="netforce" num="1"/>' for side in SIDES)
+    # Whether any geom of one leg touches one of the other (MuJoCo's contact sensor, the number
+    # of such contacts): the legs collide, as a real exoskeleton's do (``_LEG_BITS``).
+    legs = '<contact name="leg_touch" subtree1="left_hip_z_link" subtree2="right_hip_z_link" data="found" num="1"/>'
     return f"""
     {touch}
     {soles}
     {grf}
+    {legs}
     <framequat name="torso_quat" objtype="site" objname="imu"/>
     <gyro name="torso_gyro" site="imu"/>
     <velocimeter name="torso_linvel" site="imu"/>

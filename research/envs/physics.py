@@ -55,6 +55,8 @@ class StepResult:
     """
 
     unstable: np.ndarray
+    leg_touch: np.ndarray
+    """(N,) bool: a geom of one leg touched one of the other at some substep of the period."""
 
 
 class BatchedMujoco:
@@ -93,6 +95,9 @@ class BatchedMujoco:
         self._state_out = np.zeros((self.num_envs, self.substeps, self.nstate))
         self._sensor_out = np.zeros((self.num_envs, self.substeps, m.nsensordata))
         self.timestep = float(m.opt.timestep)
+        self._leg_touch = self.sensor_slices["leg_touch"]
+        self.leg_touch = np.zeros(self.num_envs, bool)
+        """(N,) the last period's ``StepResult.leg_touch`` (False after a reset)."""
 
     def close(self) -> None:
         self._rollout.close()
@@ -144,7 +149,8 @@ class BatchedMujoco:
         unstable = self._unstable(start_time, start_qvel)
         self.state[:] = self._state_out[:, -1]
         self.sensordata[:] = self._sensor_out[:, -1]
-        return StepResult(unstable=unstable)
+        self.leg_touch = self._sensor_out[:, :, self._leg_touch].max(axis=(1, 2)) > 0
+        return StepResult(unstable=unstable, leg_touch=self.leg_touch.copy())
 
     def _unstable(self, start_time: np.ndarray, start_qvel: np.ndarray) -> np.ndarray:
         """(N,) bool: a blow-up anywhere in the period just simulated.
@@ -177,6 +183,7 @@ class BatchedMujoco:
             mujoco.mj_forward(model, data)
             mujoco.mj_getState(model, data, self.state[i], STATE_SPEC)
             self.sensordata[i] = data.sensordata
+            self.leg_touch[i] = False
 
     def feet_at_rest(self, env_ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
         """``qvel`` with each leg's joint velocities replaced so that both feet stand still.

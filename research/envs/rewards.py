@@ -24,6 +24,15 @@ or from where the leg began, so the same observation earns different rewards. ``
 is then a function of what the policy observes, about -1 where a new target is set (as
 Eq. 28's is at the start of an episode) and the same for a miss anywhere.
 
+``eq28_markov_no_touch`` adds a penalty of ``LEG_CONTACT_WEIGHT`` for every control step in
+which a geom of one leg touched one of the other (``leg_contact``; the self-collision term of
+legged_gym's rewards, Rudin et al. 2022, and Humanoid-Gym's). The paper's Gazebo model most
+likely let the legs pass through each other (a Gazebo model's links do not collide with each
+other unless it sets ``self_collide``); here they collide, as a real exoskeleton's do, and a
+policy trained on ``eq28_markov`` narrowed its steps until a shank touched the other on about
+5% of its steps, which at 1.15-1.3 m/s tripped it into a fall after seconds to a minute
+(paper_figures/results.md, "held-fast-command"). The core's legs never touch in plain walking.
+
 Local method (Sec. 5.1): the foot-placement network is rewarded by forward travel (summed
 over a footstep, per control step here), the stance network by the norm of the torso angle
 and angular velocity (a penalty).
@@ -39,6 +48,11 @@ SPEED_WEIGHT = 0.05
 """Eq. 28's speed coefficient."""
 SPEED_TRACKING_WEIGHT = 1.0
 """The speed coefficient of the ``eq28_tracking`` preset."""
+LEG_CONTACT_WEIGHT = 5.0
+"""The ``leg_contact`` penalty per control step with a leg-to-leg touch: about the return a
+touch loses on average through the falls it causes (a policy trained without the term at
+1.15 m/s: about 0.7-2.5% of touches led to a fall, each costing the discounted return of
+0.85 per step, 170-425 at gamma 0.995-0.998), which the critic cannot see seconds ahead."""
 TARGET_SCALE_M = 4.5
 """The fixed distance scale of the ``target_fixed`` term (m): the middle of
 ``commands.TARGET_AHEAD_RANGE_M``, where a new random target lies ahead of the torso."""
@@ -73,6 +87,11 @@ def forward_travel(x_before: np.ndarray, x_after: np.ndarray) -> np.ndarray:
     return x_after - x_before
 
 
+def leg_contact(touch: np.ndarray, weight: float = LEG_CONTACT_WEIGHT) -> np.ndarray:
+    """-w where a leg touched the other during the control step (``touch`` (N,) bool), else 0."""
+    return -weight * np.asarray(touch, dtype=np.float64)
+
+
 def torso_stability(torso_angle: np.ndarray, torso_angvel: np.ndarray) -> np.ndarray:
     """-||(P, omega)||: torso angle P (N,) rad and angular velocity (N, 3) rad/s."""
     return -np.sqrt(torso_angle**2 + (torso_angvel**2).sum(-1))
@@ -84,6 +103,7 @@ REWARD_PRESETS = {
     "eq28_tracking": ("height", "target", "speed_tracking"),
     "eq28_waypoints": ("height", "target_leg", "speed_tracking"),
     "eq28_markov": ("height", "target_fixed", "speed_tracking"),
+    "eq28_markov_no_touch": ("height", "target_fixed", "speed_tracking", "leg_contact"),
     "local_swing": ("forward_travel",),
     "local_stance": ("torso_stability",),
 }

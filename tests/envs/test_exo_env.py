@@ -239,3 +239,20 @@ def test_a_launch_moves_the_torso_with_the_feet_planted():
             # Linear part (rotation first): no slide; a few cm/s vertically near a straight knee.
             assert np.abs(vel[3:5]).max() < 0.01 and abs(vel[5]) < 0.05, (side, vel)
     assert obs["torso_linvel"][:, 0].min() > 0.69
+
+
+def test_crossed_legs_touch_and_pay_the_leg_contact_term():
+    env = ExoBipedEnv(EnvConfig(num_envs=2, reward="eq28_markov_no_touch"), seed=0)
+    td = env.reset()
+    assert not env.physics.leg_touch.any() and (td["reward_terms", "leg_contact"] == 0).all()
+    ph = env.physics
+    qpos, qvel = ph.qpos.copy(), ph.qvel.copy()
+    qpos[0, 7 + 2] = qpos[0, 7 + 8] = -0.26  # both hips adducted: the knees cross
+    ph.set_state(np.array([0]), qpos[:1], qvel[:1])
+    td = env.step(td.update(env.zero_action()))["next"]
+    assert ph.leg_touch.tolist() == [True, False]
+    assert td["reward_terms", "leg_contact"][:, 0].tolist() == [-rewards.LEG_CONTACT_WEIGHT, 0.0]
+    terms = sum(td["reward_terms", k] for k in rewards.REWARD_PRESETS["eq28_markov_no_touch"])
+    torch.testing.assert_close(td["reward"], terms)
+    ph.set_state(np.array([0]), qpos[1:], qvel[1:])
+    assert not ph.leg_touch.any()

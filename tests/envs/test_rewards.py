@@ -43,3 +43,10 @@ def test_total_is_the_plain_sum_of_the_preset():
     assert rewards.total(terms, "eq28")[0] == 1 + 2 + 3
     assert rewards.total(terms, "eq28_abs_speed")[0] == 1 + 2 + 4
     assert rewards.total(terms, "local_swing")[0] == 5
+
+
+def test_the_leg_contact_term_charges_each_step_where_the_legs_touched():
+    touch = np.array([True, False])
+    assert rewards.leg_contact(touch).tolist() == [-rewards.LEG_CONTACT_WEIGHT, 0.0]
+    assert rewards.leg_contact(touch, weight=2.0).tolist() == [-2.0, 0.0]
+    assert rewards.REWARD_PRESETS["eq28_markov_no_touch"] == rewards.REWARD_PRESETS["eq28_markov"] + ("leg_contact",)
