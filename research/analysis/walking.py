@@ -43,7 +43,10 @@ the metrics, each a pure function of the recorded arrays (``metrics``):
   the ground's forward impulse on the stance foot in each quarter of single support;
   ``ankle_at_stop_fraction``, the single-support ticks with the stance ankle at its 20 degree
   dorsiflexion stop; ``trailing_load_n``, the mean normal force on the trailing foot in
-  double support (``metrics``).
+  double support (``metrics``);
+* ``leg_touch_fraction``: the fraction of the measured window's control steps in which a geom
+  of one leg touched one of the other at some substep (``physics.leg_touch``, the
+  ``leg_contact`` reward term; a policy that narrows its steps trips on such touches).
 
 ``walk`` and ``push`` run the ``research walk`` and ``research push`` commands from their
 configs (``configs.WalkConfig``, ``configs.PushConfig``).
@@ -264,6 +267,7 @@ class GaitRecorder:
         self.knee_tau = self.knee_before = None  # (n, 2) each leg's knee torque and angle at the last command
         self.touchdown, self.stance_knee, self.knee_work, self.stance_ankle = [], [], [], []
         self.forward_grf, self.trailing_force = [], []
+        self.leg_touch = []
 
     def command(self, obs, action) -> None:
         """The knees' torques of the command ``action`` given at ``obs`` (N m; its PD at the
@@ -321,6 +325,8 @@ class GaitRecorder:
         self.angle.append(angle.copy())
         self.single.append(np.asarray(single, bool).copy())
         self.yaw_err.append(metrics.yaw_error(yaw(obs["torso_quat"].numpy()), heading))
+        touch = obs.get(("reward_terms", "leg_contact"), None)  # absent in a hand-built observation
+        self.leg_touch.append(np.zeros(n, bool) if touch is None else touch[:, 0].numpy() < 0)
         self._stance_leg(obs, single, td, stance, heading)
         if self.rows is not None:
             contact = obs["contact"].numpy()
@@ -382,6 +388,7 @@ class GaitRecorder:
             "ankle_at_stop_fraction": (metrics.ankle_at_stop_fraction(measured(self.stance_ankle), measured(self.single),
                                                                       ANKLE_STOP_RAD), 4),
             "trailing_load_n": (metrics.trailing_load(measured(self.trailing_force), ~measured(self.single)), 2),
+            "leg_touch_fraction": (float(measured(self.leg_touch).mean()), 4),
         }
         quarters = metrics.forward_impulse_quarters(measured(self.forward_grf), measured(self.single), CONTROL_DT)
         found["forward_impulse_quarters_n_s"] = (quarters, 3)

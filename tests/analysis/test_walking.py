@@ -107,3 +107,12 @@ def test_start_trials_puts_the_payload_on_every_envs_backpack_not_in_the_control
     env.close()
     _, bare, _ = start_trials("core-clipped", [1.6, 1.8], [1.0, 1.0])
     assert torch.equal(ctrl.kin.total_mass, bare.kin.total_mass)  # the controller's model is the same
+
+
+def test_the_leg_touch_fraction_is_reported_and_zero_for_the_core_at_1_8_m():
+    """The core's legs never touch in plain walking at 1.8 m (10 seeds x 20 s at 1.15 m/s, where a
+    trained policy's touched on 4-20 control steps each); the touch itself is tested on crossed
+    legs in tests/envs/test_exo_env.py."""
+    res = run_walk(Trial("core-clipped", 1.8, 1.0, seconds=6.0, seeds=2, settle_s=2.0, path="straight", seed0=100),
+                   progress=False)
+    assert res["falls"] == 0 and res["leg_touch_fraction"] == 0.0
