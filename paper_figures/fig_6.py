@@ -30,7 +30,9 @@ training rewards with the core-only runs as ``<method>_core_only``, ``fig_6_eval
 evaluations), and the chain's two files. Where the evaluation files exist, a second row of
 panels draws the evaluation's speed error and falls against iterations, the core's own
 result on the same trials as a dashed line: a curve that does not leave that line learned
-nothing the core does not already do.
+nothing the core does not already do. ``fig_6.py --milestones`` prints, per method and
+training seed, the iteration at which its evaluation had made 90% of its final gain on the
+core's (``analysis.training.eval_milestone``; the evaluation runs every 50 iterations).
 """
 
 from __future__ import annotations
@@ -282,6 +284,41 @@ def draw(out: Path, path: Path = DATA, chain_path: Path = CHAIN_DATA, eval_path:
     return out
 
 
+MILESTONE_KEYS = ("eval_speed_error_1.0_mps", "eval_push_falls")
+"""The evaluation metrics of the milestone table: the speed error at 1.0 m/s (the ablation
+trains at 1.0 m/s; the 1.3 m/s error is undefined where both evaluation seeds fell) and the
+falls of the 8 pushed seeds."""
+
+
+def milestone_table(eval_path: Path = EVAL_DATA, keys: tuple[str, ...] = MILESTONE_KEYS) -> str:
+    """A markdown table of ``training.eval_milestone`` per method of ``eval_path`` (against its
+    ``*_core_only`` rows) and metric: the iteration of each training seed, and the final value
+    beside the core's."""
+    from research.analysis.training import eval_milestone
+
+    rows = _read_optional(eval_path)
+    if not rows:
+        raise FileNotFoundError(f"no evaluations in {eval_path} (fig_6.py --collect-runs RUNS writes them)")
+    for r in rows:
+        r.update({k: (int(r[k]) if k in ("iteration", "env_steps") else float(r[k])) for k in ("iteration", "env_steps",
+                                                                                            *keys)})
+    methods = sorted({r["method"] for r in rows if not r["method"].endswith("_core_only")})
+    lines = ["| method | metric | the core | final, per seed | milestone iteration, per seed |",
+             "| --- | --- | --- | --- | --- |"]
+    for method in methods:
+        core = [r for r in rows if r["method"] == f"{method}_core_only"]
+        if not core:
+            continue
+        for key in keys:
+            got = {seed: eval_milestone([r for r in rows if r["method"] == method and int(r["seed"]) == seed], core, key)
+                   for seed in sorted({int(r["seed"]) for r in rows if r["method"] == method})}
+            finals = " / ".join(f"{m['final']:g}" for m in got.values())
+            its = " / ".join("never" if m["iteration"] is None else str(m["iteration"]) for m in got.values())
+            lines.append(f"| {method} (seeds {', '.join(map(str, got))}) | {key} | {next(iter(got.values()))['core']:g} "
+                         f"| {finals} | {its} |")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--collect", help="comma-separated training run dirs to write the CSV from")
@@ -290,7 +327,15 @@ def main(argv=None) -> int:
     parser.add_argument("--collect-chain",
                         help="the default chain's run dirs: A,B,C,D per training seed, seeds ';'-separated")
     parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "figures" / "fig_6.png")
+    parser.add_argument("--milestones", action="store_true",
+                        help="print the evaluation milestones of the collected runs as a markdown table, and stop")
     args = parser.parse_args(argv)
+    if args.milestones:
+        try:
+            print(milestone_table())
+        except FileNotFoundError as e:
+            parser.error(str(e))
+        return 0
     if args.collect:
         print(f"wrote {collect([Path(p) for p in args.collect.split(',')])}")
     if args.collect_runs:

@@ -233,6 +233,13 @@ def test_fig_6_collects_a_retrain_folder_with_its_core_only_baselines(tmp_path, 
     assert fig_6.draw(tmp_path / "f.png", path=tmp_path / "t.csv", eval_path=tmp_path / "e.csv").is_file()
     with pytest.raises(FileNotFoundError, match="no ablation runs"):
         fig_6.collect_runs(tmp_path / "empty")
+    # milestones against the core-only rows: the error 0.28 / 0.26 at 2 / 4 against the core's 0.3
+    # (90% of the final 0.04 gain first at 4); push falls 0 against 2 (first at 2)
+    table = fig_6.milestone_table(tmp_path / "e.csv", keys=("eval_speed_error_mps", "eval_push_falls")).splitlines()
+    assert "| global (seeds 0) | eval_speed_error_mps | 0.3 | 0.26 | 4 |" in table
+    assert "| local (seeds 0) | eval_push_falls | 2 | 0 | 2 |" in table
+    with pytest.raises(FileNotFoundError, match="--collect-runs"):
+        fig_6.milestone_table(tmp_path / "absent.csv")
 
 
 @pytest.mark.parametrize(
