@@ -210,9 +210,10 @@ def _read_optional(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
-def _eval_panels(ax_speed, ax_falls, rows: list[dict], group: str, title: str) -> None:
-    """The evaluation's speed error and falls per ``group`` value (method or stage), mean over
-    seeds shaded min-max; a ``*_core_only`` group as the dashed core level."""
+def _eval_panels(ax_speed, ax_falls, rows: list[dict], group: str, title: str,
+                 speed_key: str = "eval_speed_error_mps") -> None:
+    """The evaluation's speed error (``speed_key``) and falls per ``group`` value (method or
+    stage), mean over seeds shaded min-max; a ``*_core_only`` group as the dashed core level."""
     for i, name in enumerate(sorted({r[group] for r in rows})):
         sub = [r for r in rows if r[group] == name]
         seeds, k, grab = _per_seed(sub)
@@ -223,12 +224,14 @@ def _eval_panels(ax_speed, ax_falls, rows: list[dict], group: str, title: str) -
         core = name.endswith("_core_only")
         base = name.removesuffix("_core_only")
         color = style.color(base) if base in FIRST_PANEL else f"C{i}"
-        for ax, v in ((ax_speed, grab("eval_speed_error_mps")), (ax_falls, falls)):
+        for ax, v in ((ax_speed, grab(speed_key)), (ax_falls, falls)):
             if core:
                 ax.axhline(float(v.mean()), color=color, ls="--", lw=1.2, label=f"{base}: the core alone")
             else:
                 _band(ax, it, v, color, _seeds_label(name, seeds))
-    ax_speed.set(xlabel="iteration", ylabel="|speed - command| (m/s)", title=f"{title}: evaluation speed error")
+    at = speed_key.removeprefix("eval_speed_error").removesuffix("_mps").strip("_")
+    ax_speed.set(xlabel="iteration", ylabel="|speed - command| (m/s)",
+                 title=f"{title}: evaluation speed error{f' at {at} m/s' if at else ''}")
     ax_falls.set(xlabel="iteration", ylabel="seeds fallen (of 14)", title=f"{title}: evaluation falls (walk + 300 N)")
 
 
@@ -269,7 +272,8 @@ def draw(out: Path, path: Path = DATA, chain_path: Path = CHAIN_DATA, eval_path:
     ax3.set(xlabel="iteration", ylabel="|speed - target| (m/s)", title="Speed error during training")
     _draw_chain(ax4, chain_path)
     if rows == 4:
-        _eval_panels(axes[2][0], axes[3][0], evals, "method", "Local vs global")
+        # the ablation trains at 1.0 m/s: its error there (at 0.7 and 1.3 m/s its policies may fall)
+        _eval_panels(axes[2][0], axes[3][0], evals, "method", "Local vs global", "eval_speed_error_1.0_mps")
         _eval_panels(axes[2][1], axes[3][1], chain_evals, "stage", "The committed chain")
     for ax in axes.flat:
         ax.grid(alpha=0.3)

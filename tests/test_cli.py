@@ -185,8 +185,8 @@ def _fake_run(d, seed, iterations, method="global", core_only=False, evals=()):
     lines += [f"{k},{k * 5120},{0.1 * k},0.2,0" for k in range(1, iterations + 1)]
     (d / "progress.csv").write_text("\n".join(lines) + "\n")
     if evals:
-        lines = ["iteration,env_steps,eval_speed_error_mps,eval_walk_falls,eval_push_falls"]
-        lines += [f"{k},{k * 5120},{0.3 - 0.01 * k * (not core_only)},0,{2 * core_only}" for k in evals]
+        lines = ["iteration,env_steps,eval_speed_error_mps,eval_speed_error_1.0_mps,eval_walk_falls,eval_push_falls"]
+        lines += [f"{k},{k * 5120},{0.3 - 0.01 * k * (not core_only)},0.1,0,{2 * core_only}" for k in evals]
         (d / "eval.csv").write_text("\n".join(lines) + "\n")
     return d
 
