@@ -58,7 +58,9 @@ class _Recording:
 
 def _legs_touch(physics) -> np.ndarray:
     """(N,) True where a left-leg geom touches a right-leg geom (``mjcf._LEG_BITS``: the legs'
-    geoms have contype 2 and 4) at the end of the control period: one mj_forward per env."""
+    geoms have contype 2 and 4) at the end of the control period: one mj_forward per env. Not
+    ``physics.leg_touch`` (any substep, which also counts the brief touches of the core's gait):
+    results.md's per-step touch counts are of this end-of-period check."""
     out = np.zeros(physics.num_envs, bool)
     for i, m in enumerate(physics.models):
         d = physics._scratch[id(m)]

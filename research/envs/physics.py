@@ -55,8 +55,6 @@ class StepResult:
     """
 
     unstable: np.ndarray
-    leg_touch: np.ndarray
-    """(N,) bool: a geom of one leg touched one of the other at some substep of the period."""
 
 
 class BatchedMujoco:
@@ -95,9 +93,10 @@ class BatchedMujoco:
         self._state_out = np.zeros((self.num_envs, self.substeps, self.nstate))
         self._sensor_out = np.zeros((self.num_envs, self.substeps, m.nsensordata))
         self.timestep = float(m.opt.timestep)
-        self._leg_touch = self.sensor_slices["leg_touch"]
+        self._leg_touch_cols = self.sensor_slices["leg_touch"]
         self.leg_touch = np.zeros(self.num_envs, bool)
-        """(N,) the last period's ``StepResult.leg_touch`` (False after a reset)."""
+        """(N,) bool: a geom of one leg touched one of the other at some substep of the last
+        period (False after a reset)."""
 
     def close(self) -> None:
         self._rollout.close()
@@ -149,8 +148,8 @@ class BatchedMujoco:
         unstable = self._unstable(start_time, start_qvel)
         self.state[:] = self._state_out[:, -1]
         self.sensordata[:] = self._sensor_out[:, -1]
-        self.leg_touch = self._sensor_out[:, :, self._leg_touch].max(axis=(1, 2)) > 0
-        return StepResult(unstable=unstable, leg_touch=self.leg_touch.copy())
+        self.leg_touch = self._sensor_out[:, :, self._leg_touch_cols].max(axis=(1, 2)) > 0
+        return StepResult(unstable=unstable)
 
     def _unstable(self, start_time: np.ndarray, start_qvel: np.ndarray) -> np.ndarray:
         """(N,) bool: a blow-up anywhere in the period just simulated.
