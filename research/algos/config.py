@@ -238,6 +238,10 @@ class TrainConfig:
     symmetric: bool = False
     """A left-right symmetric policy: its input mirrored while the right leg stands, its action
     mirrored back (algos.residual.mirror_input)."""
+    action_penalty: float = field(default=0.0, metadata={"metavar": "W"})
+    """The global method: add -W mean(a^2) per control step to the reward (a: the policy's
+    action in [-1, 1]), a cost on moving the core's gait, which walks every command 0.7-1.3 m/s
+    without falling; 0: none (the paper's reward)."""
     init_from: str | None = field(default=None, metadata={"metavar": "CHECKPOINT"})
     """Start from another run's networks: a checkpoint.pt (actor, critic, normaliser) or a
     policy.pt (actor and normaliser; the critic starts fresh). The optimiser, iteration count
@@ -344,6 +348,10 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         if p.num_envs % cfg.workers:
             raise ConfigError(f"--num-envs {p.num_envs} must be a multiple of --workers {cfg.workers} "
                               "(each worker steps an equal share)")
+    if not (math.isfinite(cfg.action_penalty) and cfg.action_penalty >= 0):
+        raise ConfigError(f"--action-penalty is a weight >= 0, got {cfg.action_penalty}")
+    if cfg.action_penalty > 0 and cfg.method != "global":
+        raise ConfigError("--action-penalty weighs the global method's residual action; give --method global")
     if cfg.steer < 0:
         raise ConfigError(f"--steer is a turn rate >= 0 rad/s, got {cfg.steer}")
     if cfg.restart_std is not None:

@@ -4,7 +4,9 @@ A TorchRL ``EnvBase`` with ``batch_size=[N]``. The action is the residual layer'
 ``action`` (N, 6; 8 with the extended bounds) in [-1, 1] (clamped there); the observation ``observation`` is the global
 policy's input (``residual.policy_input``, unnormalised). The reward, ``done``,
 ``terminated``, ``truncated`` and ``unstable`` flags and the reward terms are the inner
-env's. The layer's state (core controller, history) is reset with the env's ``_reset``
+env's; ``action_penalty`` w > 0 adds -w mean(a^2) to the reward (and as the reward term
+``action_penalty``): a cost on how far the residual moves the core, which walks every command
+without falling (paper_figures/results.md, "held-fast-command"). The layer's state (core controller, history) is reset with the env's ``_reset``
 mask, and where the inner env reset an env itself after a numerical blow-up (``unstable``).
 
 ``snapshot()`` / ``restore()`` carry the whole mutable state (physics, commands, random
@@ -37,20 +39,25 @@ class ResidualEnv(EnvBase):
         bounds: ResidualBounds.
         compile: compile the core's tick.
         steer, symmetric: as ``ResidualLayer``'s.
+        action_penalty: w of the reward's -w mean(a^2) (a: the action clamped to [-1, 1]); 0: none.
     """
 
     def __init__(self, config: EnvConfig, seed: int = 0, controller: str = "core-clipped",
                  bounds: ResidualBounds = ResidualBounds(), compile: bool = False, steer: float = 0.0,
-                 symmetric: bool = False):
+                 symmetric: bool = False, action_penalty: float = 0.0):
         inner = ExoBipedEnv(config, seed=seed)
         super().__init__(device="cpu", batch_size=inner.batch_size)
         self.inner = inner
         self.layer = ResidualLayer(self.inner.heights, controller, bounds, compile=compile, steer=steer,
                                    symmetric=symmetric)
+        self.action_penalty = float(action_penalty)
         n = self.batch_size
+        terms = self.inner.observation_spec["reward_terms"].clone()
+        if self.action_penalty > 0:
+            terms["action_penalty"] = Unbounded(shape=(*n, 1), dtype=torch.float32)
         obs = {"observation": Unbounded(shape=(*n, POLICY_INPUT_SIZE), dtype=torch.float32),
                "unstable": self.inner.observation_spec["unstable"].clone(),
-               "reward_terms": self.inner.observation_spec["reward_terms"].clone()}
+               "reward_terms": terms}
         obs.update({k: self.inner.observation_spec[k].clone() for k in TRACKED_KEYS})
         self.observation_spec = Composite(obs, shape=n)
         self.action_spec = Bounded(low=-1.0, high=1.0, shape=(*n, bounds.action_size), dtype=torch.float32)
@@ -63,7 +70,10 @@ class ResidualEnv(EnvBase):
         self.inner._set_seed(seed)
 
     def _out(self, inner_td: TensorDictBase, x: torch.Tensor, keys=()) -> TensorDict:
-        out = {"observation": x, "reward_terms": inner_td["reward_terms"]}
+        terms = inner_td["reward_terms"]
+        if self.action_penalty > 0 and "action_penalty" not in terms.keys():  # a reset: no action yet
+            terms = terms.copy().set("action_penalty", torch.zeros(*self.batch_size, 1))
+        out = {"observation": x, "reward_terms": terms}
         out.update({k: inner_td[k] for k in (*TRACKED_KEYS, *keys, "unstable")})
         return TensorDict(out, batch_size=self.batch_size)
 
@@ -81,8 +91,13 @@ class ResidualEnv(EnvBase):
         return self._out(obs, x, ("done", "terminated", "truncated"))
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        command, self._state, _ = self.layer.act(self._obs, self._state, tensordict["action"].detach())
+        action = tensordict["action"].detach()
+        command, self._state, _ = self.layer.act(self._obs, self._state, action)
         nxt = self.inner._step(command)
+        if self.action_penalty > 0:
+            penalty = -self.action_penalty * action.clamp(-1.0, 1.0).pow(2).mean(-1, keepdim=True)
+            nxt["reward"] = nxt["reward"] + penalty.to(nxt["reward"].dtype)
+            nxt["reward_terms"]["action_penalty"] = penalty.to(torch.float32)
         unstable = nxt["unstable"].reshape(-1)
         if unstable.any():  # the inner env already restarted these envs
             self._state = self.layer.reset_where(self._state, unstable, nxt)

@@ -61,7 +61,8 @@ def make_env(cfg: TrainConfig, seed: int, exo_env=None):
     from research.algos.residual_env import ResidualEnv  # noqa: PLC0415  (built only when a run starts)
 
     return ResidualEnv(exo_env or exo_env_config(cfg), seed=seed, controller=cfg.controller, bounds=cfg.bounds,
-                       compile=cfg.compile, steer=cfg.steer, symmetric=cfg.symmetric)
+                       compile=cfg.compile, steer=cfg.steer, symmetric=cfg.symmetric,
+                       action_penalty=cfg.action_penalty)
 
 
 def make_exo_env(cfg: TrainConfig, seed: int):

@@ -115,3 +115,20 @@ def test_residual_env_specs():
     from torchrl.envs.utils import check_env_specs
 
     check_env_specs(ResidualEnv(EnvConfig(num_envs=2), seed=0))
+
+
+def test_action_penalty_costs_the_mean_squared_action_and_nothing_else():
+    plain, penalised = ResidualEnv(CFG, seed=2), ResidualEnv(CFG, seed=2, action_penalty=0.5)
+    a = torch.tensor([[0.0] * 6, [1.0] * 6, [-0.5, 0.5, 0.0, 0.0, 0.0, 0.0], [3.0, 0, 0, 0, 0, 0]])
+    tds = [e.step(e.reset().update({"action": a}))["next"] for e in (plain, penalised)]
+    expected = -0.5 * torch.tensor([0.0, 1.0, 0.5 / 6, 1.0 / 6])  # the action clamped to [-1, 1]
+    assert torch.allclose(tds[1]["reward"][:, 0] - tds[0]["reward"][:, 0], expected.to(tds[0]["reward"].dtype))
+    assert torch.allclose(tds[1]["reward_terms", "action_penalty"][:, 0], expected)
+    assert torch.equal(tds[0]["observation"], tds[1]["observation"])
+    assert "action_penalty" not in tds[0]["reward_terms"].keys()
+
+
+def test_residual_env_specs_with_the_action_penalty():
+    from torchrl.envs.utils import check_env_specs
+
+    check_env_specs(ResidualEnv(EnvConfig(num_envs=2), seed=0, action_penalty=0.1))

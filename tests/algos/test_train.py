@@ -335,3 +335,12 @@ def test_a_policy_runs_on_the_core_it_trained_on(tiny_run):
     assert "core_params" not in older
     assert core_params(older, "core-clipped") == load_params("core-clipped", LEGACY_CORE_PARAMS)
     assert not any(core_params(older, "core-clipped").speed.terms().values())
+
+
+def test_the_action_penalty_is_checked():
+    assert resolve("global", action_penalty=0.2).action_penalty == 0.2
+    for bad in (-0.1, float("nan")):
+        with pytest.raises(ConfigError, match="--action-penalty is a weight"):
+            resolve("global", action_penalty=bad)
+    with pytest.raises(ConfigError, match="--action-penalty weighs the global"):
+        resolve("local", action_penalty=0.2)
