@@ -20,7 +20,7 @@ from research.envs.config import EnvConfig
 from research.envs.rewards import REWARD_PRESETS
 
 METHODS = ("global", "local")
-ACTION_SPACES = ("paper", "extended", "push-off", "sagittal")
+ACTION_SPACES = ("paper", "extended", "push-off", "sagittal", "planar")
 """The residual's action spaces (``ResidualBounds``: the paper's, and its named variants)."""
 CORE_CONTROLLERS = ("core-clipped", "raw-core")
 """The cores a residual trains on (``control.core.CONTROLLERS``)."""
@@ -136,6 +136,15 @@ class ResidualBounds:
         Eq. 17 sets the step width alone. (The committed global policy narrows the step after a
         lateral push: it lands the foot 0.08-0.13 m out where Eq. 17 asks for 0.19-0.21 m.)"""
         return ResidualBounds(foot_m=(0.15, 0.0, 0.05))
+
+    @staticmethod
+    def planar() -> "ResidualBounds":
+        """The paper's action space without the swing foot's vertical residual: the foot is placed
+        in the ground plane only. The vertical one moves the end of the swing trajectory, and a
+        policy that raised it by 1.1 cm (a 0.22 action of 0.05 m, above the core's 1.9 mm
+        touchdown depth) landed 20 ms late on every step, and at the fast cadence late enough for
+        one long step that set off a fall (paper_figures/results.md, "held-fast-command")."""
+        return ResidualBounds(foot_m=(0.15, 0.10, 0.0))
 
     @property
     def is_extended(self) -> bool:

@@ -42,8 +42,8 @@ def add_parser(sub) -> None:
     run.add_argument("--action-space", choices=ACTION_SPACES, default=None,
                      help="the residual's bounds: paper (default: foot placement and stance joint velocities), "
                           "extended (also the swing duration and the stance ankle torque, +-40 N m), push-off "
-                          "(extended with the ankle torque up to +-120 N m) or sagittal (paper without the lateral "
-                          "foot placement); --init-from a paper-space policy grows it into extended or push-off")
+                          "(extended with the ankle torque up to +-120 N m), sagittal (paper without the lateral "
+                          "foot placement) or planar (paper without the foot's vertical residual); --init-from a paper-space policy grows it into extended or push-off")
     run.add_argument("--wandb", choices=("offline", "disabled"), default="offline",
                      help="wandb run under the run dir, offline (default), or none")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")

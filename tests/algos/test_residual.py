@@ -73,6 +73,13 @@ def test_the_sagittal_action_space_leaves_the_step_width_to_the_core():
     assert torch.equal(r.foot[:, 1], torch.zeros(2)) and torch.allclose(r.foot[:, 0], torch.full((2,), 0.15))
 
 
+def test_the_planar_action_space_leaves_the_touchdown_height_to_the_core():
+    from research.algos.config import bounds_for
+
+    r = to_residual(-torch.ones(2, 6), bounds_for("planar"))
+    assert torch.equal(r.foot[:, 2], torch.zeros(2)) and torch.allclose(r.foot[:, 1], torch.full((2,), -0.10))
+
+
 def test_residuals_are_clamped_to_their_bounds():
     bounds = ResidualBounds()
     r = to_residual(torch.tensor([[5.0, -5.0, 0.5, 3.0, -3.0, 0.0]]), bounds)
