@@ -20,7 +20,7 @@ from research.envs.config import EnvConfig
 from research.envs.rewards import REWARD_PRESETS
 
 METHODS = ("global", "local")
-ACTION_SPACES = ("paper", "extended", "push-off", "sagittal", "planar")
+ACTION_SPACES = ("paper", "extended", "push-off", "sagittal", "planar", "step-length")
 """The residual's action spaces (``ResidualBounds``: the paper's, and its named variants)."""
 CORE_CONTROLLERS = ("core-clipped", "raw-core")
 """The cores a residual trains on (``control.core.CONTROLLERS``)."""
@@ -145,6 +145,14 @@ class ResidualBounds:
         touchdown depth) landed 20 ms late on every step, and at the fast cadence late enough for
         one long step that set off a fall (paper_figures/results.md, "held-fast-command")."""
         return ResidualBounds(foot_m=(0.15, 0.10, 0.0))
+
+    @staticmethod
+    def step_length() -> "ResidualBounds":
+        """The paper's action space with the swing foot's forward residual alone (neither its
+        lateral nor its vertical one): the core's Eq. 17 sets the step width and the core's
+        trajectory the landing. Without the vertical residual a policy still narrowed its steps
+        until the legs touched (paper_figures/results.md, "held-fast-command")."""
+        return ResidualBounds(foot_m=(0.15, 0.0, 0.0))
 
     @property
     def is_extended(self) -> bool:
