@@ -73,11 +73,13 @@ def test_the_sagittal_action_space_leaves_the_step_width_to_the_core():
     assert torch.equal(r.foot[:, 1], torch.zeros(2)) and torch.allclose(r.foot[:, 0], torch.full((2,), 0.15))
 
 
-def test_the_planar_action_space_leaves_the_touchdown_height_to_the_core():
+@pytest.mark.parametrize("space, lateral", [("planar", -0.10), ("step-length", 0.0)])
+def test_the_planar_action_spaces_leave_the_touchdown_height_to_the_core(space, lateral):
     from research.algos.config import bounds_for
 
-    r = to_residual(-torch.ones(2, 6), bounds_for("planar"))
-    assert torch.equal(r.foot[:, 2], torch.zeros(2)) and torch.allclose(r.foot[:, 1], torch.full((2,), -0.10))
+    r = to_residual(-torch.ones(2, 6), bounds_for(space))
+    assert torch.equal(r.foot[:, 2], torch.zeros(2)) and torch.allclose(r.foot[:, 1], torch.full((2,), lateral))
+    assert torch.allclose(r.foot[:, 0], torch.full((2,), -0.15)) and torch.allclose(r.stance_qd[:, 0], -torch.ones(2))
 
 
 def test_residuals_are_clamped_to_their_bounds():
