@@ -20,7 +20,7 @@ from research.envs.config import EnvConfig
 from research.envs.rewards import REWARD_PRESETS
 
 METHODS = ("global", "local")
-ACTION_SPACES = ("paper", "extended", "push-off", "sagittal", "planar", "step-length")
+ACTION_SPACES = ("paper", "extended", "push-off", "sagittal", "planar", "step-length", "step-length-push-off")
 """The residual's action spaces (``ResidualBounds``: the paper's, and its named variants)."""
 CORE_CONTROLLERS = ("core-clipped", "raw-core")
 """The cores a residual trains on (``control.core.CONTROLLERS``)."""
@@ -153,6 +153,13 @@ class ResidualBounds:
         trajectory the landing. Without the vertical residual a policy still narrowed its steps
         until the legs touched (paper_figures/results.md, "held-fast-command")."""
         return ResidualBounds(foot_m=(0.15, 0.0, 0.0))
+
+    @staticmethod
+    def step_length_push_off() -> "ResidualBounds":
+        """``step_length`` with the push-off's stance ankle torque (+-120 N m; the swing duration's
+        component is there, bounded to 0): the energy of a faster gait from the ankle, without
+        moving the landing or the width."""
+        return ResidualBounds(foot_m=(0.15, 0.0, 0.0), swing_s=0.0, stance_ankle_nm=120.0)
 
     @property
     def is_extended(self) -> bool:

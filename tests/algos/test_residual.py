@@ -82,6 +82,14 @@ def test_the_planar_action_spaces_leave_the_touchdown_height_to_the_core(space, 
     assert torch.allclose(r.foot[:, 0], torch.full((2,), -0.15)) and torch.allclose(r.stance_qd[:, 0], -torch.ones(2))
 
 
+def test_the_step_length_push_off_space_adds_the_ankle_torque_and_no_swing_time():
+    from research.algos.config import bounds_for
+
+    r = to_residual(torch.ones(2, 8), bounds_for("step-length-push-off"))
+    assert torch.equal(r.foot[:, 1:], torch.zeros(2, 2)) and torch.equal(r.swing_s, torch.zeros(2))
+    assert torch.allclose(r.stance_ankle, torch.full((2,), 120.0))
+
+
 def test_residuals_are_clamped_to_their_bounds():
     bounds = ResidualBounds()
     r = to_residual(torch.tensor([[5.0, -5.0, 0.5, 3.0, -3.0, 0.0]]), bounds)
