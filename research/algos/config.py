@@ -264,8 +264,7 @@ class TrainConfig:
     mirrored back (algos.residual.mirror_input)."""
     action_penalty: float = field(default=0.0, metadata={"metavar": "W"})
     """The global method: add -W mean(a^2) per control step to the reward (a: the policy's
-    action in [-1, 1]), a cost on moving the core's gait, which walks every command 0.7-1.3 m/s
-    without falling; 0: none (the paper's reward)."""
+    action in [-1, 1]), a cost on moving the core's gait; 0: none (the paper's reward)."""
     init_from: str | None = field(default=None, metadata={"metavar": "CHECKPOINT"})
     """Start from another run's networks: a checkpoint.pt (actor, critic, normaliser) or a
     policy.pt (actor and normaliser; the critic starts fresh). The optimiser, iteration count

@@ -5,9 +5,10 @@ A TorchRL ``EnvBase`` with ``batch_size=[N]``. The action is the residual layer'
 policy's input (``residual.policy_input``, unnormalised). The reward, ``done``,
 ``terminated``, ``truncated`` and ``unstable`` flags and the reward terms are the inner
 env's; ``action_penalty`` w > 0 adds -w mean(a^2) to the reward (and as the reward term
-``action_penalty``): a cost on how far the residual moves the core, which walks every command
-without falling (paper_figures/results.md, "held-fast-command"). The layer's state (core controller, history) is reset with the env's ``_reset``
-mask, and where the inner env reset an env itself after a numerical blow-up (``unstable``).
+``action_penalty``): a cost on how far the residual moves the core (paper_figures/results.md,
+"held-fast-command"). The layer's state (core controller, history) is reset with the env's
+``_reset`` mask, and where the inner env reset an env itself after a numerical blow-up
+(``unstable``).
 
 ``snapshot()`` / ``restore()`` carry the whole mutable state (physics, commands, random
 generator, controller, history) so that a resumed training run continues the same episodes.
