@@ -20,7 +20,8 @@ from research.envs.config import EnvConfig
 from research.envs.rewards import REWARD_PRESETS
 
 METHODS = ("global", "local")
-ACTION_SPACES = ("paper", "extended", "push-off", "sagittal", "planar", "step-length", "step-length-push-off")
+ACTION_SPACES = ("paper", "extended", "push-off", "sagittal", "planar", "step-length", "step-length-push-off",
+                 "planar-outward")
 """The residual's action spaces (``ResidualBounds``: the paper's, and its named variants)."""
 CORE_CONTROLLERS = ("core-clipped", "raw-core")
 """The cores a residual trains on (``control.core.CONTROLLERS``)."""
@@ -115,6 +116,10 @@ class ResidualBounds:
     action space the extended one (8 components)."""
     stance_ankle_nm: float = 0.0
     """Stance ankle-y torque residual (N m), every tick (the extended action space)."""
+    lateral_outward: bool = False
+    """The foot's lateral residual only widens the step: its component towards the stance leg
+    is cut to zero (``ResidualLayer.act``, which knows the stance leg); a zero action still
+    gives the core."""
 
     @staticmethod
     def extended() -> "ResidualBounds":
@@ -145,6 +150,15 @@ class ResidualBounds:
         touchdown depth) landed 20 ms late on every step, and at the fast cadence late enough for
         one long step that set off a fall (paper_figures/results.md, "held-fast-command")."""
         return ResidualBounds(foot_m=(0.15, 0.10, 0.0))
+
+    @staticmethod
+    def planar_outward() -> "ResidualBounds":
+        """``planar`` with the lateral residual outward only (``lateral_outward``): the policy may
+        widen a step beyond Eq. 17's width but not narrow it. Trained in ``planar``, a policy
+        narrowed every step by 0.02-0.03 m (a lateral action of 0.22-0.32) until the legs
+        touched (paper_figures/results.md, "held-fast-command"); a lateral push is caught by a
+        wider step on the pushed side, and the core's ``no_crossing`` bars the inward one anyway."""
+        return ResidualBounds(foot_m=(0.15, 0.10, 0.0), lateral_outward=True)
 
     @staticmethod
     def step_length() -> "ResidualBounds":

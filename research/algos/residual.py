@@ -95,6 +95,17 @@ def mirror_action(a: torch.Tensor) -> torch.Tensor:
     return out
 
 
+def outward_only(action: torch.Tensor, right_stance: torch.Tensor) -> torch.Tensor:
+    """``action`` (B, 6 or 8) with its lateral foot component (1; +y = left, heading frame) cut
+    to zero where it points towards the stance leg: the swing foot is the left one, outward +y,
+    where the right leg stands (``right_stance`` (B,) bool), and the right one, outward -y,
+    elsewhere (``ResidualBounds.lateral_outward``)."""
+    outward = torch.where(right_stance, 1.0, -1.0).to(action.dtype)
+    out = action.clone()
+    out[:, 1] = outward * (outward * action[:, 1].clamp(-1.0, 1.0)).clamp(min=0.0)
+    return out
+
+
 def to_residual(action: torch.Tensor, bounds: ResidualBounds) -> Residual:
     """The core's residual from the policy's action (B, 6 or 8), clamped to [-1, 1] and scaled."""
     r = action.clamp(-1.0, 1.0) * bounds.scale().to(action.device)
@@ -223,6 +234,8 @@ class ResidualLayer:
         core alone): ``(command, state, raw)``."""
         if action is not None and self.symmetric:  # the policy acted in the mirrored world
             action = torch.where(self._right_stance(state), mirror_action(action), action)
+        if action is not None and self.bounds.lateral_outward:  # the step only widened
+            action = outward_only(action, self._right_stance(state)[:, 0])
         residual = None if action is None else to_residual(action, self.bounds)
         core_state = state.core
         if self.steer > 0:

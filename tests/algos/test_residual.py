@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from research.algos.residual import (FRAME_SIZE, HISTORY_FRAMES, POLICY_INPUT_SIZE, ResidualBounds, ResidualLayer,
-                                     to_residual)
+                                     outward_only, to_residual)
 from research.algos.residual_env import ResidualEnv
 from research.control.core import CoreController, load_params
 from research.envs.exo_env import EnvConfig, ExoBipedEnv
@@ -80,6 +80,29 @@ def test_the_planar_action_spaces_leave_the_touchdown_height_to_the_core(space, 
     r = to_residual(-torch.ones(2, 6), bounds_for(space))
     assert torch.equal(r.foot[:, 2], torch.zeros(2)) and torch.allclose(r.foot[:, 1], torch.full((2,), lateral))
     assert torch.allclose(r.foot[:, 0], torch.full((2,), -0.15)) and torch.allclose(r.stance_qd[:, 0], -torch.ones(2))
+
+
+def test_outward_only_cuts_the_lateral_residual_towards_the_stance_leg():
+    a = torch.tensor([[0.1, 0.5, 0.3, 0.2, 0.0, 0.0], [0.1, -0.5, 0.3, 0.2, 0.0, 0.0],
+                      [0.0, 0.5, 0.0, 0.0, 0.0, 0.0], [0.0, -2.0, 0.0, 0.0, 0.0, 0.0]])
+    right_stance = torch.tensor([False, False, True, True])  # left foot swings where the right leg stands
+    out = outward_only(a, right_stance)
+    assert out[:, 1].tolist() == [0.0, -0.5, 0.5, 0.0]
+    assert torch.equal(out[:, [0, 2, 3, 4, 5]], a[:, [0, 2, 3, 4, 5]])
+
+
+@pytest.mark.parametrize("symmetric", [False, True])
+def test_the_planar_outward_space_widens_the_step_only(symmetric):
+    from research.algos.config import bounds_for
+
+    env = ExoBipedEnv(CFG, seed=1)
+    layer = ResidualLayer(env.heights, bounds=bounds_for("planar-outward"), symmetric=symmetric)
+    obs = env.reset()
+    st = layer.initial_state(obs)  # no stance on record: the left leg's (the right foot swings, outward -y)
+    foot_y = lambda lateral: layer.act(obs, st, torch.tensor([[0.0, lateral, 1.0, 0, 0, 0]] * 4))[2]["foot_target"][:, 1]  # noqa: E731
+    base = layer.act(obs, st, torch.zeros(4, 6))[2]["foot_target"][:, 1]
+    assert torch.equal(foot_y(1.0), base)  # inward: cut, and the vertical one has no bound
+    assert torch.allclose(foot_y(-1.0) - base, torch.full((4,), -0.10), atol=1e-6)
 
 
 def test_the_step_length_push_off_space_adds_the_ankle_torque_and_no_swing_time():
