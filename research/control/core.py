@@ -552,9 +552,11 @@ class CoreController:
         f = self._measure(obs, state)
         if any(self._speed.values()):  # the regulation's reference, this tick (``speed.py``)
             f = replace(f, speed_ref=sp.reference(speed_ref, f.speed_cmd, self.p.speed, self.dt))
-        if self._speed["lag"]:  # the lag force's low-passed forward speed, this tick
+        if self._speed["lag"] or self._speed["lead"]:  # the low-passed forward speed, this tick
             f = replace(f, speed_avg=sp.filtered_speed(speed_avg, sp.forward_speed(f.com_vel, f.cy, f.sy),
                                                        self.p.speed, self.dt))
+        if self._speed["lead"]:  # the reference no further ahead of the body than the lead
+            f = replace(f, speed_ref=sp.led_reference(f.speed_ref, f.speed_avg, self.p.speed))
         g_state, swing_s, held_step = self._phase(f, state, swing_s_residual, held_step, step)
         f = self._with_kinematics(f, state, g_state)
         stance, swing_side, single = g_state.stance, g_state.swing, g_state.swinging()

@@ -76,6 +76,10 @@ class SpeedParams:
     ramp_mps2: float = 0.0
     """Rate at which the reference speed moves towards the command (m/s^2); 0: the reference
     is the command."""
+    lead_mps: float = 0.0
+    """The reference at most this far above the low-passed forward speed v_avg (m/s; the
+    filter of ``lag_filter_s``): a reference that ramps from the body's own speed, so that a
+    body slower than the time ramp is not asked for more; 0: off."""
     force_gain_n_s_per_m: float = 0.0
     """k0: virtual force per m/s of speed error (N s/m); 0: no virtual force."""
     force_max_n: float = 250.0
@@ -109,9 +113,10 @@ class SpeedParams:
     """n: the lean grows as b^n with the blend (1: linear)."""
 
     def terms(self) -> dict[str, bool]:
-        """Which terms act in any env (the parameters are fixed): force, lag, cadence, hip_y, lean."""
+        """Which terms act in any env (the parameters are fixed): force, lag, lead, cadence, hip_y, lean."""
         on = lambda name, neutral: bool(torch.as_tensor(getattr(self, name) != neutral).any())  # noqa: E731
         return {"force": on("force_gain_n_s_per_m", 0.0), "lag": on("lag_gain_n_s_per_m", 0.0),
+                "lead": on("lead_mps", 0.0),
                 "cadence": on("swing_shortening_s_per_mps", 0.0), "hip_y": on("fast_hip_y_kd_scale", 1.0),
                 "lean": on("fast_torso_lean_rad", 0.0)}
 
@@ -134,6 +139,14 @@ def reference(previous: torch.Tensor | None, command: torch.Tensor, p: SpeedPara
     step = torch.as_tensor(p.ramp_mps2, dtype=command.dtype) * dt
     ramped = previous + (command - previous).clamp(-step, step)
     return torch.where(step > 0, ramped, command)
+
+
+def led_reference(v_ref: torch.Tensor, v_avg: torch.Tensor, p: SpeedParams) -> torch.Tensor:
+    """(B,) ``v_ref`` (B,) at most ``lead_mps`` above the low-passed forward speed ``v_avg`` (B,)
+    and never below 0 (m/s); ``v_ref`` where ``lead_mps`` is 0."""
+    lead = torch.as_tensor(p.lead_mps, dtype=v_ref.dtype)
+    led = torch.minimum(v_ref, (v_avg + lead).clamp(min=0.0))
+    return torch.where(lead > 0, led, v_ref)
 
 
 def _ramp(v: torch.Tensor, lo, hi, floor=0.0) -> torch.Tensor:

@@ -1,0 +1,140 @@
+"""How much residual the core's gait takes at a command before it falls: the core walked with a
+constant residual action, condition by condition (results.md, "held-fast-command").
+
+    .venv/bin/python paper_figures/diagnostics/core_margin.py [--speed 1.3] [--seconds 60]
+        [--seeds 10] [--seed 100] [--params FILE] [--condition NAME:A0,A1,A2,A3,A4,A5 ...]
+        [--out FILE.json]
+
+Each condition is one constant action of the paper's action space (``ResidualBounds()``: the
+swing foot's forward / left / up target residual and the stance hip-y / hip-x / knee rates, each
+in [-1, 1] of its bound), applied on every control tick through the symmetric residual layer
+(``ResidualLayer(symmetric=True)``): the action is the one of the mirrored world whenever the right
+leg stands, so a positive lateral component moves either swing foot inwards (towards the stance
+leg), as the trained policies' did. The default conditions are the residuals those policies
+applied on average (the core alone; the landing raised by 5 and 10 mm; the step narrowed by
+2 and 3 cm). All conditions and seeds walk in one batch, 1.8 m, along the straight line from the
+standard launch. Prints, and writes to ``--out``, per condition: the falls and their times, and
+the forward speed of the survivors after 5 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+DEFAULT_CONDITIONS = ("core:0,0,0,0,0,0", "raised_5mm:0,0,0.1,0,0,0", "raised_10mm:0,0,0.2,0,0,0",
+                      "narrower_2cm:0,0.2,0,0,0,0", "narrower_3cm:0,0.3,0,0,0,0")
+"""NAME:action; the bounds are 0.15 / 0.10 / 0.05 m and 1.0 / 1.0 / 0.5 rad/s."""
+SPEED_FROM_S = 5.0
+
+
+class ConstantResidual:
+    """A controller ``(obs, state) -> (action, state, raw)``: the core under a fixed residual
+    action (B, 6) through the symmetric ``ResidualLayer``."""
+
+    def __init__(self, layer, action: torch.Tensor):
+        self.layer, self.action = layer, action
+
+    def initial_state(self, obs):
+        return self.layer.initial_state(obs)
+
+    def __call__(self, obs, state):
+        _, state = self.layer.observe(obs, state)
+        return self.layer.act(obs, state, self.action)
+
+
+def parse_condition(text: str) -> tuple[str, list[float]]:
+    name, sep, values = text.partition(":")
+    try:
+        action = [float(v) for v in values.split(",")]
+    except ValueError:
+        action = []
+    if not sep or not name or len(action) != 6 or not all(np.isfinite(action)):
+        raise argparse.ArgumentTypeError(f"a condition is NAME:A0,A1,A2,A3,A4,A5 (six finite numbers), got {text!r}")
+    return name, action
+
+
+def margin(conditions, speed: float, seconds: float, seeds: int, seed0: int, params=None) -> list[dict]:
+    """One dict per condition: ``name``, ``action``, ``fell`` (of ``seeds``), ``fell_at_s`` and the
+    survivors' mean forward speed after ``SPEED_FROM_S`` s (m/s)."""
+    from research.algos.residual import ResidualBounds, ResidualLayer
+    from research.analysis.survival import Survival
+    from research.analysis.walking import start_trials, trial_loop
+    from research.control.core import load_params
+
+    n = len(conditions) * seeds
+    heights = [1.8] * n
+    env, _, obs = start_trials("core-clipped", heights, [speed] * n, seed0, path="straight")
+    layer = ResidualLayer(torch.tensor(heights, dtype=torch.float64), "core-clipped", ResidualBounds(),
+                          symmetric=True, params=load_params("core-clipped") if params is None else params)
+    action = torch.tensor([a for _, a in conditions for _ in range(seeds)], dtype=torch.float32)
+    survival = Survival(heights)
+    ticks = int(round(seconds / 0.02))
+    k_from = int(round(SPEED_FROM_S / 0.02))
+    x_from, x_last = np.zeros(n), np.zeros(n)
+
+    def on_step(k, obs, state, raw):
+        survival((k + 1) * 0.02, obs)
+        x = (obs["torso_pos"] + obs["com_pos"]).numpy()[:, 0]
+        if k + 1 == k_from:
+            x_from[:] = x
+        x_last[:] = x
+
+    trial_loop(env, ConstantResidual(layer, action), obs, ticks, on_step, "core margin", progress=True)
+    env.close()
+    return _rows(conditions, seeds, survival.fell_at, x_last, x_from, seconds)
+
+
+def _rows(conditions, seeds, fell_at, last_x, x_from, seconds) -> list[dict]:
+    out = []
+    for c, (name, action) in enumerate(conditions):
+        sl = slice(c * seeds, (c + 1) * seeds)
+        f = np.asarray(fell_at[sl], float)
+        alive = np.isnan(f)
+        v = (np.asarray(last_x[sl])[alive] - x_from[sl][alive]) / (seconds - SPEED_FROM_S)
+        out.append({"name": name, "action": action, "fell": int((~alive).sum()),
+                    "fell_at_s": [round(float(t), 2) for t in f[~alive]],
+                    "speed_mps": round(float(v.mean()), 4) if v.size else None})
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--speed", type=float, default=1.3)
+    ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--seed", type=int, default=100)
+    ap.add_argument("--params", type=Path, default=None, help="a core parameter file (default: the committed one)")
+    ap.add_argument("--condition", type=parse_condition, action="append", default=None,
+                    help="NAME:A0,...,A5, repeatable (default: " + " ".join(DEFAULT_CONDITIONS) + ")")
+    ap.add_argument("--out", type=Path, default=None, help="write the rows as JSON here")
+    a = ap.parse_args(argv)
+    if not (a.seconds > SPEED_FROM_S and a.seeds >= 1 and np.isfinite(a.speed) and a.speed > 0):
+        ap.error(f"need --seconds > {SPEED_FROM_S}, --seeds >= 1 and a positive --speed")
+    params = None
+    if a.params is not None:
+        if not a.params.is_file():
+            print(f"error: no parameter file {a.params}", file=sys.stderr)
+            return 2
+        from research.control.core import load_params
+
+        params = load_params("core-clipped", a.params)
+    conditions = a.condition or [parse_condition(c) for c in DEFAULT_CONDITIONS]
+    rows = margin(conditions, a.speed, a.seconds, a.seeds, a.seed, params)
+    text = json.dumps({"speed_cmd": a.speed, "seconds": a.seconds, "seed0": a.seed, "seeds": a.seeds,
+                       "conditions": rows}, indent=1)
+    if a.out is not None:
+        a.out.parent.mkdir(parents=True, exist_ok=True)
+        a.out.write_text(text)
+    for r in rows:
+        print(f"{r['name']:>16}  fell {r['fell']} of {a.seeds} {r['fell_at_s']}  speed {r['speed_mps']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
