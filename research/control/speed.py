@@ -4,13 +4,18 @@ The paper's core regulates speed only through Eq. 17's foot placement, and witho
 the core walks about 0.96 m/s whatever the command from 1.0 m/s up (the stance knee's extension
 is the gait's only energy source; the ankle rests at its stop). Five terms, each off at its
 neutral value (``SpeedParams``' defaults; on in the committed ``params/core_1.8m.json`` since
-2026-12-21 but for the lag force), read a reference speed ``v_ref`` that ramps towards the command:
+2026-12-21 but for the lag force), read a reference speed ``v_ref`` that ramps towards the
+command (its lead over the body's speed on since 2026-12-24):
 
 * **Reference** (the start): ``v_ref`` begins at the forward COM speed measured at the first
   tick (the launch, ``commands.LAUNCH_SPEED_MPS``, clamped to [0, command]) and moves
   towards the command by at most ``ramp_mps2 * dt`` per tick (a rate limit, not a time gate:
   a command that changes mid-trial is followed the same way). ``ramp_mps2`` 0: ``v_ref`` is
-  the command.
+  the command. With ``lead_mps`` > 0 it is also held at most that far above v_avg, the forward
+  COM speed low-passed over ``lag_filter_s``: ``v_ref = min(ramped, v_avg + lead)``, so the
+  reference ramps from the body's own speed where the body lags the time ramp. In the launch
+  into 1.3 m/s, where the core without it fell in 4 of 140 trials (5-7 s), a 0.2 m/s lead
+  fell in none of 110 (paper_figures/results.md, speed regulation).
 * **Virtual force** on the body at the stance hip (velocity tuning, Coros, Beaudoin & van de
   Panne 2010, "Generalized biped walking control", Sec. 4.3; Pratt et al. 2001, "Virtual
   model control", the Jacobian-transpose map). Along the walking heading h (world, unit,

@@ -66,7 +66,7 @@ def test_regulation_off_is_the_core_of_today_bitwise(monkeypatch):
 def test_terms_at_zero_strength_leave_the_actions_bitwise():
     """Every term computed (switched on) at a strength that adds nothing: the same actions, so
     where the terms enter the tick leaves the core's arithmetic alone."""
-    idle = sp.SpeedParams(ramp_mps2=0.5, force_gain_n_s_per_m=1000.0, force_max_n=0.0, lag_gain_n_s_per_m=1000.0,
+    idle = sp.SpeedParams(ramp_mps2=0.5, lead_mps=1e9, force_gain_n_s_per_m=1000.0, force_max_n=0.0, lag_gain_n_s_per_m=1000.0,
                           swing_shortening_s_per_mps=1e-9, max_swing_shortening_s=0.0,
                           fast_hip_y_kd_scale=1.0 - 1e-9, fast_full_mps=1e9, fast_torso_lean_rad=1e-30)
     params = replace(PARAMS_46EE243, speed=idle)
@@ -309,3 +309,30 @@ def test_the_compiled_tick_with_regulation_equals_the_eager_one():
         obs = env.step(obs.update(action))["next"]
     env.close()
     assert float(state.speed_ref[1]) == pytest.approx(1.3)
+
+
+def test_the_lead_holds_the_reference_near_the_body_speed():
+    v_ref, v_avg = torch.tensor([1.3, 0.5, 1.0, 1.3]), torch.tensor([1.0, 0.4, 0.9, -0.5])
+    led = sp.led_reference(v_ref, v_avg, sp.SpeedParams(lead_mps=0.2))
+    assert torch.allclose(led, torch.tensor([1.2, 0.5, 1.0, 0.0]))  # at most 0.2 above, never below 0
+    assert torch.equal(sp.led_reference(v_ref, v_avg, sp.SpeedParams()), v_ref)  # off
+    assert sp.SpeedParams(lead_mps=0.2).terms()["lead"] and not sp.SpeedParams().terms()["lead"]
+
+
+def test_the_controller_holds_its_reference_within_the_lead_of_the_filtered_speed():
+    """In the tick, with a time ramp faster than the launch can follow: the carried reference is
+    the ramp's where the body keeps up and the filtered speed plus the lead where it does not."""
+    params = replace(OFF, speed=replace(PROBE_BEST, ramp_mps2=2.0, lead_mps=0.2))
+    env = ExoBipedEnv(EnvConfig(num_envs=1, target_speeds_mps=(1.3,), init_forward_speed_mps=(0.2, 0.2)), seed=5)
+    ctrl = CoreController([1.8], params)
+    obs = env.reset()
+    state = ctrl.initial_state(obs)
+    held = 0
+    for k in range(60):
+        previous = float(state.speed_ref[0])
+        action, state, _ = ctrl(obs, state)
+        ref, avg = float(state.speed_ref[0]), float(state.speed_avg[0])
+        assert ref <= avg + 0.2 + 1e-6 and ref <= min(1.3, previous + 2.0 * CONTROL_DT) + 1e-6
+        held += ref == pytest.approx(avg + 0.2, abs=1e-6)
+        obs = env.step(obs.update(action))["next"]
+    assert held > 10  # the lead, not the ramp, set the reference for a while
