@@ -21,7 +21,7 @@ from research.envs.rewards import REWARD_PRESETS
 
 METHODS = ("global", "local")
 ACTION_SPACES = ("paper", "extended", "push-off", "sagittal", "planar", "step-length", "step-length-push-off",
-                 "planar-outward")
+                 "planar-outward", "planar-outward-held")
 """The residual's action spaces (``ResidualBounds``: the paper's, and its named variants)."""
 CORE_CONTROLLERS = ("core-clipped", "raw-core")
 """The cores a residual trains on (``control.core.CONTROLLERS``)."""
@@ -116,6 +116,11 @@ class ResidualBounds:
     action space the extended one (8 components)."""
     stance_ankle_nm: float = 0.0
     """Stance ankle-y torque residual (N m), every tick (the extended action space)."""
+    foot_held: bool = False
+    """The swing foot's residual is decided once per step: the policy's foot action at the tick
+    of lift-off is held to touchdown (``ResidualLayer.act``), as the local method's step decision
+    is; the other components act every tick. Off: the paper's, the foot target moved at every
+    tick through the swing."""
     lateral_outward: bool = False
     """The foot's lateral residual only widens the step: its component towards the stance leg
     is cut to zero (``ResidualLayer.act``, which knows the stance leg); a zero action still
@@ -159,6 +164,14 @@ class ResidualBounds:
         touched (paper_figures/results.md, "held-fast-command"); a lateral push is caught by a
         wider step on the pushed side, and the core's ``no_crossing`` bars the inward one anyway."""
         return ResidualBounds(foot_m=(0.15, 0.10, 0.0), lateral_outward=True)
+
+    @staticmethod
+    def planar_outward_held() -> "ResidualBounds":
+        """``planar_outward`` with the foot residual held from lift-off to touchdown
+        (``foot_held``): a policy moved the forward target within each swing (its step mean near
+        0) and fell at 1.3 m/s, and with that component's bound set to 0 the same network
+        walked (paper_figures/results.md, "held-fast-command")."""
+        return ResidualBounds(foot_m=(0.15, 0.10, 0.0), lateral_outward=True, foot_held=True)
 
     @staticmethod
     def step_length() -> "ResidualBounds":

@@ -123,6 +123,11 @@ class LayerState:
     """(B, 5, 42) the last frames, oldest first."""
     core_raw: torch.Tensor
     """(B, 8) the core's raw outputs of the last tick (``policy_input``)."""
+    foot_hold: torch.Tensor | None = None
+    """(B, 3) the foot residual's action taken at the swing's lift-off (``ResidualBounds.foot_held``;
+    None: not held)."""
+    holding: torch.Tensor | None = None
+    """(B,) bool: the swing is under way and ``foot_hold`` stands in for the policy's foot action."""
 
     @property
     def gait(self) -> gait.GaitState:
@@ -197,17 +202,24 @@ class ResidualLayer:
 
     def initial_state(self, obs: TensorDict) -> LayerState:
         first = frame(obs)
+        held = self.bounds.foot_held
         return LayerState(core=self.core.initial_state(obs),
                           history=first[:, None].expand(-1, HISTORY_FRAMES, -1).clone(),
-                          core_raw=torch.zeros(self.batch, RAW_SIZE))
+                          core_raw=torch.zeros(self.batch, RAW_SIZE),
+                          foot_hold=torch.zeros(self.batch, 3) if held else None,
+                          holding=torch.zeros(self.batch, dtype=torch.bool) if held else None)
 
     def reset_where(self, state: LayerState, mask: torch.Tensor, obs: TensorDict) -> LayerState:
         """Fresh state for the envs in ``mask`` (B,) bool (the env reset them)."""
         m = mask.reshape(-1)
         fresh = self.initial_state(obs)
+        held = {}
+        if self.bounds.foot_held:
+            held = dict(foot_hold=torch.where(m[:, None], fresh.foot_hold, state.foot_hold),
+                        holding=torch.where(m, fresh.holding, state.holding))
         return LayerState(core=self.core.reset_where(state.core, m, obs),
                           history=torch.where(m[:, None, None], fresh.history, state.history),
-                          core_raw=torch.where(m[:, None], fresh.core_raw, state.core_raw))
+                          core_raw=torch.where(m[:, None], fresh.core_raw, state.core_raw), **held)
 
     def observe(self, obs: TensorDict, state: LayerState) -> tuple[torch.Tensor, LayerState]:
         """The policy's input (B, POLICY_INPUT_SIZE) at ``obs``, and the state with ``obs`` in
@@ -236,17 +248,26 @@ class ResidualLayer:
             action = torch.where(self._right_stance(state), mirror_action(action), action)
         if action is not None and self.bounds.lateral_outward:  # the step only widened
             action = outward_only(action, self._right_stance(state)[:, 0])
+        if action is not None and self.bounds.foot_held:  # the lift-off's foot action, to touchdown
+            action = torch.cat([torch.where(state.holding[:, None], state.foot_hold, action[:, :3]), action[:, 3:]], -1)
         residual = None if action is None else to_residual(action, self.bounds)
         core_state = state.core
         if self.steer > 0:
             core_state = with_heading(core_state, steer_heading(obs, core_state.heading, self.steer * CONTROL_DT))
         command, core_state, raw = self.core(obs, core_state, residual)
-        return command, LayerState(core=core_state, history=state.history, core_raw=_core_raw(raw, obs)), raw
+        held = {}
+        if self.bounds.foot_held:
+            lift = raw["liftoff"].reshape(-1)
+            foot = state.foot_hold if action is None else torch.where(lift[:, None], action[:, :3], state.foot_hold)
+            held = dict(foot_hold=foot, holding=(state.holding | lift) & ~raw["touchdown"].reshape(-1))
+        return command, LayerState(core=core_state, history=state.history, core_raw=_core_raw(raw, obs), **held), raw
 
 
 def state_fields(state: LayerState) -> dict:
     """The layer state as a flat dict of tensors (for checkpoints)."""
     out = {"history": state.history, "core_raw": state.core_raw}
+    if state.foot_hold is not None:
+        out.update(foot_hold=state.foot_hold, holding=state.holding)
     for f in fields(ControllerState):
         value = getattr(state.core, f.name)
         if f.name == "gait":
@@ -259,4 +280,5 @@ def state_fields(state: LayerState) -> dict:
 def state_from_fields(d: dict) -> LayerState:
     g = gait.GaitState(**{k.split(".", 1)[1]: v for k, v in d.items() if k.startswith("gait.")})
     core = ControllerState(gait=g, **{f.name: d.get(f.name) for f in fields(ControllerState) if f.name != "gait"})
-    return LayerState(core=core, history=d["history"], core_raw=d["core_raw"])
+    return LayerState(core=core, history=d["history"], core_raw=d["core_raw"], foot_hold=d.get("foot_hold"),
+                      holding=d.get("holding"))

@@ -44,7 +44,8 @@ def add_parser(sub) -> None:
                           "extended (also the swing duration and the stance ankle torque, +-40 N m), push-off "
                           "(extended with the ankle torque up to +-120 N m), sagittal (paper without the lateral "
                           "foot placement), planar (paper without the foot's vertical residual), planar-outward "
-                          "(planar, its lateral residual only widening the step), step-length (the foot's forward "
+                          "(planar, its lateral residual only widening the step), planar-outward-held (that with the "
+                          "foot residual decided at lift-off and held to touchdown), step-length (the foot's forward "
                           "residual alone) or step-length-push-off (that with the push-off's ankle torque); "
                           "--init-from a paper-space policy grows it into extended or push-off")
     run.add_argument("--wandb", choices=("offline", "disabled"), default="offline",

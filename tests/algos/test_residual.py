@@ -1,5 +1,7 @@
 """The residual layer: a zero residual is the core bitwise; residuals are bounded; the policy's input."""
 
+from dataclasses import replace
+
 import pytest
 import torch
 
@@ -103,6 +105,39 @@ def test_the_planar_outward_space_widens_the_step_only(symmetric):
     base = layer.act(obs, st, torch.zeros(4, 6))[2]["foot_target"][:, 1]
     assert torch.equal(foot_y(1.0), base)  # inward: cut, and the vertical one has no bound
     assert torch.allclose(foot_y(-1.0) - base, torch.full((4,), -0.10), atol=1e-6)
+
+
+def test_the_held_foot_residual_is_the_lift_offs_to_touchdown():
+    from research.algos.config import bounds_for
+
+    env = ExoBipedEnv(CFG, seed=1)
+    layer = ResidualLayer(env.heights, bounds=bounds_for("planar-outward-held"), symmetric=True)
+    obs = env.reset()
+    st = layer.initial_state(obs)
+    first = torch.tensor([[0.5, -0.5, 0.0, 0.2, 0.0, 0.0]] * 4)
+    lifted = torch.zeros(4, dtype=torch.bool)
+    for _ in range(60):  # to a swing under way in every env
+        _, st = layer.observe(obs, st)
+        before = st.holding.clone()
+        act, new, raw = layer.act(obs, st, first)
+        lifted |= raw["liftoff"]
+        assert torch.equal(new.holding, (before | raw["liftoff"]) & ~raw["touchdown"])
+        obs, st = env.step(obs.update(act))["next"], new
+        if bool((st.holding & lifted).all()):
+            break
+    assert bool(st.holding.all())
+    other = first.clone()
+    other[:, :2] = torch.tensor([-0.5, 0.5])  # another foot action: ignored while the step is held
+    a, _, _ = layer.act(obs, st, first)
+    b, _, _ = layer.act(obs, st, other)
+    assert all(torch.equal(a[k], b[k]) for k in a.keys())
+    stance = other.clone()
+    stance[:, 3] = -0.2  # a stance rate still acts at every tick
+    c, _, _ = layer.act(obs, st, stance)
+    assert not torch.equal(a["qd_target"], c["qd_target"])
+    free = replace(st, holding=torch.zeros(4, dtype=torch.bool))
+    d, _, _ = layer.act(obs, free, other)
+    assert not torch.equal(a["qd_target"], d["qd_target"])  # not held: the foot action moves the swing
 
 
 def test_the_step_length_push_off_space_adds_the_ankle_torque_and_no_swing_time():
