@@ -65,21 +65,20 @@ def margin(conditions, speed: float, seconds: float, seeds: int, seed0: int, par
     from research.algos.residual import ResidualBounds, ResidualLayer
     from research.analysis.survival import Survival
     from research.analysis.walking import start_trials, trial_loop
-    from research.control.core import load_params
+    from research.envs.exo_env import CONTROL_DT
 
     n = len(conditions) * seeds
     heights = [1.8] * n
     env, _, obs = start_trials("core-clipped", heights, [speed] * n, seed0, path="straight")
-    layer = ResidualLayer(torch.tensor(heights, dtype=torch.float64), "core-clipped", ResidualBounds(),
-                          symmetric=True, params=load_params("core-clipped") if params is None else params)
+    layer = ResidualLayer(env.heights, "core-clipped", ResidualBounds(), symmetric=True, params=params)
     action = torch.tensor([a for _, a in conditions for _ in range(seeds)], dtype=torch.float32)
     survival = Survival(heights)
-    ticks = int(round(seconds / 0.02))
-    k_from = int(round(SPEED_FROM_S / 0.02))
+    ticks = int(round(seconds / CONTROL_DT))
+    k_from = int(round(SPEED_FROM_S / CONTROL_DT))
     x_from, x_last = np.zeros(n), np.zeros(n)
 
     def on_step(k, obs, state, raw):
-        survival((k + 1) * 0.02, obs)
+        survival((k + 1) * CONTROL_DT, obs)
         x = (obs["torso_pos"] + obs["com_pos"]).numpy()[:, 0]
         if k + 1 == k_from:
             x_from[:] = x

@@ -742,7 +742,7 @@ class CoreController:
             st_tau[:, ANKLE_Y] = st_tau[:, ANKLE_Y] + stance_ankle
         if self._speed["force"] or self._speed["lag"]:  # the virtual force at the hip, by the knee and ankle
             st_tau = st_tau + sp.stance_force_torques(kin, R, stance, single, f.speed_ref, f.com_vel, f.cy, f.sy,
-                                                      p.speed, f.speed_avg)[0]
+                                                      p.speed, f.speed_avg if self._speed["lag"] else None)[0]
         return {"q": st_q, "qd": st_qd, "tau": st_tau, "kp": st_kp, "kd": st_kd}, hip_tau
 
     def _trailing_hold(self, f: "_Frame", state, side):
