@@ -76,9 +76,14 @@ def margin(conditions, speed: float, seconds: float, seeds: int, seed0: int, par
     ticks = int(round(seconds / CONTROL_DT))
     k_from = int(round(SPEED_FROM_S / CONTROL_DT))
     x_from, x_last = np.zeros(n), np.zeros(n)
+    touches, first_touch = np.zeros(n, int), np.full(n, np.nan)
 
     def on_step(k, obs, state, raw):
         survival((k + 1) * CONTROL_DT, obs)
+        touch = obs[("reward_terms", "leg_contact")][:, 0].numpy() < 0
+        alive = np.isnan(np.asarray(survival.fell_at, float))
+        touches[:] += touch & alive
+        first_touch[:] = np.where(np.isnan(first_touch) & touch & alive, (k + 1) * CONTROL_DT, first_touch)
         x = (obs["torso_pos"] + obs["com_pos"]).numpy()[:, 0]
         if k + 1 == k_from:
             x_from[:] = x
@@ -86,10 +91,10 @@ def margin(conditions, speed: float, seconds: float, seeds: int, seed0: int, par
 
     trial_loop(env, ConstantResidual(layer, action), obs, ticks, on_step, "core margin", progress=True)
     env.close()
-    return _rows(conditions, seeds, survival.fell_at, x_last, x_from, seconds)
+    return _rows(conditions, seeds, survival.fell_at, x_last, x_from, seconds, touches, first_touch)
 
 
-def _rows(conditions, seeds, fell_at, last_x, x_from, seconds) -> list[dict]:
+def _rows(conditions, seeds, fell_at, last_x, x_from, seconds, touches=None, first_touch=None) -> list[dict]:
     out = []
     for c, (name, action) in enumerate(conditions):
         sl = slice(c * seeds, (c + 1) * seeds)
@@ -99,6 +104,10 @@ def _rows(conditions, seeds, fell_at, last_x, x_from, seconds) -> list[dict]:
         out.append({"name": name, "action": action, "fell": int((~alive).sum()),
                     "fell_at_s": [round(float(t), 2) for t in f[~alive]],
                     "speed_mps": round(float(v.mean()), 4) if v.size else None})
+        if touches is not None:  # control steps with a leg touching the other, before any fall
+            t0 = np.asarray(first_touch[sl], float)
+            out[-1].update(touch_steps=[int(t) for t in touches[sl]],
+                           first_touch_s=[None if np.isnan(t) else round(float(t), 2) for t in t0])
     return out
 
 
@@ -131,7 +140,8 @@ def main(argv=None) -> int:
         a.out.parent.mkdir(parents=True, exist_ok=True)
         a.out.write_text(text)
     for r in rows:
-        print(f"{r['name']:>16}  fell {r['fell']} of {a.seeds} {r['fell_at_s']}  speed {r['speed_mps']}")
+        print(f"{r['name']:>16}  fell {r['fell']} of {a.seeds} {r['fell_at_s']}  speed {r['speed_mps']}"
+              f"  touch steps {r['touch_steps']}  first {r['first_touch_s']}")
     return 0
 
 
