@@ -292,6 +292,10 @@ class TrainConfig:
     action_penalty: float = field(default=0.0, metadata={"metavar": "W"})
     """The global method: add -W mean(a^2) per control step to the reward (a: the policy's
     action in [-1, 1]), a cost on moving the core's gait; 0: none (the paper's reward)."""
+    action_rate_penalty: float = field(default=0.0, metadata={"metavar": "W"})
+    """The global method: add -W mean((a_t - a_{t-1})^2) over the swing foot's three action
+    components per control step (legged_gym's action_rate term), a cost on moving the foot's
+    target from tick to tick; 0: none (the paper's reward)."""
     init_from: str | None = field(default=None, metadata={"metavar": "CHECKPOINT"})
     """Start from another run's networks: a checkpoint.pt (actor, critic, normaliser) or a
     policy.pt (actor and normaliser; the critic starts fresh). The optimiser, iteration count
@@ -402,6 +406,10 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         raise ConfigError(f"--action-penalty is a weight >= 0, got {cfg.action_penalty}")
     if cfg.action_penalty > 0 and cfg.method != "global":
         raise ConfigError("--action-penalty weighs the global method's residual action; give --method global")
+    if not (math.isfinite(cfg.action_rate_penalty) and cfg.action_rate_penalty >= 0):
+        raise ConfigError(f"--action-rate-penalty is a weight >= 0, got {cfg.action_rate_penalty}")
+    if cfg.action_rate_penalty > 0 and cfg.method != "global":
+        raise ConfigError("--action-rate-penalty weighs the global method's residual action; give --method global")
     if cfg.steer < 0:
         raise ConfigError(f"--steer is a turn rate >= 0 rad/s, got {cfg.steer}")
     if cfg.restart_std is not None:

@@ -6,7 +6,11 @@ policy's input (``residual.policy_input``, unnormalised). The reward, ``done``,
 ``terminated``, ``truncated`` and ``unstable`` flags and the reward terms are the inner
 env's; ``action_penalty`` w > 0 adds -w mean(a^2) to the reward (and as the reward term
 ``action_penalty``): a cost on how far the residual moves the core (paper_figures/results.md,
-"held-fast-command"). The layer's state (core controller, history) is reset with the env's
+"held-fast-command"); ``action_rate_penalty`` w > 0 adds -w mean((a_t - a_{t-1})^2) over the
+swing foot's three components (the reward term ``action_rate``; legged_gym's ``action_rate``,
+Rudin et al. 2022), a cost on moving the foot's target from one control tick to the next, with
+a_t the policy's own action (the mirrored world's, with ``symmetric``), 0 at an env's first step
+after a reset. The layer's state (core controller, history) is reset with the env's
 ``_reset`` mask, and where the inner env reset an env itself after a numerical blow-up
 (``unstable``).
 
@@ -26,6 +30,8 @@ from research.algos.residual import (POLICY_INPUT_SIZE, ResidualBounds, Residual
 from research.envs.exo_env import EnvConfig, ExoBipedEnv
 
 PASSED_KEYS = ("reward", "done", "terminated", "truncated", "unstable")
+FOOT = slice(0, 3)
+"""The swing foot's components of the action (forward, lateral, vertical)."""
 TRACKED_KEYS = ("torso_pos", "torso_linvel", "target_speed", "target_xy")
 """Inner observations passed through for the training metrics (speed and target errors)."""
 
@@ -41,21 +47,24 @@ class ResidualEnv(EnvBase):
         compile: compile the core's tick.
         steer, symmetric: as ``ResidualLayer``'s.
         action_penalty: w of the reward's -w mean(a^2) (a: the action clamped to [-1, 1]); 0: none.
+        action_rate_penalty: w of the reward's -w mean((a_t - a_{t-1})^2) over the foot's
+            components (``FOOT``); 0: none.
     """
 
     def __init__(self, config: EnvConfig, seed: int = 0, controller: str = "core-clipped",
                  bounds: ResidualBounds = ResidualBounds(), compile: bool = False, steer: float = 0.0,
-                 symmetric: bool = False, action_penalty: float = 0.0):
+                 symmetric: bool = False, action_penalty: float = 0.0, action_rate_penalty: float = 0.0):
         inner = ExoBipedEnv(config, seed=seed)
         super().__init__(device="cpu", batch_size=inner.batch_size)
         self.inner = inner
         self.layer = ResidualLayer(self.inner.heights, controller, bounds, compile=compile, steer=steer,
                                    symmetric=symmetric)
         self.action_penalty = float(action_penalty)
+        self.action_rate_penalty = float(action_rate_penalty)
         n = self.batch_size
         terms = self.inner.observation_spec["reward_terms"].clone()
-        if self.action_penalty > 0:
-            terms["action_penalty"] = Unbounded(shape=(*n, 1), dtype=torch.float32)
+        for name in self._added_terms():
+            terms[name] = Unbounded(shape=(*n, 1), dtype=torch.float32)
         obs = {"observation": Unbounded(shape=(*n, POLICY_INPUT_SIZE), dtype=torch.float32),
                "unstable": self.inner.observation_spec["unstable"].clone(),
                "reward_terms": terms}
@@ -66,14 +75,24 @@ class ResidualEnv(EnvBase):
         self.done_spec = self.inner.done_spec.clone()
         self._obs = None
         self._state = None
+        self._last_action = torch.zeros(*n, bounds.action_size)
+        """The policy's last action (``action_rate_penalty``), 0 where ``_fresh``."""
+        self._fresh = torch.ones(*n, dtype=torch.bool)
+        """(N,) the envs whose next step is their first since a reset (no rate cost)."""
+
+    def _added_terms(self) -> list[str]:
+        """The reward terms this wrapper adds to the inner env's."""
+        return [name for name, w in (("action_penalty", self.action_penalty),
+                                     ("action_rate", self.action_rate_penalty)) if w > 0]
 
     def _set_seed(self, seed: int | None) -> None:
         self.inner._set_seed(seed)
 
     def _out(self, inner_td: TensorDictBase, x: torch.Tensor, keys=()) -> TensorDict:
         terms = inner_td["reward_terms"]
-        if self.action_penalty > 0 and "action_penalty" not in terms.keys():  # a reset: no action yet
-            terms = terms.copy().set("action_penalty", torch.zeros(*self.batch_size, 1))
+        for name in self._added_terms():
+            if name not in terms.keys():  # a reset: no action yet
+                terms = terms.copy().set(name, torch.zeros(*self.batch_size, 1))
         out = {"observation": x, "reward_terms": terms}
         out.update({k: inner_td[k] for k in (*TRACKED_KEYS, *keys, "unstable")})
         return TensorDict(out, batch_size=self.batch_size)
@@ -84,8 +103,10 @@ class ResidualEnv(EnvBase):
         obs = self.inner._reset(inner_in)
         if self._state is None or mask is None:
             self._state, mask = self.layer.initial_state(obs), None
+            self._fresh = torch.ones_like(self._fresh)
         else:
             self._state = self.layer.reset_where(self._state, mask.reshape(-1), obs)
+            self._fresh = self._fresh | mask.reshape(-1)
         self._obs = obs
         # The envs not reset took this tick's frame into their history at the step.
         x, self._state = self.layer.observe_where(obs, self._state, mask)
@@ -99,9 +120,17 @@ class ResidualEnv(EnvBase):
             penalty = -self.action_penalty * action.clamp(-1.0, 1.0).pow(2).mean(-1, keepdim=True)
             nxt["reward"] = nxt["reward"] + penalty.to(nxt["reward"].dtype)
             nxt["reward_terms"]["action_penalty"] = penalty.to(torch.float32)
+        if self.action_rate_penalty > 0:
+            a = action.clamp(-1.0, 1.0)
+            change = (a[:, FOOT] - self._last_action[:, FOOT]).pow(2).mean(-1, keepdim=True)
+            rate = -self.action_rate_penalty * torch.where(self._fresh[:, None], torch.zeros_like(change), change)
+            nxt["reward"] = nxt["reward"] + rate.to(nxt["reward"].dtype)
+            nxt["reward_terms"]["action_rate"] = rate.to(torch.float32)
+            self._last_action, self._fresh = a.clone(), torch.zeros_like(self._fresh)
         unstable = nxt["unstable"].reshape(-1)
         if unstable.any():  # the inner env already restarted these envs
             self._state = self.layer.reset_where(self._state, unstable, nxt)
+            self._fresh = self._fresh | unstable
         self._obs = nxt
         x, self._state = self.layer.observe(nxt, self._state)
         return self._out(nxt, x, PASSED_KEYS)
@@ -111,12 +140,15 @@ class ResidualEnv(EnvBase):
         """Everything that a resumed run needs to continue these episodes exactly: the inner
         env's state (``ExoBipedEnv.snapshot``), the last observation and the layer's state."""
         return {**self.inner.snapshot(), "obs": self._obs.clone(),
-                "layer": {k: v.clone() for k, v in state_fields(self._state).items()}}
+                "layer": {k: v.clone() for k, v in state_fields(self._state).items()},
+                "last_action": self._last_action.clone(), "fresh": self._fresh.clone()}
 
     def restore(self, snap: dict) -> None:
         self.inner.restore(snap)
         self._obs = snap["obs"].clone()
         self._state = state_from_fields(snap["layer"])
+        if "last_action" in snap:  # snapshots of older runs carry no rate state
+            self._last_action, self._fresh = snap["last_action"].clone(), snap["fresh"].clone()
 
     def close(self, *, raise_if_closed: bool = True) -> None:
         self.inner.close()

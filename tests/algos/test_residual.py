@@ -4,6 +4,7 @@ from dataclasses import replace
 
 import pytest
 import torch
+from tensordict import TensorDict
 
 from research.algos.residual import (FRAME_SIZE, HISTORY_FRAMES, POLICY_INPUT_SIZE, ResidualBounds, ResidualLayer,
                                      outward_only, to_residual)
@@ -203,7 +204,29 @@ def test_action_penalty_costs_the_mean_squared_action_and_nothing_else():
     assert "action_penalty" not in tds[0]["reward_terms"].keys()
 
 
+def test_action_rate_penalty_costs_the_foot_actions_change_from_the_last_step_only():
+    plain, rated = ResidualEnv(CFG, seed=2), ResidualEnv(CFG, seed=2, action_rate_penalty=0.5)
+    a0 = torch.tensor([[0.0] * 6, [1.0] * 6, [-0.5, 0.5, 0.0, 0.0, 0.0, 0.0], [3.0, 0, 0, 0, 0, 0]])
+    a1 = torch.tensor([[0.3, 0, 0, 1.0, 0, 0], [1.0] * 6, [0.5, 0.5, -1.0, 0.0, 0.0, 0.0], [0.0, 0, 0, 0, 0, 0]])
+    tds = []
+    for e in (plain, rated):
+        td = e.reset()
+        first = e.step(td.update({"action": a0}))
+        tds.append((first["next"], e.step(first["next"].clone().update({"action": a1}))["next"]))
+    (p0, p1), (r0, r1) = tds
+    assert torch.equal(r0["reward"], p0["reward"])  # the first step after a reset costs nothing
+    assert torch.equal(r0["reward_terms", "action_rate"], torch.zeros(4, 1))
+    # the foot's three components, clamped: (0.3^2) / 3, 0, (1 + 1) / 3, (1^2) / 3; the stance rates are free
+    expected = -0.5 * torch.tensor([0.09 / 3, 0.0, 2.0 / 3, 1.0 / 3])
+    assert torch.allclose(r1["reward"][:, 0] - p1["reward"][:, 0], expected.to(p1["reward"].dtype))
+    assert torch.allclose(r1["reward_terms", "action_rate"][:, 0], expected)
+    assert torch.equal(r1["observation"], p1["observation"])
+    rated.reset(TensorDict({"_reset": torch.tensor([[True], [False], [False], [False]])}, batch_size=[4]))
+    assert rated._fresh.tolist() == [True, False, False, False]  # a reset env starts without a last action
+
+
 def test_residual_env_specs_with_the_action_penalty():
     from torchrl.envs.utils import check_env_specs
 
     check_env_specs(ResidualEnv(EnvConfig(num_envs=2), seed=0, action_penalty=0.1))
+    check_env_specs(ResidualEnv(EnvConfig(num_envs=2), seed=0, action_rate_penalty=0.1))

@@ -344,3 +344,9 @@ def test_the_action_penalty_is_checked():
             resolve("global", action_penalty=bad)
     with pytest.raises(ConfigError, match="--action-penalty weighs the global"):
         resolve("local", action_penalty=0.2)
+    assert resolve("global", action_rate_penalty=0.2).action_rate_penalty == 0.2
+    for bad in (-0.1, float("nan")):
+        with pytest.raises(ConfigError, match="--action-rate-penalty is a weight"):
+            resolve("global", action_rate_penalty=bad)
+    with pytest.raises(ConfigError, match="--action-rate-penalty weighs the global"):
+        resolve("local", action_rate_penalty=0.2)
