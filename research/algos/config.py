@@ -21,6 +21,7 @@ from research.envs.rewards import REWARD_PRESETS
 
 METHODS = ("global", "local")
 ACTION_SPACES = ("paper", "extended", "push-off", "sagittal", "planar", "step-length", "step-length-push-off",
+                 "step-length-cadence",
                  "planar-outward", "planar-outward-held")
 """The residual's action spaces (``ResidualBounds``: the paper's, and its named variants)."""
 CORE_CONTROLLERS = ("core-clipped", "raw-core")
@@ -187,6 +188,14 @@ class ResidualBounds:
         component is there, bounded to 0): the energy of a faster gait from the ankle, without
         moving the landing or the width."""
         return ResidualBounds(foot_m=(0.15, 0.0, 0.0), swing_s=0.0, stance_ankle_nm=120.0)
+
+    @staticmethod
+    def step_length_cadence() -> "ResidualBounds":
+        """``step_length`` with the swing duration's residual (+-0.03 s, every tick; the stance
+        ankle's component there, bounded to 0): the core's speed above 1 m/s comes from its
+        cadence (167 steps/min at 1.3 m/s against 136 at 1.0), and a `step-length` policy walked
+        1.3 m/s at 162 steps/min, 0.10 m/s short (paper_figures/results.md, "held-fast-command")."""
+        return ResidualBounds(foot_m=(0.15, 0.0, 0.0), swing_s=0.03, stance_ankle_nm=0.0)
 
     @property
     def is_extended(self) -> bool:

@@ -149,6 +149,14 @@ def test_the_step_length_push_off_space_adds_the_ankle_torque_and_no_swing_time(
     assert torch.allclose(r.stance_ankle, torch.full((2,), 120.0))
 
 
+def test_the_step_length_cadence_space_adds_the_swing_time_and_no_ankle_torque():
+    from research.algos.config import bounds_for
+
+    r = to_residual(torch.ones(2, 8), bounds_for("step-length-cadence"))
+    assert torch.allclose(r.foot, torch.tensor([[0.15, 0.0, 0.0]] * 2))
+    assert torch.allclose(r.swing_s, torch.full((2,), 0.03)) and torch.equal(r.stance_ankle, torch.zeros(2))
+
+
 def test_residuals_are_clamped_to_their_bounds():
     bounds = ResidualBounds()
     r = to_residual(torch.tensor([[5.0, -5.0, 0.5, 3.0, -3.0, 0.0]]), bounds)
