@@ -318,6 +318,8 @@ class ControllerState:
     speed_avg: torch.Tensor | None = None
     """(B,) the low-passed forward COM speed of the lag force (``speed.filtered_speed``), m/s:
     the forward COM speed at reset."""
+    speed_int: torch.Tensor | None = None
+    """(B,) the speed regulation's integral offset (``speed.integral``), m/s: 0 at reset."""
 
 
 def _held(state: ControllerState, batch: int, dtype) -> torch.Tensor:
@@ -419,6 +421,8 @@ class _Frame:
     """(B,) the speed regulation's reference speed, m/s (``speed.reference``; None: regulation off)."""
     speed_avg: torch.Tensor | None = None
     """(B,) the low-passed forward COM speed, m/s (``speed.filtered_speed``; None: no lag force)."""
+    speed_int: torch.Tensor | None = None
+    """(B,) the integral's speed offset, m/s (``speed.integral``; None: no integral)."""
 
 
 class CoreController:
@@ -490,7 +494,7 @@ class CoreController:
         return ControllerState(gait=gait.GaitState.initial(self.batch), q_des=q.clone(), liftoff_xf=z3,
                                heading=torch.zeros(self.batch, dtype=self.dtype), step=z3.clone(),
                                speed_ref=sp.launch_reference(forward_speed, obs["target_speed"][:, 0].to(self.dtype)),
-                               speed_avg=forward_speed.clone())
+                               speed_avg=forward_speed.clone(), speed_int=torch.zeros_like(forward_speed))
 
     def reset_where(self, state: ControllerState, mask: torch.Tensor, obs: TensorDict) -> ControllerState:
         """Fresh state for the envs in ``mask`` (B,) bool, e.g. after the env reset them."""
@@ -504,6 +508,7 @@ class CoreController:
             step=torch.where(m[:, None], fresh.step, _held(state, self.batch, self.dtype)),
             speed_ref=fresh.speed_ref if state.speed_ref is None else torch.where(m, fresh.speed_ref, state.speed_ref),
             speed_avg=fresh.speed_avg if state.speed_avg is None else torch.where(m, fresh.speed_avg, state.speed_avg),
+            speed_int=fresh.speed_int if state.speed_int is None else torch.where(m, fresh.speed_int, state.speed_int),
         )
 
     # ---- the tick -----------------------------------------------------------------------------
@@ -525,7 +530,8 @@ class CoreController:
             r = {arg: getattr(residual, f).to(self.dtype) for f, arg in names.items() if getattr(residual, f) is not None}
         action, new_state, raw = self._tick_fn(inputs, gait_state, state.q_des, state.liftoff_xf, state.heading,
                                                held_step=_held(state, self.batch, self.dtype),
-                                               speed_ref=state.speed_ref, speed_avg=state.speed_avg, **r)
+                                               speed_ref=state.speed_ref, speed_avg=state.speed_avg,
+                                               speed_int=state.speed_int, **r)
         new_state = ControllerState(gait=gait.GaitState(**new_state.pop("gait")), **new_state)
         return TensorDict(action, batch_size=[self.batch]), new_state, raw
 
@@ -534,7 +540,7 @@ class CoreController:
               stance_qd_residual: torch.Tensor | None = None, held_step: torch.Tensor | None = None,
               swing_s_residual: torch.Tensor | None = None, stance_ankle: torch.Tensor | None = None,
               step: torch.Tensor | None = None, speed_ref: torch.Tensor | None = None,
-              speed_avg: torch.Tensor | None = None):
+              speed_avg: torch.Tensor | None = None, speed_int: torch.Tensor | None = None):
         """The tick on plain tensors: the observations ``_OBS_KEYS`` (and ``contact_force``
         with ``heading_hold``), the state's fields and the residual's (None: none); returns the
         action's, the new state's (``gait`` a dict of the GaitState's fields) and the raw
@@ -552,11 +558,13 @@ class CoreController:
         f = self._measure(obs, state)
         if any(self._speed.values()):  # the regulation's reference, this tick (``speed.py``)
             f = replace(f, speed_ref=sp.reference(speed_ref, f.speed_cmd, self.p.speed, self.dt))
-        if self._speed["lag"] or self._speed["lead"]:  # the low-passed forward speed, this tick
+        if self._speed["lag"] or self._speed["lead"] or self._speed["integral"]:  # the low-passed forward speed
             f = replace(f, speed_avg=sp.filtered_speed(speed_avg, sp.forward_speed(f.com_vel, f.cy, f.sy),
                                                        self.p.speed, self.dt))
         if self._speed["lead"]:  # the reference no further ahead of the body than the lead
             f = replace(f, speed_ref=sp.led_reference(f.speed_ref, f.speed_avg, self.p.speed))
+        if self._speed["integral"]:  # the PI loop's offset, once the reference has reached the command
+            f = replace(f, speed_int=sp.integral(speed_int, f.speed_ref, f.speed_cmd, f.speed_avg, self.p.speed, self.dt))
         g_state, swing_s, held_step = self._phase(f, state, swing_s_residual, held_step, step)
         f = self._with_kinematics(f, state, g_state)
         stance, swing_side, single = g_state.stance, g_state.swing, g_state.swinging()
@@ -577,7 +585,8 @@ class CoreController:
                          liftoff_xf=torch.where(g_state.liftoff[:, None], xf_now, state.liftoff_xf),
                          heading=state.heading, step=held_step,
                          speed_ref=speed_ref if f.speed_ref is None else f.speed_ref,
-                         speed_avg=speed_avg if f.speed_avg is None else f.speed_avg)
+                         speed_avg=speed_avg if f.speed_avg is None else f.speed_avg,
+                         speed_int=speed_int if f.speed_int is None else f.speed_int)
         f32 = torch.float32
         action = {
             "q_target": cmd["q"].clamp(self.q_low, self.q_high).to(f32),
@@ -742,7 +751,8 @@ class CoreController:
             st_tau[:, ANKLE_Y] = st_tau[:, ANKLE_Y] + stance_ankle
         if self._speed["force"] or self._speed["lag"]:  # the virtual force at the hip, by the knee and ankle
             st_tau = st_tau + sp.stance_force_torques(kin, R, stance, single, f.speed_ref, f.com_vel, f.cy, f.sy,
-                                                      p.speed, f.speed_avg if self._speed["lag"] else None)[0]
+                                                      p.speed, f.speed_avg if self._speed["lag"] else None,
+                                                      f.speed_int)[0]
         return {"q": st_q, "qd": st_qd, "tau": st_tau, "kp": st_kp, "kd": st_kd}, hip_tau
 
     def _trailing_hold(self, f: "_Frame", state, side):

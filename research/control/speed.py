@@ -2,9 +2,9 @@
 
 The paper's core regulates speed only through Eq. 17's foot placement, and without these terms
 the core walks about 0.96 m/s whatever the command from 1.0 m/s up (the stance knee's extension
-is the gait's only energy source; the ankle rests at its stop). Five terms, each off at its
+is the gait's only energy source; the ankle rests at its stop). Six terms, each off at its
 neutral value (``SpeedParams``' defaults; on in the committed ``params/core_1.8m.json`` since
-2026-12-21 but for the lag force), read a reference speed ``v_ref`` that ramps towards the
+2026-12-21 but for the lag force and the integral), read a reference speed ``v_ref`` that ramps towards the
 command (its lead over the body's speed on since 2026-12-24):
 
 * **Reference** (the start): ``v_ref`` begins at the forward COM speed measured at the first
@@ -40,6 +40,11 @@ command (its lead over the body's speed on since 2026-12-24):
   backpack) keeps the launch in a crouch behind the stance foot, and this is what carried it;
   it costs sagittal push recoveries (paper_figures/results.md, payload). Off in the
   committed file.
+* **Integral** (a PI speed loop): the force's error read as ``v_ref + I - v_fwd``, with
+  ``dI/dt = k_i (v_ref - v_avg)`` while the reference has reached the command above
+  ``fast_from_mps`` (0 in the launch and at the slower gaits), I within [0,
+  ``integral_max_mps``]. The proportional force alone leaves the body 0.09 m/s short at
+  1.3 m/s. Off in the committed file (paper_figures/results.md, speed regulation).
 * **Cadence from the command**: the nominal swing (Sec. 5.1) shortened by
   ``clamp(c (v_ref - v_fast0), 0, max_swing_shortening_s)`` (s; c in s per m/s), i.e. only
   above ``fast_from_mps``, where the faster body must step sooner.
@@ -102,6 +107,12 @@ class SpeedParams:
     which the lag force is zero."""
     lag_filter_s: float = 0.3
     """Time constant of the low-passed forward speed v_avg (s)."""
+    integral_gain_per_s: float = 0.0
+    """k_i: integral action on the speed error (1/s): the force aims at ``v_ref + I`` with
+    dI/dt = k_i (v_ref - v_avg) while the reference has reached the command above
+    ``fast_from_mps`` (I = 0 elsewhere), I within [0, ``integral_max_mps``]; 0: off."""
+    integral_max_mps: float = 0.1
+    """Bound on the integral's speed offset I (m/s)."""
     fast_from_mps: float = 1.0
     """v_fast0: the cadence, hip-damping and lean terms start above this reference (m/s)."""
     fast_full_mps: float = 1.3
@@ -118,10 +129,11 @@ class SpeedParams:
     """n: the lean grows as b^n with the blend (1: linear)."""
 
     def terms(self) -> dict[str, bool]:
-        """Which terms act in any env (the parameters are fixed): force, lag, lead, cadence, hip_y, lean."""
+        """Which terms act in any env (the parameters are fixed): force, lag, lead, integral, cadence,
+        hip_y, lean."""
         on = lambda name, neutral: bool(torch.as_tensor(getattr(self, name) != neutral).any())  # noqa: E731
         return {"force": on("force_gain_n_s_per_m", 0.0), "lag": on("lag_gain_n_s_per_m", 0.0),
-                "lead": on("lead_mps", 0.0),
+                "lead": on("lead_mps", 0.0), "integral": on("integral_gain_per_s", 0.0),
                 "cadence": on("swing_shortening_s_per_mps", 0.0), "hip_y": on("fast_hip_y_kd_scale", 1.0),
                 "lean": on("fast_torso_lean_rad", 0.0)}
 
@@ -181,11 +193,26 @@ def filtered_speed(previous: torch.Tensor | None, v_fwd: torch.Tensor, p: SpeedP
     return previous + alpha * (v_fwd - previous)
 
 
+def integral(previous: torch.Tensor | None, v_ref: torch.Tensor, command: torch.Tensor, v_avg: torch.Tensor,
+             p: SpeedParams, dt: float) -> torch.Tensor:
+    """(B,) the integral's speed offset I this tick (m/s): ``previous`` (B,) plus k_i (v_ref -
+    v_avg) dt, within [0, ``integral_max_mps``], where the reference ``v_ref`` (B,) has reached
+    the ``command`` (B,) above ``fast_from_mps``; 0 elsewhere (the launch, the slower gaits).
+    The regulator's proportional force leaves a steady error (the core walks 1.3 m/s at about
+    1.21); the integral removes it, as a PI speed loop does."""
+    prev = torch.zeros_like(v_ref) if previous is None else previous
+    on = (v_ref >= command - 1e-6) & (v_ref > p.fast_from_mps)
+    grown = (prev + p.integral_gain_per_s * (v_ref - v_avg) * dt).clamp(min=0.0)
+    grown = torch.minimum(grown, torch.as_tensor(p.integral_max_mps, dtype=grown.dtype))
+    return torch.where(on, grown, torch.zeros_like(grown))
+
+
 def forward_force(v_ref: torch.Tensor, v_fwd: torch.Tensor, p: SpeedParams,
-                  v_avg: torch.Tensor | None = None) -> torch.Tensor:
-    """(B,) the virtual force along the heading (N): clip(k(v_ref) (v_ref - v_fwd) + lag, +-F_max),
-    lag = k_lag max(v_ref - max(v_fwd, v_avg) - d, 0) where ``v_avg`` (B,) is given (the lag term on)."""
-    f = force_gain(v_ref, p) * (v_ref - v_fwd)
+                  v_avg: torch.Tensor | None = None, offset: torch.Tensor | None = None) -> torch.Tensor:
+    """(B,) the virtual force along the heading (N): clip(k(v_ref) (v_ref + I - v_fwd) + lag, +-F_max),
+    lag = k_lag max(v_ref - max(v_fwd, v_avg) - d, 0) where ``v_avg`` (B,) is given (the lag term on),
+    I the integral's ``offset`` (B,) where given."""
+    f = force_gain(v_ref, p) * (v_ref - v_fwd if offset is None else v_ref + offset - v_fwd)
     if v_avg is not None:  # the lag: the smaller of the instantaneous and the low-passed one
         f = f + p.lag_gain_n_s_per_m * (v_ref - torch.maximum(v_fwd, v_avg) - p.lag_deadband_mps).clamp(min=0.0)
     return torch.maximum(torch.minimum(f, torch.as_tensor(p.force_max_n, dtype=f.dtype)),
@@ -218,13 +245,13 @@ def forward_speed(com_vel: torch.Tensor, cy: torch.Tensor, sy: torch.Tensor) -> 
     return cy * com_vel[:, 0] + sy * com_vel[:, 1]
 
 
-def stance_force_torques(kin, R, stance, single, v_ref, com_vel, cy, sy, p: SpeedParams, v_avg=None):
+def stance_force_torques(kin, R, stance, single, v_ref, com_vel, cy, sy, p: SpeedParams, v_avg=None, offset=None):
     """(B, 6) the stance leg's virtual-force torques (N m) and (B,) the force along the heading
     (N): ``single`` (B,) bool single support (zero elsewhere), ``com_vel`` (B, 3) world m/s,
     ``cy``, ``sy`` (B,) the heading's cosine and sine, ``v_avg`` (B,) the low-passed forward
     speed (None: no lag term)."""
     v_fwd = forward_speed(com_vel, cy, sy)
-    f = forward_force(v_ref, v_fwd, p, v_avg) * single.to(v_ref.dtype)
+    f = forward_force(v_ref, v_fwd, p, v_avg, offset) * single.to(v_ref.dtype)
     force_world = torch.stack([cy * f, sy * f, torch.zeros_like(f)], -1)
     return virtual_force_torques(kin, R, stance, force_world), f
 

@@ -66,7 +66,8 @@ def test_regulation_off_is_the_core_of_today_bitwise(monkeypatch):
 def test_terms_at_zero_strength_leave_the_actions_bitwise():
     """Every term computed (switched on) at a strength that adds nothing: the same actions, so
     where the terms enter the tick leaves the core's arithmetic alone."""
-    idle = sp.SpeedParams(ramp_mps2=0.5, lead_mps=1e9, force_gain_n_s_per_m=1000.0, force_max_n=0.0, lag_gain_n_s_per_m=1000.0,
+    idle = sp.SpeedParams(ramp_mps2=0.5, lead_mps=1e9, integral_gain_per_s=1.0, integral_max_mps=0.0,
+                          force_gain_n_s_per_m=1000.0, force_max_n=0.0, lag_gain_n_s_per_m=1000.0,
                           swing_shortening_s_per_mps=1e-9, max_swing_shortening_s=0.0,
                           fast_hip_y_kd_scale=1.0 - 1e-9, fast_full_mps=1e9, fast_torso_lean_rad=1e-30)
     params = replace(PARAMS_46EE243, speed=idle)
@@ -336,3 +337,19 @@ def test_the_controller_holds_its_reference_within_the_lead_of_the_filtered_spee
         held += ref == pytest.approx(avg + 0.2, abs=1e-6)
         obs = env.step(obs.update(action))["next"]
     assert held > 10  # the lead, not the ramp, set the reference for a while
+
+
+def test_the_integral_grows_with_the_error_once_the_command_is_reached_and_is_bounded():
+    p = sp.SpeedParams(integral_gain_per_s=0.5, integral_max_mps=0.1)
+    v_ref, cmd = torch.tensor([1.3, 1.2, 0.9, 1.3, 1.3]), torch.tensor([1.3, 1.3, 0.9, 1.3, 1.3])
+    v_avg, prev = torch.tensor([1.2, 1.1, 0.8, 1.4, 1.2]), torch.tensor([0.02, 0.05, 0.05, 0.0005, 0.0999])
+    got = sp.integral(prev, v_ref, cmd, v_avg, p, 0.02)
+    # grows by 0.5 * 0.1 * 0.02; 0 in the launch (the ramp short of the command) and at and below
+    # fast_from_mps; never below 0 nor above the bound
+    want = torch.tensor([0.02 + 0.001, 0.0, 0.0, 0.0, 0.1])
+    assert torch.allclose(got, want, atol=1e-7)
+    assert torch.equal(sp.integral(None, v_ref, cmd, v_avg, p, 0.02)[1:3], torch.zeros(2))
+    assert p.terms()["integral"] and not sp.SpeedParams().terms()["integral"]
+    force = sp.forward_force(v_ref[:1], torch.tensor([1.2]), sp.SpeedParams(force_gain_n_s_per_m=1000.0,
+                             force_gain_floor=1.0), offset=torch.tensor([0.05]))
+    assert float(force) == pytest.approx(1000.0 * (1.3 + 0.05 - 1.2))
