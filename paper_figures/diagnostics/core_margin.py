@@ -80,10 +80,9 @@ def margin(conditions, speed: float, seconds: float, seeds: int, seed0: int, par
 
     def on_step(k, obs, state, raw):
         survival((k + 1) * CONTROL_DT, obs)
-        touch = obs[("reward_terms", "leg_contact")][:, 0].numpy() < 0
-        alive = np.isnan(np.asarray(survival.fell_at, float))
-        touches[:] += touch & alive
-        first_touch[:] = np.where(np.isnan(first_touch) & touch & alive, (k + 1) * CONTROL_DT, first_touch)
+        touch = (obs[("reward_terms", "leg_contact")][:, 0].numpy() < 0) & survival.alive()
+        touches[:] += touch
+        first_touch[:] = np.where(np.isnan(first_touch) & touch, (k + 1) * CONTROL_DT, first_touch)
         x = (obs["torso_pos"] + obs["com_pos"]).numpy()[:, 0]
         if k + 1 == k_from:
             x_from[:] = x

@@ -75,8 +75,8 @@ class ResidualEnv(EnvBase):
         self.done_spec = self.inner.done_spec.clone()
         self._obs = None
         self._state = None
-        self._last_action = torch.zeros(*n, bounds.action_size)
-        """The policy's last action (``action_rate_penalty``), 0 where ``_fresh``."""
+        self._last_foot = torch.zeros(*n, 3)
+        """The policy's last foot action (``FOOT``, for ``action_rate_penalty``), unused where ``_fresh``."""
         self._fresh = torch.ones(*n, dtype=torch.bool)
         """(N,) the envs whose next step is their first since a reset (no rate cost)."""
 
@@ -121,12 +121,12 @@ class ResidualEnv(EnvBase):
             nxt["reward"] = nxt["reward"] + penalty.to(nxt["reward"].dtype)
             nxt["reward_terms"]["action_penalty"] = penalty.to(torch.float32)
         if self.action_rate_penalty > 0:
-            a = action.clamp(-1.0, 1.0)
-            change = (a[:, FOOT] - self._last_action[:, FOOT]).pow(2).mean(-1, keepdim=True)
+            foot = action[:, FOOT].clamp(-1.0, 1.0)
+            change = (foot - self._last_foot).pow(2).mean(-1, keepdim=True)
             rate = -self.action_rate_penalty * torch.where(self._fresh[:, None], torch.zeros_like(change), change)
             nxt["reward"] = nxt["reward"] + rate.to(nxt["reward"].dtype)
             nxt["reward_terms"]["action_rate"] = rate.to(torch.float32)
-            self._last_action, self._fresh = a.clone(), torch.zeros_like(self._fresh)
+            self._last_foot, self._fresh = foot, torch.zeros_like(self._fresh)
         unstable = nxt["unstable"].reshape(-1)
         if unstable.any():  # the inner env already restarted these envs
             self._state = self.layer.reset_where(self._state, unstable, nxt)
@@ -141,14 +141,14 @@ class ResidualEnv(EnvBase):
         env's state (``ExoBipedEnv.snapshot``), the last observation and the layer's state."""
         return {**self.inner.snapshot(), "obs": self._obs.clone(),
                 "layer": {k: v.clone() for k, v in state_fields(self._state).items()},
-                "last_action": self._last_action.clone(), "fresh": self._fresh.clone()}
+                "last_foot": self._last_foot.clone(), "fresh": self._fresh.clone()}
 
     def restore(self, snap: dict) -> None:
         self.inner.restore(snap)
         self._obs = snap["obs"].clone()
         self._state = state_from_fields(snap["layer"])
-        if "last_action" in snap:  # snapshots of older runs carry no rate state
-            self._last_action, self._fresh = snap["last_action"].clone(), snap["fresh"].clone()
+        if "last_foot" in snap:  # snapshots of older runs carry no rate state
+            self._last_foot, self._fresh = snap["last_foot"].clone(), snap["fresh"].clone()
 
     def close(self, *, raise_if_closed: bool = True) -> None:
         self.inner.close()
