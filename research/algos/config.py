@@ -459,6 +459,8 @@ def _validate_env(env: EnvConfig) -> None:
         raise ConfigError(f"--target-speeds: need 0 < LOW <= HIGH < 3 m/s, got {lo}:{hi}")
     if env.max_episode_steps < 1:
         raise ConfigError(f"--max-episode-steps must be >= 1, got {env.max_episode_steps}")
+    if not 0 <= env.speed_tracking_weight < float("inf"):  # NaN fails too
+        raise ConfigError(f"--speed-tracking-weight must be a finite number >= 0, got {env.speed_tracking_weight}")
     if not 0 <= env.held_speed_fraction <= 1:  # NaN fails too
         raise ConfigError(f"--held-speed-fraction must be in [0, 1], got {env.held_speed_fraction}")
     rate, (low, high) = env.random_pushes_per_s, env.random_push_range_n

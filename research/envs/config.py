@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 from research.envs import commands
 from research.envs.body import NOMINAL_HEIGHT_M
+from research.envs.rewards import SPEED_TRACKING_WEIGHT
 
 CONTROL_HZ = 50.0
 """The control rate of the paper (Hz), the env's default."""
@@ -86,6 +87,10 @@ class EnvConfig:
     draws its resets from a stream of its own, seeded with (seed, ``trial_index0`` + i), so that a
     trial starts alike in whichever batch it runs (the impact scans split their trials across
     processes: ``analysis.impact``)."""
+    speed_tracking_weight: float = SPEED_TRACKING_WEIGHT
+    """w of the ``speed_tracking`` reward term, -w ||v| - v_target| per control step (the
+    ``eq28_tracking`` presets' 1.0 by default): what a step's speed error costs against the
+    height term's 1.2 (m/s of error times w)."""
     payload_kg: float = 0.0
     """Mass added to every env's backpack (kg, 0-50, ``body.check_payload``): a load the
     controllers do not model (the paper's backpack claim)."""

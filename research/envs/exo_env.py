@@ -377,7 +377,7 @@ class ExoBipedEnv(EnvBase):
             "speed": rewards.speed(vel_xy, self.target_speed),
             "speed_abs": rewards.speed(vel_xy, self.target_speed, absolute=True),
             "speed_tracking": rewards.speed(vel_xy, self.target_speed, absolute=True,
-                                            weight=rewards.SPEED_TRACKING_WEIGHT),
+                                            weight=self.config.speed_tracking_weight),
             "forward_travel": rewards.forward_travel(x_before, ph.qpos[:, 0]),
             "torso_stability": rewards.torso_stability(self.torso_angle(), ph.qvel[:, 3:6]),
             "leg_contact": rewards.leg_contact(ph.leg_touch),

@@ -172,6 +172,7 @@ def test_wandb_keeps_one_offline_run_per_training_run_and_leaves_the_environment
     (["--method", "global", "--height", "1.8,2.5"], "--height: height 2.5 m is outside the supported range"),
     (["--method", "global", "--actor-lr", "nan"], "must be finite"),
     (["--method", "global", "--held-speed-fraction", "1.5"], "--held-speed-fraction must be in [0, 1]"),
+    (["--method", "global", "--speed-tracking-weight", "-1"], "--speed-tracking-weight must be a finite number"),
     (["--method", "global", "--target-speeds", "1.4:1.2"], "need 0 < LOW <= HIGH < 3 m/s"),
     (["--experiment", "global_spiral"], "unknown experiment 'global_spiral'"),
     (["--experiment", "local", "--method", "local"], "--experiment sets the method"),

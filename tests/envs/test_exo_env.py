@@ -171,6 +171,19 @@ def test_held_envs_keep_their_target_speed_at_a_new_target_and_the_rest_redraw()
     assert not b.speed_held.any()
 
 
+def test_the_speed_tracking_weight_scales_its_term_and_only_it():
+    terms = []
+    for w in (1.0, 3.0):
+        env = ExoBipedEnv(EnvConfig(num_envs=3, init_forward_speed_mps=(1.0, 1.0), reward="eq28_markov",
+                                    speed_tracking_weight=w), seed=5)
+        td = env.reset()
+        terms.append(env.step(td.update(env.zero_action()))["next"]["reward_terms"])
+    one, three = terms
+    assert (one["speed_tracking"] < 0).all()
+    torch.testing.assert_close(three["speed_tracking"], 3.0 * one["speed_tracking"])
+    torch.testing.assert_close(three["height"], one["height"])
+
+
 def test_waypoint_path_advances():
     env = ExoBipedEnv(EnvConfig(num_envs=1, path="step", init_forward_speed_mps=(1.0, 1.0)))
     td = env.reset()
