@@ -116,10 +116,12 @@ def recompute(only: list[str], controllers: list[str] | None) -> dict:
     return timings
 
 
-RECIPE_FREE = ("iterations", "init_from", "eval_every", "save_every", "threads", "workers", "ray", "compile")
+RECIPE_FREE = ("iterations", "init_from", "eval_every", "save_every", "threads", "workers", "ray", "compile",
+               "env.threads")
 """TrainConfig fields a run there may differ in from its experiment and still be resumed: a
 chain lengthened, a runs folder moved (a resumed run loads its own checkpoint), and how often
-it is measured and saved or where it runs."""
+it is measured and saved or where it runs (the physics' threads step each env alike:
+tests/envs/test_exo_env.py, a batch of n equals n batches of one)."""
 
 
 def _check_same_recipe(run_dir: Path, cfg) -> None:
@@ -139,7 +141,7 @@ def _check_same_recipe(run_dir: Path, cfg) -> None:
     there = flat(TrainConfig.from_dict(json.loads((run_dir / "config.json").read_text())).to_dict())
     wanted = flat(cfg.to_dict())
     differ = sorted(k for k in wanted.keys() | there.keys()
-                    if k.split(".")[0] not in RECIPE_FREE and there.get(k) != wanted.get(k))
+                    if k not in RECIPE_FREE and k.split(".")[0] not in RECIPE_FREE and there.get(k) != wanted.get(k))
     if differ:
         raise RunError(f"{run_dir} was trained with other settings than its experiment ({', '.join(differ)}): "
                        f"move it aside to train it anew")

@@ -366,3 +366,22 @@ def test_reproduce_retrain_writes_fig_6_from_the_whole_chain_only(tmp_path, monk
 
     monkeypatch.setattr(fig_6, "collect_runs", missing)
     assert reproduce.main(["--retrain", "--runs", str(runs), "--out", str(tmp_path)]) == 2
+
+
+def test_a_retrain_resumes_a_run_only_of_its_experiments_recipe(tmp_path):
+    from research.algos import experiments
+    from research.algos.train import RunError
+
+    reproduce = _reproduce()
+    cfg = experiments.config("global_sym_statures", 0, tmp_path)
+    run = tmp_path / "run"
+    run.mkdir()
+    reproduce._check_same_recipe(run, cfg)  # nothing there yet
+    there = cfg.to_dict()
+    there["env"]["threads"], there["iterations"] = 1, 10  # how it ran and for how long: free
+    (run / "config.json").write_text(json.dumps(there))
+    reproduce._check_same_recipe(run, cfg)
+    there["env"]["max_episode_steps"] = 32_000  # another recipe
+    (run / "config.json").write_text(json.dumps(there))
+    with pytest.raises(RunError, match="env.max_episode_steps"):
+        reproduce._check_same_recipe(run, cfg)

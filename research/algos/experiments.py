@@ -16,6 +16,8 @@ Every stage trains on the committed core (``control/params/core_1.8m.json``) wit
 Markov target term (``eq28_markov``) and random episode ages (``algos.config.training_env``),
 target speeds 0.7-1.3 m/s drawn again with every target, except in the half of the envs that
 hold one speed per episode (``HELD_SPEEDS``; the stages at one stature and speed do not).
+The global chain's stages act through the swing foot's forward residual alone, in 30 s
+episodes (``SPEED_CHAIN``, issue 29).
 """
 
 from __future__ import annotations
@@ -36,6 +38,15 @@ first retrain without it fell at a held 1.3 m/s command (paper_figures/results.m
 "held-fast-command")."""
 WAYPOINTS = dict(reward="eq28_markov", steer=0.25)
 """The steered stages: the core turns towards the target at most 0.25 rad/s."""
+SPEED_CHAIN = dict(action_space="step-length", max_episode_steps=1500)
+"""Issue 29's chain on the speed-regulated core: the swing foot's forward residual alone (no
+lateral or vertical one) and 30 s episodes. Stage 1 so trained (``sl_lead``) walked 0.7 / 1.0 /
+1.15 / 1.3 m/s with 0 falls in 40 trials of 60 s; with the paper's action space the policies
+narrowed their steps into leg collisions and fell at 1.15-1.3 m/s (paper_figures/results.md,
+"held-fast-command")."""
+PENDING = ("bounds", "max_episode_steps")
+"""What the committed files of the global chain were not yet trained with: ``SPEED_CHAIN``,
+whose retrain is in flight (they keep the paper's action space and 32,000-step episodes)."""
 
 
 @dataclass(frozen=True)
@@ -54,28 +65,33 @@ class Experiment:
     """The committed policy file (``algos/checkpoints``) that seed ``seeds[0]``'s run becomes."""
     baseline: bool = False
     """Its core-only run belongs to the record (Fig. 6's no-learning curve)."""
+    pending: tuple[str, ...] = ()
+    """Settings (TrainConfig or EnvConfig field names) in which the committed file still
+    differs from ``settings``: the recipe changed and the file's retrain is in flight."""
     doc: str = field(default="", compare=False)
 
 
 EXPERIMENTS: dict[str, Experiment] = {
     "global_sym_statures": Experiment(
-        dict(method="global", preset="paper", heights_m=STATURES, symmetric=True, iterations=350, **HELD_SPEEDS),
-        checkpoint="global_sym_statures.pt", baseline=True,
+        dict(method="global", preset="paper", heights_m=STATURES, symmetric=True, iterations=350, **HELD_SPEEDS,
+             **SPEED_CHAIN),
+        checkpoint="global_sym_statures.pt", baseline=True, pending=PENDING,
         doc="The global method from scratch on nine statures, straight to random targets, symmetric."),
     "global_sym_steered": Experiment(
         dict(method="global", preset="paper", heights_m=STATURES, symmetric=True, iterations=150, **HELD_SPEEDS,
-             **WAYPOINTS),
-        parent="global_sym_statures", checkpoint="global_sym_steered.pt",
+             **WAYPOINTS, **SPEED_CHAIN),
+        parent="global_sym_statures", checkpoint="global_sym_steered.pt", pending=PENDING,
         doc="Fine-tuned with the core steering towards the target."),
     "global_sym_pushes": Experiment(
         dict(method="global", preset="paper", heights_m=STATURES, symmetric=True, iterations=300, **HELD_SPEEDS,
-             **WAYPOINTS, **PUSHES),
-        parent="global_sym_steered", checkpoint="global_sym_pushes.pt",
+             **WAYPOINTS, **PUSHES, **SPEED_CHAIN),
+        parent="global_sym_steered", checkpoint="global_sym_pushes.pt", pending=PENDING,
         doc="Fine-tuned with random pushes."),
     "global_sym_explore": Experiment(
         dict(method="global", preset="paper", heights_m=STATURES, symmetric=True, iterations=150, restart_std=0.3,
-             **HELD_SPEEDS, **WAYPOINTS, **PUSHES),
+             **HELD_SPEEDS, **WAYPOINTS, **PUSHES, **SPEED_CHAIN),
         parent="global_sym_pushes", seeds=(0, 1, 2), checkpoint="global_sym_explore.pt", baseline=True,
+        pending=PENDING,
         doc="The committed default (``policy.DEFAULT_CHECKPOINTS``): fine-tuned with the actor's exploration "
             "reset to 0.3; three training seeds."),
     "local": Experiment(
@@ -87,12 +103,13 @@ EXPERIMENTS: dict[str, Experiment] = {
         doc="The global method in the local method's env (1.8 m, 1.0 m/s), for the local-vs-global ablation."),
     "global_sym_mass_pushes": Experiment(
         dict(method="global", preset="paper", heights_m=STATURES, symmetric=True, iterations=150,
-             random_push_mass_scaled=True, **HELD_SPEEDS, **WAYPOINTS, **PUSHES),
+             random_push_mass_scaled=True, **HELD_SPEEDS, **WAYPOINTS, **PUSHES, **SPEED_CHAIN),
         parent="global_sym_explore", parent_file="policy.pt", checkpoint="global_sym_mass_pushes.pt",
+        pending=PENDING,
         doc="An ablation: the pushes scaled with the stature's mass, the critic fresh."),
     "global_sym_payload": Experiment(
         dict(method="global", preset="paper", heights_m=STATURES, symmetric=True, iterations=150,
-             random_payload_kg=(0.0, 20.0), **HELD_SPEEDS, **WAYPOINTS, **PUSHES),
+             random_payload_kg=(0.0, 20.0), **HELD_SPEEDS, **WAYPOINTS, **PUSHES, **SPEED_CHAIN),
         parent="global_sym_explore", seeds=(0, 1, 2),
         doc="An arm beyond the paper's training: the committed default fine-tuned with a backpack load of 0-20 kg "
             "drawn per env (dynamics randomisation), for the payload claim; three training seeds (no committed "
