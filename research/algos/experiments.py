@@ -46,7 +46,7 @@ narrowed their steps into leg collisions and fell at 1.15-1.3 m/s (paper_figures
 "held-fast-command")."""
 PENDING = ("bounds", "max_episode_steps")
 """What the committed files of the global chain were not yet trained with: ``SPEED_CHAIN``,
-whose retrain is in flight (they keep the paper's action space and 32,000-step episodes)."""
+whose retrain is not done (they keep the paper's action space and 32,000-step episodes)."""
 
 
 @dataclass(frozen=True)
@@ -67,7 +67,7 @@ class Experiment:
     """Its core-only run belongs to the record (Fig. 6's no-learning curve)."""
     pending: tuple[str, ...] = ()
     """Settings (TrainConfig or EnvConfig field names) in which the committed file still
-    differs from ``settings``: the recipe changed and the file's retrain is in flight."""
+    differs from ``settings``: the recipe changed and the file's retrain is not done."""
     doc: str = field(default="", compare=False)
 
 

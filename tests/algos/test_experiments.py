@@ -47,7 +47,7 @@ def test_the_committed_file_of_an_experiment_was_trained_with_its_settings(name,
 
     committed = TrainConfig.from_dict(data["config"])
     assert data["iteration"] == cfg.iterations
-    # a pending setting (a recipe changed, its retrain in flight) must differ, every other one agree
+    # a pending setting (a recipe changed, its retrain not done) must differ, every other one agree
     for key in ("method", "seed", "preset", "steer", "symmetric", "restart_std", "bounds"):
         assert (getattr(committed, key) != getattr(cfg, key)) == (key in exp.pending), key
     env_keys = set(cfg.env.__dataclass_fields__) - CHANGED_SINCE_THE_COMMITTED_FILES - {"num_envs", "threads"}
