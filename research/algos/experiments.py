@@ -40,7 +40,7 @@ WAYPOINTS = dict(reward="eq28_markov", steer=0.25)
 """The steered stages: the core turns towards the target at most 0.25 rad/s."""
 SPEED_CHAIN = dict(action_space="step-length", max_episode_steps=1500)
 """Issue 29's chain on the speed-regulated core: the swing foot's forward residual alone (no
-lateral or vertical one) and 30 s episodes. Stage 1 so trained (``sl_lead``) walked 0.7 / 1.0 /
+lateral or vertical one) and 30 s episodes. Stage 1 so trained walked 0.7 / 1.0 /
 1.15 / 1.3 m/s with 0 falls in 40 trials of 60 s; with the paper's action space the policies
 narrowed their steps into leg collisions and fell at 1.15-1.3 m/s (paper_figures/results.md,
 "held-fast-command")."""

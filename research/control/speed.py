@@ -249,7 +249,7 @@ def stance_force_torques(kin, R, stance, single, v_ref, com_vel, cy, sy, p: Spee
     """(B, 6) the stance leg's virtual-force torques (N m) and (B,) the force along the heading
     (N): ``single`` (B,) bool single support (zero elsewhere), ``com_vel`` (B, 3) world m/s,
     ``cy``, ``sy`` (B,) the heading's cosine and sine, ``v_avg`` (B,) the low-passed forward
-    speed (None: no lag term)."""
+    speed (None: no lag term), ``offset`` (B,) the integral's I (None: no integral)."""
     v_fwd = forward_speed(com_vel, cy, sy)
     f = forward_force(v_ref, v_fwd, p, v_avg, offset) * single.to(v_ref.dtype)
     force_world = torch.stack([cy * f, sy * f, torch.zeros_like(f)], -1)

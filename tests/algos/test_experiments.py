@@ -48,12 +48,13 @@ def test_the_committed_file_of_an_experiment_was_trained_with_its_settings(name,
     committed = TrainConfig.from_dict(data["config"])
     assert data["iteration"] == cfg.iterations
     # a pending setting (a recipe changed, its retrain not done) must differ, every other one agree
-    for key in ("method", "seed", "preset", "steer", "symmetric", "restart_std", "bounds"):
+    train_keys = {"method", "seed", "preset", "steer", "symmetric", "restart_std", "bounds"}
+    for key in sorted(train_keys):
         assert (getattr(committed, key) != getattr(cfg, key)) == (key in exp.pending), key
     env_keys = set(cfg.env.__dataclass_fields__) - CHANGED_SINCE_THE_COMMITTED_FILES - {"num_envs", "threads"}
     for key in sorted(env_keys):
         assert (getattr(committed.env, key) != getattr(cfg.env, key)) == (key in exp.pending), key
-    assert set(exp.pending) <= {"method", "seed", "preset", "steer", "symmetric", "restart_std", "bounds"} | env_keys
+    assert set(exp.pending) <= train_keys | env_keys
 
 
 def test_an_experiment_trains_from_the_command_line_with_its_settings(cli, small_ppo_updates, tmp_path):
