@@ -94,6 +94,7 @@ SEARCH_SPACE = {
     "speed.lag_deadband_mps": (0.05, 0.3, False),
     "speed.lag_filter_s": (0.0, 2.0, False),
     "speed.fast_torso_lean_power": (0.5, 4.0, False),
+    "swing_retraction": (-0.3, 1.0, False),
 }
 """name: (low, high, log-scale). ``gait.x`` entries live in ``CoreParams.gait``, ``speed.x``
 ones in ``CoreParams.speed`` (the speed regulation, ``control/speed.py``)."""

@@ -144,6 +144,12 @@ class CoreParams:
     """Peak swing foot lift above the straight line from liftoff to target."""
     touchdown_depth_m: float = 0.0
     """The swing trajectory ends this far below the ground so that the foot lands."""
+    swing_retraction: float = 0.0
+    """Correction (0: off): swing-leg retraction. The swing trajectory (relative to the COM)
+    ends with velocity -``swing_retraction`` x the COM's horizontal velocity instead of 0, so
+    the foot swings ahead of Eq. 17's target and comes back to it: at 1 its world velocity at
+    the nominal touchdown is zero (ground-speed matching), at 0 the COM's. A quintic Hermite
+    term, zero at both ends (Seyfarth, Geyer and Herr 2003; Wisse et al. 2005)."""
     descent_speed_mps: float = 0.4
     """After the nominal swing time, the foot target keeps descending at this speed."""
     foot_feedback_per_s: float = 15.0
@@ -869,6 +875,15 @@ class CoreController:
         vel[:, 2] = vel[:, 2] + lift_rate * (s < 1)
         acc = (target - start) * (_min_jerk_acc(s) / swing_s**2)[:, None] * (s < 1)[:, None]
         acc[:, 2] = acc[:, 2] - lift_acc * (s < 1)
+        # Retraction: the end velocity's quintic Hermite term h(s) = -3s^5 + 7s^4 - 4s^3
+        # (h = h' = h'' = 0 at s = 0; h = h'' = 0, h' = 1 at s = 1). Zero when off, bitwise.
+        v_end = -p.swing_retraction[:, None] * com_vel[:, :2]
+        h = s**3 * (-3 * s**2 + 7 * s - 4)
+        dh = s**2 * (-15 * s**2 + 28 * s - 12)
+        ddh = s * (-60 * s**2 + 84 * s - 24)
+        traj[:, :2] = traj[:, :2] + v_end * (swing_s * h)[:, None]
+        vel[:, :2] = vel[:, :2] + v_end * (dh * (s < 1))[:, None]
+        acc[:, :2] = acc[:, :2] + v_end * (ddh / swing_s * (s < 1))[:, None]
         # Past the nominal swing the foot keeps descending until it touches down.
         overdue = (g_state.t_phase - swing_s).clamp(min=0.0)
         traj[:, 2] = traj[:, 2] - p.descent_speed_mps * overdue

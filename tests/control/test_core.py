@@ -391,3 +391,33 @@ def test_torso_lean_tilts_the_walking_torso_forward_by_about_the_lean():
     leaned = _mean_forward_tilt(replace(load_params(), torso_lean_rad=0.08))
     print(f"mean forward tilt upright {upright.tolist()}, leaned 0.08 rad {leaned.tolist()}")
     assert bool(((leaned - upright) > 0.04).all()) and bool(((leaned - upright) < 0.12).all())
+
+
+def test_swing_retraction_adds_the_end_velocitys_hermite_term():
+    """With ``swing_retraction`` rho the swing trajectory (relative to the COM) is the plain one
+    plus -rho v T h(s), h the quintic Hermite basis of the end velocity, and its rate ends at
+    -rho v: the foot's world velocity at the nominal touchdown is (1 - rho) times the COM's."""
+    from dataclasses import replace
+
+    ctrl, obs, state = _single_support_obs(0.0)
+    obs["contact"][0, int(state.gait.swing[0])] = 0.0  # no touchdown at this tick
+    state = replace(state, gait=replace(state.gait, t_phase=torch.full_like(state.gait.t_phase, 0.15)))  # mid-swing
+    plain = CoreController([1.8], replace(ctrl.params, swing_retraction=0.0))
+    rho = 0.6
+    retracting = CoreController([1.8], replace(ctrl.params, swing_retraction=rho))
+    _, _, ref = plain(obs, state)
+    _, _, raw = retracting(obs, state)
+    com_vel = (obs["torso_linvel"][0] + obs["com_vel"][0])[:2]
+    swing_s = float(ref["swing_s"][0])
+    s = min(float(state.gait.t_phase[0]) + ctrl.dt, swing_s) / swing_s  # the phase after this tick's advance
+    h = s**3 * (-3 * s**2 + 7 * s - 4)
+    shift = raw["swing_foot_traj"][0, :2] - ref["swing_foot_traj"][0, :2]
+    assert 0 < s < 1 and shift.abs().max() > 1e-3
+    torch.testing.assert_close(shift, -rho * com_vel * swing_s * h, atol=2e-5, rtol=1e-3)
+    assert torch.equal(raw["swing_foot_traj"][0, 2], ref["swing_foot_traj"][0, 2])  # the height alone untouched
+    # The basis: h = h' = h'' = 0 at the lift-off, h = h'' = 0 and h' = 1 at the end.
+    t = torch.tensor([0.0, 1.0], dtype=torch.float64, requires_grad=True)
+    hh = t**3 * (-3 * t**2 + 7 * t - 4)
+    (d1,) = torch.autograd.grad(hh.sum(), t, create_graph=True)
+    (d2,) = torch.autograd.grad(d1.sum(), t)
+    assert hh.detach().abs().max() < 1e-12 and d1.detach().tolist() == [0.0, 1.0] and d2.abs().max() < 1e-12
