@@ -26,7 +26,6 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-from tensordict import TensorDict
 
 from research.analysis.configs import PATH_LOOKAHEAD_M
 from research.analysis.survival import Survival
@@ -36,24 +35,6 @@ from research.envs.physics import STATE_SPEC
 ACTION_NAMES = ("foot_fwd", "foot_left", "foot_up", "hip_y_rate", "hip_x_rate", "knee_rate")
 COLUMNS = ("controller", "seed", "t", "step_length_m", "step_width_m", "step_time_s", "speed_mps", "pitch_rad",
            "roll_rad", "com_over_stance_m", "leg_contact_ticks", *ACTION_NAMES)
-
-
-class _Recording:
-    """A GlobalPolicy that keeps its last action (the deterministic mean, B x 6) in ``action``."""
-
-    def __init__(self, policy):
-        self.policy, self.action = policy, None
-        self.steers = getattr(policy, "steers", False)
-
-    def initial_state(self, obs):
-        return self.policy.initial_state(obs)
-
-    def __call__(self, obs, state):
-        p = self.policy
-        x, state = p.layer.observe(obs, state)
-        loc = p.mean(TensorDict({"obs_norm": p.norm(x)}, batch_size=[p.batch]))["loc"]
-        self.action = loc.clamp(-1, 1).detach().numpy().copy()
-        return p.layer.act(obs, state, loc)
 
 
 def _legs_touch(physics) -> np.ndarray:
@@ -83,7 +64,7 @@ def trace(controller: str, checkpoint: str | None, params, speed: float, seconds
     heights = [1.8] * seeds
     env, ctrl, obs = start_trials(controller, heights, [speed] * seeds, seed0, checkpoint, None, params,
                                   path="straight", lookahead_m=PATH_LOOKAHEAD_M)
-    rec = _Recording(ctrl) if controller == "global" else None
+    rec = ctrl if controller == "global" else None  # a GlobalPolicy: its last_action
     survival = Survival(heights)
     n = seeds
     acc, ticks, touch = np.zeros((n, len(ACTION_NAMES))), np.zeros(n), np.zeros(n, int)
@@ -96,7 +77,7 @@ def trace(controller: str, checkpoint: str | None, params, speed: float, seconds
         survival(t, obs)
         alive = survival.alive()
         if rec is not None:
-            acc[:] += rec.action
+            acc[:] += rec.last_action.clamp(-1, 1).numpy()
             ticks[:] += 1
         touch[:] += _legs_touch(env.physics)
         td = raw["touchdown"].numpy()
@@ -117,7 +98,7 @@ def trace(controller: str, checkpoint: str | None, params, speed: float, seconds
             last_td[i], last_sole[i] = t, sole
             acc[i], ticks[i], touch[i] = 0.0, 0, 0
 
-    trial_loop(env, rec or ctrl, obs, int(round(seconds / 0.02)), on_step, f"trace {controller}", progress=True,
+    trial_loop(env, ctrl, obs, int(round(seconds / 0.02)), on_step, f"trace {controller}", progress=True,
                stop=lambda: not survival.alive().any())
     env.close()
     return rows, survival.fell_at

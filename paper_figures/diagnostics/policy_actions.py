@@ -23,30 +23,10 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import torch
 
 COMPONENTS = ("foot_forward_m", "foot_left_m", "foot_up_m", "stance_hip_y_rad_s", "stance_hip_x_rad_s",
               "stance_knee_rad_s", "swing_s", "stance_ankle_nm")
 """The residual's components in ``ResidualBounds.scale()`` order (the last two in the extended spaces)."""
-
-
-class Recorder:
-    """A controller ``(obs, state) -> (action, state, raw)``: the policy, its clipped mean kept."""
-
-    def __init__(self, policy):
-        self.policy, self.actions = policy, []
-
-    def initial_state(self, obs):
-        return self.policy.initial_state(obs)
-
-    def __call__(self, obs, state):
-        from tensordict import TensorDict
-
-        x, state = self.policy.layer.observe(obs, state)
-        with torch.no_grad():
-            loc = self.policy.mean(TensorDict({"obs_norm": self.policy.norm(x)}, batch_size=[self.policy.batch]))["loc"]
-        self.actions.append(loc.clamp(-1, 1).numpy().copy())
-        return self.policy.layer.act(obs, state, loc)
 
 
 def actions(checkpoint: Path, speeds, seconds: float, from_s: float, seeds: int, seed0: int) -> list[dict]:
@@ -62,17 +42,18 @@ def actions(checkpoint: Path, speeds, seconds: float, from_s: float, seeds: int,
     env, _, obs = start_trials("core-clipped", heights, [s for s in speeds for _ in range(seeds)], seed0,
                                path="straight")
     policy = GlobalPolicy(env.heights, checkpoint)
-    recorder, survival = Recorder(policy), Survival(heights)
-    alive = []
+    survival = Survival(heights)
+    recorded, alive = [], []
 
     def on_step(k, obs, state, raw):
         survival((k + 1) * CONTROL_DT, obs)
+        recorded.append(policy.last_action.clamp(-1, 1).numpy().copy())
         alive.append(survival.alive().copy())
 
-    trial_loop(env, recorder, obs, int(round(seconds / CONTROL_DT)), on_step, "policy actions", progress=True)
+    trial_loop(env, policy, obs, int(round(seconds / CONTROL_DT)), on_step, "policy actions", progress=True)
     env.close()
     first = int(round(from_s / CONTROL_DT))
-    acts, standing = np.stack(recorder.actions)[first:], np.stack(alive)[first:]  # (T, n, A), (T, n)
+    acts, standing = np.stack(recorded)[first:], np.stack(alive)[first:]  # (T, n, A), (T, n)
     scale = policy.layer.bounds.scale().numpy()
     rows = []
     for i, speed in enumerate(speeds):

@@ -94,6 +94,9 @@ class GlobalPolicy:
         actor.load_state_dict(data["actor"])
         self.mean = actor.module[0]  # obs_norm -> loc, scale
         self.mean.eval()
+        self.last_action: torch.Tensor | None = None
+        """(B, action size) the deterministic action of the last call, in [-1, 1] of each bound
+        before the layer clips it (for diagnostics)."""
 
     @property
     def steers(self) -> bool:
@@ -110,6 +113,7 @@ class GlobalPolicy:
     def __call__(self, obs: TensorDict, state: LayerState):
         x, state = self.layer.observe(obs, state)
         loc = self.mean(TensorDict({"obs_norm": self.norm(x)}, batch_size=[self.batch]))["loc"]
+        self.last_action = loc
         return self.layer.act(obs, state, loc)
 
 

@@ -489,6 +489,8 @@ class CoreController:
         self._lean = self._lean or self._speed["lean"]
         self._lateral_speedup = bool((p.lateral_swing_speedup_s_per_mps > 0).any())
         """Whether any env shortens its swing with lateral speed (the parameters are fixed)."""
+        self._retraction = bool((p.swing_retraction != 0).any())
+        """Whether any env retracts its swing foot (the parameters are fixed)."""
         self.compiled = compile
         self._tick_fn = torch.compile(self._tick, dynamic=False) if compile else self._tick
 
@@ -875,15 +877,15 @@ class CoreController:
         vel[:, 2] = vel[:, 2] + lift_rate * (s < 1)
         acc = (target - start) * (_min_jerk_acc(s) / swing_s**2)[:, None] * (s < 1)[:, None]
         acc[:, 2] = acc[:, 2] - lift_acc * (s < 1)
-        # Retraction: the end velocity's quintic Hermite term h(s) = -3s^5 + 7s^4 - 4s^3
-        # (h = h' = h'' = 0 at s = 0; h = h'' = 0, h' = 1 at s = 1). Zero when off, bitwise.
-        v_end = -p.swing_retraction[:, None] * com_vel[:, :2]
-        h = s**3 * (-3 * s**2 + 7 * s - 4)
-        dh = s**2 * (-15 * s**2 + 28 * s - 12)
-        ddh = s * (-60 * s**2 + 84 * s - 24)
-        traj[:, :2] = traj[:, :2] + v_end * (swing_s * h)[:, None]
-        vel[:, :2] = vel[:, :2] + v_end * (dh * (s < 1))[:, None]
-        acc[:, :2] = acc[:, :2] + v_end * (ddh / swing_s * (s < 1))[:, None]
+        if self._retraction:  # the end velocity's quintic Hermite term h(s) = -3s^5 + 7s^4 - 4s^3
+            # (h = h' = h'' = 0 at s = 0; h = h'' = 0, h' = 1 at s = 1); per env, 0 adds nothing
+            v_end = -p.swing_retraction[:, None] * com_vel[:, :2]
+            h = s**3 * (-3 * s**2 + 7 * s - 4)
+            dh = s**2 * (-15 * s**2 + 28 * s - 12)
+            ddh = s * (-60 * s**2 + 84 * s - 24)
+            traj[:, :2] = traj[:, :2] + v_end * (swing_s * h)[:, None]
+            vel[:, :2] = vel[:, :2] + v_end * (dh * (s < 1))[:, None]
+            acc[:, :2] = acc[:, :2] + v_end * (ddh / swing_s * (s < 1))[:, None]
         # Past the nominal swing the foot keeps descending until it touches down.
         overdue = (g_state.t_phase - swing_s).clamp(min=0.0)
         traj[:, 2] = traj[:, 2] - p.descent_speed_mps * overdue
