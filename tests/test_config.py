@@ -99,6 +99,10 @@ def test_the_committed_policies_configs_migrate_to_the_nested_layout():
     (dict(env=dataclasses.replace(training_env(), random_push_curriculum=True)), "--push-curriculum needs random"),
     (dict(env=dataclasses.replace(training_env(), target_speed_range_mps=(1.4, 1.2))), "need 0 < LOW <= HIGH < 3"),
     (dict(env=dataclasses.replace(training_env(), reward="fast")), "unknown reward preset 'fast'"),
+    (dict(env=dataclasses.replace(training_env(), held_speed_fraction=0.5, held_speed_range_mps=(1.3, 1.2))),
+     "--held-speeds: need 0 < LOW <= HIGH < 3"),
+    (dict(env=dataclasses.replace(training_env(), held_speed_fraction=0.0, held_speed_range_mps=(1.2, 1.3))),
+     "give --held-speed-fraction > 0"),
     (dict(ppo=PPOConfig(num_envs=0)), "--num-envs must be >= 1"),
     (dict(ppo=PPOConfig(gamma=1.5)), "0 < --gamma <= 1"),
 ])

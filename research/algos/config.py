@@ -463,6 +463,12 @@ def _validate_env(env: EnvConfig) -> None:
         raise ConfigError(f"--speed-tracking-weight must be a finite number >= 0, got {env.speed_tracking_weight}")
     if not 0 <= env.held_speed_fraction <= 1:  # NaN fails too
         raise ConfigError(f"--held-speed-fraction must be in [0, 1], got {env.held_speed_fraction}")
+    if env.held_speed_range_mps is not None:
+        lo, hi = env.held_speed_range_mps
+        if not 0 < lo <= hi < 3:
+            raise ConfigError(f"--held-speeds: need 0 < LOW <= HIGH < 3 m/s, got {lo}:{hi}")
+        if env.held_speed_fraction == 0:
+            raise ConfigError("--held-speeds draws the held envs' speeds: give --held-speed-fraction > 0 with it")
     rate, (low, high) = env.random_pushes_per_s, env.random_push_range_n
     if rate < 0 or not 0 <= low <= high:
         raise ConfigError(f"need --pushes >= 0 per s and --push-range 0 <= LOW <= HIGH N, got {rate} and {low}:{high}")

@@ -638,7 +638,8 @@ class CoreController:
             toward_swing = torch.where(state.gait.swing == gait.LEFT, v_lat, -v_lat)
             swing_s = swing_s - p.lateral_swing_speedup_s_per_mps * (toward_swing - p.lateral_swing_speed_mps).clamp(min=0)
         if self._speed["cadence"]:
-            swing_s = swing_s - sp.swing_shortening(f.speed_ref, p.speed)
+            v_sched = sp.schedule_reference(f.speed_ref, f.speed_int, p.speed)  # the integral's share too
+            swing_s = swing_s - sp.swing_shortening(v_sched, p.speed)
         if swing_s_residual is not None:
             swing_s = swing_s + swing_s_residual
         base_swing_s = swing_s
@@ -691,7 +692,7 @@ class CoreController:
             lean = (p.torso_lean_rad + p.torso_lean_per_mps * f.speed_cmd
                     + p.torso_lean_per_speed_error * (f.speed_cmd - forward_speed))
             if self._speed["lean"]:
-                lean = lean + sp.torso_lean(f.speed_ref, p.speed)
+                lean = lean + sp.torso_lean(sp.schedule_reference(f.speed_ref, f.speed_int, p.speed), p.speed)
             lean = lean.clamp(-MAX_TORSO_LEAN_RAD, MAX_TORSO_LEAN_RAD)
             tilt_ref = torch.sin(lean)[:, None] * torch.stack([f.cy, f.sy], -1)
         if self.compiled:
@@ -730,7 +731,8 @@ class CoreController:
         st_tau[:, HIP_Y], st_tau[:, HIP_X] = hip_tau[:, 1], hip_tau[:, 2]
         st_kd[:, HIP_Y] = st_kd[:, HIP_X] = p.stance_hip_kd
         if self._speed["hip_y"]:
-            st_kd[:, HIP_Y] = sp.stance_hip_y_kd(p.stance_hip_kd, f.speed_ref, p.speed)
+            v_sched = sp.schedule_reference(f.speed_ref, f.speed_int, p.speed)
+            st_kd[:, HIP_Y] = sp.stance_hip_y_kd(p.stance_hip_kd, v_sched, p.speed)
         if stance_qd_residual is not None:  # velocity targets through the joints' damping (Residual)
             st_qd[:, [HIP_Y, HIP_X, KNEE]] = stance_qd_residual
         if p.heading_hold:

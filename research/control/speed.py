@@ -44,7 +44,11 @@ command (its lead over the body's speed on since 2026-12-24):
   ``dI/dt = k_i (v_ref - v_avg)`` while the reference has reached the command above
   ``fast_from_mps`` (0 in the launch and at the slower gaits), I within [0,
   ``integral_max_mps``]. The proportional force alone leaves the body 0.09 m/s short at
-  1.3 m/s. Off in the committed file (paper_figures/results.md, speed regulation).
+  1.3 m/s. With ``integral_schedule_fraction`` s_I > 0 the cadence, hip-damping and lean
+  schedules below read ``v_ref + s_I I`` instead of ``v_ref``: the loop then moves the gait
+  itself (a shorter swing, more lean) where the body lags, as a PI loop on the gait's speed
+  parameter does, instead of only pushing harder through a gait set for the command.
+  Off in the committed file (paper_figures/results.md, speed regulation).
 * **Cadence from the command**: the nominal swing (Sec. 5.1) shortened by
   ``clamp(c (v_ref - v_fast0), 0, max_swing_shortening_s)`` (s; c in s per m/s), i.e. only
   above ``fast_from_mps``, where the faster body must step sooner.
@@ -113,6 +117,9 @@ class SpeedParams:
     ``fast_from_mps`` (I = 0 elsewhere), I within [0, ``integral_max_mps``]; 0: off."""
     integral_max_mps: float = 0.1
     """Bound on the integral's speed offset I (m/s)."""
+    integral_schedule_fraction: float = 0.0
+    """s_I: the cadence, hip-damping and lean schedules read ``v_ref + s_I I`` (the integral also
+    moves the gait, not only the force's target); 0: they read ``v_ref`` (off)."""
     fast_from_mps: float = 1.0
     """v_fast0: the cadence, hip-damping and lean terms start above this reference (m/s)."""
     fast_full_mps: float = 1.3
@@ -205,6 +212,15 @@ def integral(previous: torch.Tensor | None, v_ref: torch.Tensor, command: torch.
     grown = (prev + p.integral_gain_per_s * (v_ref - v_avg) * dt).clamp(min=0.0)
     grown = torch.minimum(grown, torch.as_tensor(p.integral_max_mps, dtype=grown.dtype))
     return torch.where(on, grown, torch.zeros_like(grown))
+
+
+def schedule_reference(v_ref: torch.Tensor, offset: torch.Tensor | None, p: SpeedParams) -> torch.Tensor:
+    """(B,) the reference that the cadence, hip-damping and lean schedules read (m/s):
+    ``v_ref`` (B,) plus ``integral_schedule_fraction`` times the integral's ``offset`` I (B,);
+    ``v_ref`` itself where there is no integral (None)."""
+    if offset is None:
+        return v_ref
+    return v_ref + p.integral_schedule_fraction * offset
 
 
 def forward_force(v_ref: torch.Tensor, v_fwd: torch.Tensor, p: SpeedParams,

@@ -52,6 +52,11 @@ class EnvConfig:
     """With ``resample_speed_with_target``: at each reset, each env holds its target speed for
     the whole episode with this probability instead (a long walk at one command, as in the
     60 s trials; a target 3-6 m ahead lasts 2.3-4.6 s at 1.3 m/s). 0: every env redraws."""
+    held_speed_range_mps: tuple[float, float] | None = field(default=None, metadata={"flag": "--held-speeds"})
+    """With ``held_speed_fraction``: the held speeds drawn uniformly from this range instead
+    of ``target_speed_range_mps`` (m/s), e.g. the fastest commands, where the long walks fall
+    (paper_figures/results.md, "held-fast-command"); the envs that redraw keep the full range.
+    None: the same range for both."""
     init_joint_noise_rad: float = 0.02
     """Initial joint angles are uniform in +-this (rad)."""
     init_yaw_noise_rad: float = 0.05

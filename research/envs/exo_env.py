@@ -244,6 +244,9 @@ class ExoBipedEnv(EnvBase):
         self.target_speed[ids] = commands.sample_target_speed(rng, k, cfg.target_speed_range_mps)
         if cfg.held_speed_fraction > 0:  # no draw at 0: the default's random stream is unchanged
             self.speed_held[ids] = rng.uniform(0.0, 1.0, k) < cfg.held_speed_fraction
+            if cfg.held_speed_range_mps is not None:  # the held envs' own range (no draw without it)
+                held_speed = commands.sample_target_speed(rng, k, cfg.held_speed_range_mps)
+                self.target_speed[ids] = np.where(self.speed_held[ids], held_speed, self.target_speed[ids])
         if cfg.target_speeds_mps is not None:
             self.target_speed[ids] = np.asarray(cfg.target_speeds_mps, dtype=np.float64)[ids]
         self.target_xy[ids] = self._new_targets(ids, rng)

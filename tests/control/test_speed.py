@@ -353,3 +353,25 @@ def test_the_integral_grows_with_the_error_once_the_command_is_reached_and_is_bo
     force = sp.forward_force(v_ref[:1], torch.tensor([1.2]), sp.SpeedParams(force_gain_n_s_per_m=1000.0,
                              force_gain_floor=1.0), offset=torch.tensor([0.05]))
     assert float(force) == pytest.approx(1000.0 * (1.3 + 0.05 - 1.2))
+
+
+def test_the_schedules_read_the_reference_plus_the_integral_times_its_fraction():
+    p = sp.SpeedParams(integral_gain_per_s=0.5, integral_schedule_fraction=0.5)
+    v_ref, offset = torch.tensor([1.15, 1.3]), torch.tensor([0.1, 0.04])
+    assert torch.allclose(sp.schedule_reference(v_ref, offset, p), torch.tensor([1.2, 1.32]))
+    assert torch.equal(sp.schedule_reference(v_ref, None, p), v_ref)  # no integral: the reference
+    off = replace(p, integral_schedule_fraction=0.0)
+    assert torch.equal(sp.schedule_reference(v_ref, offset, off), v_ref)  # 0: the reference, bitwise
+
+
+def test_the_controller_shortens_the_swing_for_the_reference_plus_the_integral():
+    """In the tick: with the integral's offset I in the state and fraction 1, the swing is that
+    of a reference I faster (the cadence schedule, 0.3 s per m/s)."""
+    speed = sp.SpeedParams(swing_shortening_s_per_mps=0.3, max_swing_shortening_s=0.1, integral_gain_per_s=1e-9,
+                           integral_max_mps=0.2, integral_schedule_fraction=1.0)
+    ctrl, obs, state = _single_support(1.15, replace(OFF, speed=speed))
+    obs["target_speed"][:] = 1.15
+    state = replace(state, speed_ref=torch.tensor([1.15]), speed_int=torch.tensor([0.1]))
+    _, new_state, raw = ctrl(obs, state)
+    assert float(new_state.speed_int[0]) == pytest.approx(0.1, abs=1e-6)
+    assert float(raw["swing_s"][0]) == pytest.approx(OFF.gait.swing_s - 0.3 * (1.25 - 1.0), abs=1e-6)

@@ -171,6 +171,25 @@ def test_held_envs_keep_their_target_speed_at_a_new_target_and_the_rest_redraw()
     assert not b.speed_held.any()
 
 
+def test_held_envs_draw_from_their_own_range_and_the_rest_from_the_full_one():
+    cfg = dict(num_envs=64, init_forward_speed_mps=(1.0, 1.0), resample_speed_with_target=True,
+               target_speed_range_mps=(0.7, 1.3), held_speed_fraction=0.5)
+    env = ExoBipedEnv(EnvConfig(**cfg, held_speed_range_mps=(1.15, 1.3)), seed=4)
+    td = env.reset()
+    held = env.speed_held.copy()
+    assert ((env.target_speed[held] >= 1.15) & (env.target_speed[held] <= 1.3)).all()
+    assert (env.target_speed[~held] < 1.15).any()  # the full range: about a quarter below 1.15
+    env.target_xy[:, 0] = env.physics.qpos[:, 0] + 0.005  # every target passed within a step
+    before = env.target_speed.copy()
+    env.step(td.update(env.zero_action()))
+    np.testing.assert_array_equal(env.target_speed[held], before[held])
+    assert (env.target_speed[~held] < 1.15).any()
+    # without it the held envs draw as before (no extra draw): the default's stream unchanged
+    a, b = ExoBipedEnv(EnvConfig(**cfg), seed=4), ExoBipedEnv(EnvConfig(**cfg, held_speed_range_mps=None), seed=4)
+    a.reset(), b.reset()
+    np.testing.assert_array_equal(a.target_speed, b.target_speed)
+
+
 def test_the_speed_tracking_weight_scales_its_term_and_only_it():
     terms = []
     for w in (1.0, 3.0):
