@@ -75,7 +75,7 @@ def test_a_config_with_every_field_changed_survives_the_json_round_trip():
 
 
 def test_the_committed_policies_configs_migrate_to_the_nested_layout():
-    data = torch.load(CHECKPOINT_DIR / "global_sym_explore.pt", weights_only=False)
+    data = torch.load(CHECKPOINT_DIR / "global_symmetric.pt", weights_only=False)  # written before the nesting
     old = data["config"]
     assert "heights_m" in old and not isinstance(old.get("env"), dict)  # written before the nesting
     cfg = TrainConfig.from_dict(old)

@@ -7,8 +7,9 @@
 
 The arms: the core with ``core_1.8m_before_speed_regulation.json`` and with the committed
 ``core_1.8m.json`` (one batch, the two files side by side), the global policy before (the
-committed ``global_sym_explore.pt``, which runs on the parameters it trained on) and after
-(``--policy-after``: a policy trained on the regulated core). 10 seeds (100-109) × 60 s at 0.7,
+default until the retrain, kept as ``global_sym_explore_before_speed_regulation.pt``, which runs
+on the parameters it trained on) and after (``--policy-after``: a policy trained on the
+regulated core, e.g. the committed ``global_sym_explore.pt``). 10 seeds (100-109) × 60 s at 0.7,
 1.0, 1.15 and 1.3 m/s. Prints one JSON line per arm and command, then the markdown table.
 """
 
@@ -22,7 +23,7 @@ from research.control.core import load_params
 
 PARAMS = Path(__file__).resolve().parents[2] / "research" / "control" / "params"
 CORES = {"core before": PARAMS / "core_1.8m_before_speed_regulation.json", "core after": PARAMS / "core_1.8m.json"}
-POLICY_BEFORE = CHECKPOINT_DIR / "global_sym_explore.pt"
+POLICY_BEFORE = CHECKPOINT_DIR / "global_sym_explore_before_speed_regulation.pt"
 SPEEDS_MPS = (0.7, 1.0, 1.15, 1.3)
 COLUMNS = (("mean_speed_mps", "speed (m/s)"), ("step_length_m", "step (m)"), ("cadence_steps_per_min", "cadence (/min)"),
            ("max_torso_angle_rad", "torso max (rad)"), ("stance_knee_work_j", "knee work (J)"), ("falls", "falls"))

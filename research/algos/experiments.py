@@ -45,8 +45,10 @@ lateral or vertical one) and 30 s episodes. Stage 1 so trained walked 0.7 / 1.0 
 narrowed their steps into leg collisions and fell at 1.15-1.3 m/s (paper_figures/results.md,
 "held-fast-command")."""
 PENDING = ("bounds", "max_episode_steps")
-"""What the committed files of the global chain were not yet trained with: ``SPEED_CHAIN``,
-whose retrain is not done (they keep the paper's action space and 32,000-step episodes)."""
+"""What the committed file of the global chain's ablation arm ``global_sym_mass_pushes`` was not
+yet trained with: ``SPEED_CHAIN`` (it keeps the paper's action space and 32,000-step episodes,
+on the core before the speed regulation); the chain's four stages were retrained with it on
+2026-12-25."""
 
 
 @dataclass(frozen=True)
@@ -75,23 +77,22 @@ EXPERIMENTS: dict[str, Experiment] = {
     "global_sym_statures": Experiment(
         dict(method="global", preset="paper", heights_m=STATURES, symmetric=True, iterations=350, **HELD_SPEEDS,
              **SPEED_CHAIN),
-        checkpoint="global_sym_statures.pt", baseline=True, pending=PENDING,
+        checkpoint="global_sym_statures.pt", baseline=True,
         doc="The global method from scratch on nine statures, straight to random targets, symmetric."),
     "global_sym_steered": Experiment(
         dict(method="global", preset="paper", heights_m=STATURES, symmetric=True, iterations=150, **HELD_SPEEDS,
              **WAYPOINTS, **SPEED_CHAIN),
-        parent="global_sym_statures", checkpoint="global_sym_steered.pt", pending=PENDING,
+        parent="global_sym_statures", checkpoint="global_sym_steered.pt",
         doc="Fine-tuned with the core steering towards the target."),
     "global_sym_pushes": Experiment(
         dict(method="global", preset="paper", heights_m=STATURES, symmetric=True, iterations=300, **HELD_SPEEDS,
              **WAYPOINTS, **PUSHES, **SPEED_CHAIN),
-        parent="global_sym_steered", checkpoint="global_sym_pushes.pt", pending=PENDING,
+        parent="global_sym_steered", checkpoint="global_sym_pushes.pt",
         doc="Fine-tuned with random pushes."),
     "global_sym_explore": Experiment(
         dict(method="global", preset="paper", heights_m=STATURES, symmetric=True, iterations=150, restart_std=0.3,
              **HELD_SPEEDS, **WAYPOINTS, **PUSHES, **SPEED_CHAIN),
         parent="global_sym_pushes", seeds=(0, 1, 2), checkpoint="global_sym_explore.pt", baseline=True,
-        pending=PENDING,
         doc="The committed default (``policy.DEFAULT_CHECKPOINTS``): fine-tuned with the actor's exploration "
             "reset to 0.3; three training seeds."),
     "local": Experiment(

@@ -21,14 +21,16 @@ from research.control.core import PARAMS_DIR, CoreParams, load_params
 CHECKPOINT_DIR = Path(__file__).with_name("checkpoints")
 DEFAULT_CHECKPOINTS = {"global": CHECKPOINT_DIR / "global_sym_explore.pt", "local": CHECKPOINT_DIR / "local.pt"}
 """The committed policy of each learned controller. ``global_sym_explore.pt``: the symmetric
-chain (``--symmetric`` at every stage, training seed 0): ``global_sym_statures.pt`` (``paper``
-preset, 1.4-2.2 m, 350 iterations), fine-tuned 150 iterations on the steered core (0.25 rad/s)
-with the ``eq28_waypoints`` reward (``global_sym_steered.pt``), then 300 iterations with random
-0.1 s pushes (0.5 per s, 100-400 N, any direction; ``global_sym_pushes.pt``, the default before
-it), then 150 more with the actor's std reset from 0.095 to 0.3 (``--restart-std``).
-The same chain without the symmetry is ``global_mixed_statures.pt`` -> ``global_steered.pt``
--> ``global_pushes.pt`` (the default before that). Recipes: ``paper_figures/reproduce.py``'s
-``RETRAIN``."""
+chain of ``research/algos/experiments.py`` (``--symmetric`` at every stage, training seed 0 of
+the last stage's three; retrained on the speed-regulated core on 2026-12-25, through the swing
+foot's forward residual alone in 30 s episodes, half the envs holding one command per episode):
+``global_sym_statures.pt`` (``paper`` preset, 1.4-2.2 m, 350 iterations), fine-tuned 150
+iterations on the steered core (0.25 rad/s, ``global_sym_steered.pt``), then 300 iterations with
+random 0.1 s pushes (0.5 per s, 100-400 N, any direction; ``global_sym_pushes.pt``), then 150
+more with the actor's std reset to 0.3 (``--restart-std``; its other training seeds
+``global_sym_explore_seed1.pt`` and ``_seed2.pt``). The default before the retrain, trained on
+the core before the speed regulation and run on it: ``global_sym_explore_before_speed_regulation.pt``.
+Recipes: ``paper_figures/reproduce.py --retrain``."""
 
 
 class CheckpointError(Exception):

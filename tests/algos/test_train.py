@@ -332,7 +332,7 @@ def test_a_policy_runs_on_the_core_it_trained_on(tiny_run):
     data = torch.load(tiny_run / "policy.pt", weights_only=True)
     assert data["core_params"] == asdict(load_params("core-clipped"))  # the committed core of its training
     assert GlobalPolicy([1.8], tiny_run / "policy.pt").layer.params == load_params("core-clipped")
-    older = torch.load(CHECKPOINT_DIR / "global_sym_explore.pt", weights_only=True)  # from before they were kept
+    older = torch.load(CHECKPOINT_DIR / "global_symmetric.pt", weights_only=True)  # from before they were kept
     assert "core_params" not in older
     assert core_params(older, "core-clipped") == load_params("core-clipped", LEGACY_CORE_PARAMS)
     assert not any(core_params(older, "core-clipped").speed.terms().values())
