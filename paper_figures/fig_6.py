@@ -15,11 +15,11 @@ speed error. The local method's nets do not maximise this reward (``algos.local`
 curve is the same env reward, measured while they train.
 
 The fourth panel is the committed default's training, its four stages end to end
-(``CHAIN_STAGES``; the rewards of the stages differ: ``eq28_tracking``, then
-``eq28_waypoints`` with steering, then the same with random pushes, then the same with the
-actor's std reset to 0.3), from ``data/fig_6_default_chain.csv``, written by ``fig_6.py
---collect-chain A0,B0,C0,D0[;A1,B1,C1,D1...]`` (one chain of run dirs per training seed, in
-stage order).
+(``CHAIN_STAGES``: nine statures, then steering, then random pushes, then the actor's std
+reset to 0.3; the reward changes with them), from ``data/fig_6_default_chain.csv``, written by
+``fig_6.py --collect-chain A0,B0,C0,D0[;A1,B1,C1,D1...]`` (one chain of run dirs per training
+seed, in stage order) or ``--collect-runs``, which adds the stages' core-only runs (dashed: the
+core alone on the stage's collection, where the experiment has one).
 
 **Beside every curve, what learning adds** (issue 30): runs trained with the named experiments
 (``research/algos/experiments.py``, ``reproduce.py --retrain``) also write ``eval.csv`` (the
@@ -119,33 +119,51 @@ def collect_runs(runs: Path) -> list[Path]:
     final = RUN_CHAIN[-1]
     chains = [[*first, experiments.run_dir(runs, final, s)] for s in experiments.EXPERIMENTS[final].seeds]
     chains = [c for c in chains if all((d / "progress.csv").exists() for d in c)]
+    baselines = {stage: [d for s in experiments.EXPERIMENTS[name].seeds
+                         if ((d := experiments.run_dir(runs, name, s, True)) / "progress.csv").exists()]
+                 for stage, name in zip(CHAIN_STAGES, RUN_CHAIN) if experiments.EXPERIMENTS[name].baseline}
     if chains:
-        written.append(collect_chain(chains))
+        written.append(collect_chain(chains, baselines={k: v for k, v in baselines.items() if v}))
     return written
 
 
-def collect_chain(chains: list[list[Path]], out: Path = CHAIN_DATA) -> Path:
+def collect_chain(chains: list[list[Path]], out: Path = CHAIN_DATA,
+                  baselines: dict[str, list[Path]] | None = None) -> Path:
     """Write the default chain's CSV: per chain, its stages' rows end to end, the iteration and
     env-step counts running on across the stages, the chain named by its final stage's seed
-    (the earlier stages may be shared); their eval.csv rows likewise to ``<out>_eval.csv``."""
+    (the earlier stages may be shared); their eval.csv rows likewise to ``<out>_eval.csv``.
+    ``baselines``: per stage, core-only run dirs (zero residual, the stage's collection), written
+    as stage ``<stage>_core_only`` at the first chain's iterations of that stage."""
     rows, evals = [], []
+    offsets = {}
+
+    def add(stage: str, seed, d: Path, it0: int, steps0: int) -> list[dict]:
+        with (d / "progress.csv").open() as f:
+            progress = list(csv.DictReader(f))
+        for r in progress:
+            rows.append([stage, seed, it0 + int(r["iteration"]), steps0 + int(r["env_steps"]),
+                         *(r[c] for c in COLUMNS[4:])])
+        if (d / "eval.csv").exists():
+            with (d / "eval.csv").open() as f:
+                evals.extend({**r, "stage": stage, "seed": seed, "iteration": it0 + int(r["iteration"]),
+                              "env_steps": steps0 + int(r["env_steps"])} for r in csv.DictReader(f))
+        return progress
+
     for dirs in chains:
         if len(dirs) != len(CHAIN_STAGES):
             raise ValueError(f"a chain is {len(CHAIN_STAGES)} run dirs ({', '.join(CHAIN_STAGES)}), got {len(dirs)}")
         seed = json.loads((dirs[-1] / "config.json").read_text())["seed"]  # the final stage's seed names the chain
         it0 = steps0 = 0
         for stage, d in zip(CHAIN_STAGES, dirs):
-            with (d / "progress.csv").open() as f:
-                progress = list(csv.DictReader(f))
-            for r in progress:
-                rows.append([stage, seed, it0 + int(r["iteration"]), steps0 + int(r["env_steps"]),
-                             *(r[c] for c in COLUMNS[4:])])
-            if (d / "eval.csv").exists():
-                with (d / "eval.csv").open() as f:
-                    evals.extend({**r, "stage": stage, "seed": seed, "iteration": it0 + int(r["iteration"]),
-                                  "env_steps": steps0 + int(r["env_steps"])} for r in csv.DictReader(f))
+            offsets.setdefault(stage, (it0, steps0))
+            progress = add(stage, seed, d, it0, steps0)
             it0 += int(progress[-1]["iteration"])
             steps0 += int(progress[-1]["env_steps"])
+    for stage, dirs in (baselines or {}).items():
+        if stage not in offsets:
+            raise ValueError(f"a baseline for stage {stage!r}, which the chain lacks ({', '.join(CHAIN_STAGES)})")
+        for d in dirs:
+            add(f"{stage}_core_only", json.loads((d / "config.json").read_text())["seed"], d, *offsets[stage])
     with out.open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(("stage", *COLUMNS[1:]))
@@ -173,10 +191,19 @@ def _seeds_label(name: str, seeds) -> str:
 
 
 def _draw_chain(ax, path: Path) -> None:
-    rows = style.read_rows(path, "fig_6.py --collect-chain ...")
+    everything = style.read_rows(path, "fig_6.py --collect-chain ...")
+    rows = [r for r in everything if not r["stage"].endswith("_core_only")]
     seeds, k, grab = _per_seed(rows)
     it = grab("iteration")[0]
     _band(ax, it, grab("mean_step_reward"), style.color("global"), _seeds_label("global_sym_*", seeds))
+    labelled = False
+    for name in CHAIN_STAGES:  # the no-learning baselines: the stage's collection, zero residual
+        core = [r for r in everything if r["stage"] == f"{name}_core_only"]
+        if core:
+            _, _, grab_core = _per_seed(core)
+            ax.plot(grab_core("iteration")[0], grab_core("mean_step_reward").mean(0), color=style.color("global"),
+                    ls="--", lw=1.0, label=None if labelled else "the core alone (its stage's collection)")
+            labelled = True
     stage = [r["stage"] for r in rows if int(r["seed"]) == seeds[0]][:k]
     for name in CHAIN_STAGES:
         idx = [i for i, s in enumerate(stage) if s == name]
@@ -214,7 +241,9 @@ def _eval_panels(ax_speed, ax_falls, rows: list[dict], group: str, title: str,
                  speed_key: str = "eval_speed_error_mps") -> None:
     """The evaluation's speed error (``speed_key``) and falls per ``group`` value (method or
     stage), mean over seeds shaded min-max; a ``*_core_only`` group as the dashed core level."""
-    for i, name in enumerate(sorted({r[group] for r in rows})):
+    names = sorted({r[group] for r in rows})
+    bases = sorted({n.removesuffix("_core_only") for n in names})
+    for name in names:
         sub = [r for r in rows if r[group] == name]
         seeds, k, grab = _per_seed(sub)
         if k == 0:
@@ -223,9 +252,12 @@ def _eval_panels(ax_speed, ax_falls, rows: list[dict], group: str, title: str,
         falls = grab("eval_walk_falls") + grab("eval_push_falls")
         core = name.endswith("_core_only")
         base = name.removesuffix("_core_only")
-        color = style.color(base) if base in FIRST_PANEL else f"C{i}"
+        color = style.color(base) if base in FIRST_PANEL else f"C{bases.index(base)}"  # a stage and its core alike
         for ax, v in ((ax_speed, grab(speed_key)), (ax_falls, falls)):
-            if core:
+            if core and it.min() < it.max():  # its mean level over the iterations it covers
+                ax.hlines(float(v.mean()), it.min(), it.max(), color=color, ls="--", lw=1.2,
+                          label=f"{base}: the core alone")
+            elif core:
                 ax.axhline(float(v.mean()), color=color, ls="--", lw=1.2, label=f"{base}: the core alone")
             else:
                 _band(ax, it, v, color, _seeds_label(name, seeds))

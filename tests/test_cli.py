@@ -210,6 +210,19 @@ def test_fig_6_chains_the_default_stages_end_to_end(tmp_path):
     again = list(csv.DictReader(fig_6.collect_chain([chain, [*chain[:3], branch]], tmp_path / "two.csv").open()))
     assert {r["seed"] for r in again} == {"0", "1"}
     assert fig_6.draw(tmp_path / "f.png", chain_path=out, chain_eval_path=tmp_path / "chain_eval.csv").is_file()
+    # the core-only baselines sit at their stage's iterations, named <stage>_core_only
+    core = [_fake_run(tmp_path / f"core_{stage}", 0, n, core_only=True, evals=(0, n))
+            for stage, n in (("statures", 3), ("explore", 2))]
+    with_core = fig_6.collect_chain([chain], tmp_path / "core.csv", baselines={"statures": [core[0]],
+                                                                              "explore": [core[1]]})
+    rows = list(csv.DictReader(with_core.open()))
+    assert [int(r["iteration"]) for r in rows if r["stage"] == "statures_core_only"] == [1, 2, 3]
+    assert [int(r["iteration"]) for r in rows if r["stage"] == "explore_core_only"] == [10, 11]  # after 3 + 2 + 4
+    evals = list(csv.DictReader((tmp_path / "core_eval.csv").open()))
+    assert [int(r["iteration"]) for r in evals if r["stage"] == "explore_core_only"] == [9, 11]
+    assert fig_6.draw(tmp_path / "g.png", chain_path=with_core, chain_eval_path=tmp_path / "core_eval.csv").is_file()
+    with pytest.raises(ValueError, match="a baseline for stage 'walking'"):
+        fig_6.collect_chain([chain], tmp_path / "bad2.csv", baselines={"walking": [core[0]]})
 
 
 def test_fig_6_collects_a_retrain_folder_with_its_core_only_baselines(tmp_path, monkeypatch):
