@@ -136,6 +136,7 @@
     <framepos name="right_sole_pos" objtype="site" objname="right_sole"/>
     <contact name="left_grf" geom1="floor" geom2="left_foot" data="force" reduce="netforce" num="1"/>
     <contact name="right_grf" geom1="floor" geom2="right_foot" data="force" reduce="netforce" num="1"/>
+    <contact name="leg_touch" subtree1="left_hip_z_link" subtree2="right_hip_z_link" data="found" num="1"/>
     <framequat name="torso_quat" objtype="site" objname="imu"/>
     <gyro name="torso_gyro" site="imu"/>
     <velocimeter name="torso_linvel" site="imu"/>
