@@ -172,6 +172,11 @@ def retrain(runs: Path, names: list[str] | None = None, wandb_mode: str = "offli
                 if (run_dir / "checkpoint.pt").exists():
                     resume(run_dir, cfg.iterations, wandb_mode=wandb_mode, evaluator=evaluate_policy_file)
                 else:
+                    if run_dir.exists() and any(run_dir.iterdir()):  # cut before its first checkpoint: nothing to resume
+                        aside = run_dir.with_name(f"{run_dir.name}.unsaved-{time.strftime('%Y%m%d-%H%M%S')}")
+                        run_dir.rename(aside)
+                        print(f"[retrain] {run_dir} stopped before its first checkpoint: moved to {aside}, "
+                              "training it anew", flush=True)
                     train(cfg, run_dir, wandb_mode=wandb_mode, evaluator=evaluate_policy_file)
         if exp.checkpoint is not None:
             for seed in exp.seeds:

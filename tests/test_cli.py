@@ -319,6 +319,12 @@ def test_retrain_runs_the_chain_with_baselines_and_resumes_what_is_there(tmp_pat
     reproduce.retrain(runs, ["parent", "child"], wandb_mode="disabled")
     assert [r["iteration"] for r in csv.DictReader(cut.open())] == ["1", "2", "3"]
     assert (runs / "child_seed0" / "progress.csv").read_text() == finished
+    # a run stopped before its first checkpoint is moved aside and trained anew
+    (runs / "child_seed1" / "checkpoint.pt").unlink()
+    (runs / "child_seed1" / "progress.csv").unlink()
+    reproduce.retrain(runs, ["child"], wandb_mode="disabled")
+    assert [r["iteration"] for r in csv.DictReader((runs / "child_seed1" / "progress.csv").open())] == ["1"]
+    assert len(list(runs.glob("child_seed1.unsaved-*"))) == 1
 
 
 def test_retrain_state_carries_a_cut_chain_to_a_new_runs_folder(tmp_path, monkeypatch):
