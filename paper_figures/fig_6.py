@@ -180,9 +180,10 @@ def _per_seed(rows: list[dict]) -> tuple[list[int], int, Callable[[str], np.ndar
     return seeds, k, lambda col: np.array([[float(r[col]) for r in rows if int(r["seed"]) == s][:k] for s in seeds])
 
 
-def _band(ax, it, v: np.ndarray, color: str, label: str) -> None:
-    """The mean over seeds as a line, shaded between the lowest and highest seed."""
-    ax.plot(it, v.mean(0), color=color, label=label)
+def _band(ax, it, v: np.ndarray, color: str, label: str, marker: str | None = None) -> None:
+    """The mean over seeds as a line, shaded between the lowest and highest seed; ``marker``
+    marks every point too (an evaluation between undefined ones, NaN, is otherwise not drawn)."""
+    ax.plot(it, v.mean(0), color=color, label=label, marker=marker, ms=3)
     ax.fill_between(it, v.min(0), v.max(0), color=color, alpha=0.25, lw=0)
 
 
@@ -260,7 +261,7 @@ def _eval_panels(ax_speed, ax_falls, rows: list[dict], group: str, title: str,
             elif core:
                 ax.axhline(float(v.mean()), color=color, ls="--", lw=1.2, label=f"{base}: the core alone")
             else:
-                _band(ax, it, v, color, _seeds_label(name, seeds))
+                _band(ax, it, v, color, _seeds_label(name, seeds), marker="o")
     at = speed_key.removeprefix("eval_speed_error").removesuffix("_mps").strip("_")
     ax_speed.set(xlabel="iteration", ylabel="|speed - command| (m/s)",
                  title=f"{title}: evaluation speed error{f' at {at} m/s' if at else ''}")
