@@ -21,7 +21,7 @@ from research.envs.rewards import REWARD_PRESETS
 
 METHODS = ("global", "local")
 ACTION_SPACES = ("paper", "extended", "push-off", "sagittal", "planar", "step-length", "step-length-push-off",
-                 "step-length-cadence",
+                 "step-length-cadence", "step-length-capped",
                  "planar-outward", "planar-outward-held")
 """The residual's action spaces (``ResidualBounds``: the paper's, and its named variants)."""
 CORE_CONTROLLERS = ("core-clipped", "raw-core")
@@ -126,6 +126,14 @@ class ResidualBounds:
     """The foot's lateral residual only widens the step: its component towards the stance leg
     is cut to zero (``ResidualLayer.act``, which knows the stance leg); a zero action still
     gives the core."""
+    fast_ahead_m: float | None = None
+    """At commands of ``fast_ahead_from_mps`` and above, the foot's forward residual places it
+    at most this far ahead of the core's target (m; its rearward side keeps ``foot_m``):
+    at 1.3 m/s the core falls when its foot lands further ahead than its own placement (a
+    constant +2 cm: 2 of 10 in 60 s) and takes one further back (-2 cm: 0 of 10;
+    paper_figures/results.md, "held-fast-command"). None: the full bound at every command."""
+    fast_ahead_from_mps: float = 1.2
+    """The command (m/s) from which ``fast_ahead_m`` caps the forward residual."""
 
     @staticmethod
     def extended() -> "ResidualBounds":
@@ -196,6 +204,14 @@ class ResidualBounds:
         cadence (167 steps/min at 1.3 m/s against 136 at 1.0), and a `step-length` policy walked
         1.3 m/s at 162 steps/min, 0.10 m/s short (paper_figures/results.md, "held-fast-command")."""
         return ResidualBounds(foot_m=(0.15, 0.0, 0.0), swing_s=0.03, stance_ankle_nm=0.0)
+
+    @staticmethod
+    def step_length_capped() -> "ResidualBounds":
+        """``step_length`` with the forward residual's ahead side capped at +1 cm from 1.2 m/s
+        of command up (``fast_ahead_m``; the rearward side keeps its 0.15 m): a safe action set
+        at the fast commands, where the fine-tuned policies' forward residual spread to +-9 cm
+        and the core falls under +2 cm (paper_figures/results.md, "held-fast-command")."""
+        return ResidualBounds(foot_m=(0.15, 0.0, 0.0), fast_ahead_m=0.01)
 
     @property
     def is_extended(self) -> bool:

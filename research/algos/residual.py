@@ -106,6 +106,17 @@ def outward_only(action: torch.Tensor, right_stance: torch.Tensor) -> torch.Tens
     return out
 
 
+def ahead_capped(action: torch.Tensor, command: torch.Tensor, bounds: ResidualBounds) -> torch.Tensor:
+    """``action`` (B, 6 or 8) with its forward foot component (0) at most ``fast_ahead_m`` of
+    its bound where the ``command`` (B,) m/s is ``fast_ahead_from_mps`` or above
+    (``ResidualBounds.fast_ahead_m``); the rearward side and the slower commands unchanged."""
+    cap = bounds.fast_ahead_m / bounds.foot_m[0]
+    fast = command.to(action.dtype) >= bounds.fast_ahead_from_mps
+    out = action.clone()
+    out[:, 0] = torch.where(fast, action[:, 0].clamp(-1.0, 1.0).clamp(max=cap), action[:, 0])
+    return out
+
+
 def to_residual(action: torch.Tensor, bounds: ResidualBounds) -> Residual:
     """The core's residual from the policy's action (B, 6 or 8), clamped to [-1, 1] and scaled."""
     r = action.clamp(-1.0, 1.0) * bounds.scale().to(action.device)
@@ -248,6 +259,8 @@ class ResidualLayer:
             action = torch.where(self._right_stance(state), mirror_action(action), action)
         if action is not None and self.bounds.lateral_outward:  # the step only widened
             action = outward_only(action, self._right_stance(state)[:, 0])
+        if action is not None and self.bounds.fast_ahead_m is not None:  # at speed, the foot no further ahead
+            action = ahead_capped(action, obs["target_speed"][:, 0], self.bounds)
         if action is not None and self.bounds.foot_held:  # the lift-off's foot action, to touchdown
             action = torch.cat([torch.where(state.holding[:, None], state.foot_hold, action[:, :3]), action[:, 3:]], -1)
         residual = None if action is None else to_residual(action, self.bounds)

@@ -46,8 +46,9 @@ def add_parser(sub) -> None:
                           "foot placement), planar (paper without the foot's vertical residual), planar-outward "
                           "(planar, its lateral residual only widening the step), planar-outward-held (that with the "
                           "foot residual decided at lift-off and held to touchdown), step-length (the foot's forward "
-                          "residual alone), step-length-push-off (that with the push-off's ankle torque) or "
-                          "step-length-cadence (step-length with the swing duration's residual, +-0.03 s); "
+                          "residual alone), step-length-push-off (that with the push-off's ankle torque), "
+                          "step-length-cadence (step-length with the swing duration's residual, +-0.03 s) or "
+                          "step-length-capped (step-length with its ahead side at most +1 cm from 1.2 m/s up); "
                           "--init-from a paper-space policy grows it into extended or push-off")
     run.add_argument("--wandb", choices=("offline", "disabled"), default="offline",
                      help="wandb run under the run dir, offline (default), or none")

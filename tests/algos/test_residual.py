@@ -94,6 +94,30 @@ def test_outward_only_cuts_the_lateral_residual_towards_the_stance_leg():
     assert torch.equal(out[:, [0, 2, 3, 4, 5]], a[:, [0, 2, 3, 4, 5]])
 
 
+def test_ahead_capped_caps_the_forward_residual_at_the_fast_commands_only():
+    from research.algos.residual import ahead_capped
+
+    bounds = ResidualBounds(foot_m=(0.15, 0.0, 0.0), fast_ahead_m=0.015)  # a cap of 0.1 of the bound
+    a = torch.tensor([[0.5, 0.2, 0, 0, 0, 0], [-0.8, 0.2, 0, 0, 0, 0], [0.5, 0.2, 0, 0, 0, 0], [1.7, 0, 0, 0, 0, 0]])
+    out = ahead_capped(a, torch.tensor([1.3, 1.3, 1.0, 1.2]), bounds)
+    assert out[:, 0].tolist() == pytest.approx([0.1, -0.8, 0.5, 0.1])  # 1.2 m/s is fast; the rearward side stays
+    assert torch.equal(out[:, 1:], a[:, 1:])
+
+
+def test_the_capped_space_moves_the_foot_no_further_ahead_at_speed():
+    from research.algos.config import bounds_for
+
+    env = ExoBipedEnv(replace(CFG, target_speeds_mps=(1.0, 1.3, 1.0, 1.3)), seed=1)
+    layer = ResidualLayer(env.heights, bounds=bounds_for("step-length-capped"), symmetric=True)
+    obs = env.reset()
+    st = layer.initial_state(obs)
+    foot_x = lambda fwd: layer.act(obs, st, torch.tensor([[fwd, 0, 0, 0, 0, 0]] * 4))[2]["foot_target"][:, 0]  # noqa: E731
+    base = foot_x(0.0)
+    ahead, behind = foot_x(1.0) - base, foot_x(-1.0) - base
+    assert torch.allclose(ahead, torch.tensor([0.15, 0.01, 0.15, 0.01]), atol=1e-5)
+    assert torch.allclose(behind, torch.full((4,), -0.15), atol=1e-5)
+
+
 @pytest.mark.parametrize("symmetric", [False, True])
 def test_the_planar_outward_space_widens_the_step_only(symmetric):
     from research.algos.config import bounds_for
