@@ -429,6 +429,9 @@ class _Frame:
     """(B,) the low-passed forward COM speed, m/s (``speed.filtered_speed``; None: no lag force)."""
     speed_int: torch.Tensor | None = None
     """(B,) the integral's speed offset, m/s (``speed.integral``; None: no integral)."""
+    speed_sched: torch.Tensor | None = None
+    """(B,) the reference the cadence, hip-damping and lean schedules read, m/s
+    (``speed.schedule_reference``, once per tick; None: regulation off)."""
 
 
 class CoreController:
@@ -573,6 +576,8 @@ class CoreController:
             f = replace(f, speed_ref=sp.led_reference(f.speed_ref, f.speed_avg, self.p.speed))
         if self._speed["integral"]:  # the PI loop's offset, once the reference has reached the command
             f = replace(f, speed_int=sp.integral(speed_int, f.speed_ref, f.speed_cmd, f.speed_avg, self.p.speed, self.dt))
+        if any(self._speed.values()):  # what the schedules read, once for the tick
+            f = replace(f, speed_sched=sp.schedule_reference(f.speed_ref, f.speed_int, self.p.speed))
         g_state, swing_s, held_step = self._phase(f, state, swing_s_residual, held_step, step)
         f = self._with_kinematics(f, state, g_state)
         stance, swing_side, single = g_state.stance, g_state.swing, g_state.swinging()
@@ -638,8 +643,7 @@ class CoreController:
             toward_swing = torch.where(state.gait.swing == gait.LEFT, v_lat, -v_lat)
             swing_s = swing_s - p.lateral_swing_speedup_s_per_mps * (toward_swing - p.lateral_swing_speed_mps).clamp(min=0)
         if self._speed["cadence"]:
-            v_sched = sp.schedule_reference(f.speed_ref, f.speed_int, p.speed)  # the integral's share too
-            swing_s = swing_s - sp.swing_shortening(v_sched, p.speed)
+            swing_s = swing_s - sp.swing_shortening(f.speed_sched, p.speed)
         if swing_s_residual is not None:
             swing_s = swing_s + swing_s_residual
         base_swing_s = swing_s
@@ -692,7 +696,7 @@ class CoreController:
             lean = (p.torso_lean_rad + p.torso_lean_per_mps * f.speed_cmd
                     + p.torso_lean_per_speed_error * (f.speed_cmd - forward_speed))
             if self._speed["lean"]:
-                lean = lean + sp.torso_lean(sp.schedule_reference(f.speed_ref, f.speed_int, p.speed), p.speed)
+                lean = lean + sp.torso_lean(f.speed_sched, p.speed)
             lean = lean.clamp(-MAX_TORSO_LEAN_RAD, MAX_TORSO_LEAN_RAD)
             tilt_ref = torch.sin(lean)[:, None] * torch.stack([f.cy, f.sy], -1)
         if self.compiled:
@@ -731,8 +735,7 @@ class CoreController:
         st_tau[:, HIP_Y], st_tau[:, HIP_X] = hip_tau[:, 1], hip_tau[:, 2]
         st_kd[:, HIP_Y] = st_kd[:, HIP_X] = p.stance_hip_kd
         if self._speed["hip_y"]:
-            v_sched = sp.schedule_reference(f.speed_ref, f.speed_int, p.speed)
-            st_kd[:, HIP_Y] = sp.stance_hip_y_kd(p.stance_hip_kd, v_sched, p.speed)
+            st_kd[:, HIP_Y] = sp.stance_hip_y_kd(p.stance_hip_kd, f.speed_sched, p.speed)
         if stance_qd_residual is not None:  # velocity targets through the joints' damping (Residual)
             st_qd[:, [HIP_Y, HIP_X, KNEE]] = stance_qd_residual
         if p.heading_hold:
