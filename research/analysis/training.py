@@ -109,3 +109,51 @@ def eval_milestone(run_eval: list[dict], core_eval: list[dict], key: str = "eval
     level = core - fraction * (core - final)
     k = int(np.flatnonzero(values <= level)[0])
     return {**out, "level": round(level, 5), "iteration": rows[k]["iteration"], "env_steps": rows[k]["env_steps"]}
+
+
+def evaluate_run(run_dir: str | Path, every: int = 50, progress: bool = True) -> Path:
+    """Write the eval.csv of a run trained without one (``--eval-every 0``) afterwards, from its
+    kept policies: the same rows the run loop writes with ``eval_every`` = ``every``. Iteration
+    0 is the run's starting policy (its config's trainer before the first update, built in a
+    temporary folder: a fine-tune's parent in this run's action space), iteration K its
+    ``policies/iter_K.pt`` (``every`` must be a multiple of the run's ``save_every``)."""
+    import json
+    import tempfile
+
+    import torch
+    from tqdm import tqdm
+
+    from research.algos.run import RunError, _append_csv
+    from research.algos.train import TrainConfig, trainer_class
+
+    run_dir = Path(run_dir)
+    if not (run_dir / "config.json").exists():
+        raise RunError(f"no run in {run_dir} (config.json is missing)")
+    out = run_dir / "eval.csv"
+    if out.exists():
+        raise RunError(f"{out} exists: the run has its evaluation (move it aside to write it anew)")
+    cfg = TrainConfig.from_dict(json.loads((run_dir / "config.json").read_text()))
+    if every <= 0 or every % cfg.save_every:
+        raise RunError(f"every must be a positive multiple of the run's save_every ({cfg.save_every}), got {every}")
+    steps = {r["iteration"]: r["env_steps"] for r in read_progress(run_dir / "progress.csv")}
+    points = [k for k in sorted(steps) if k % every == 0]
+    missing = [k for k in points if not (run_dir / "policies" / f"iter_{k:04d}.pt").exists()]
+    if missing:
+        raise RunError(f"{run_dir}/policies lacks iterations {missing}")
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        start = Path(tmp) / "policy.pt"
+        trainer = trainer_class(cfg)(cfg, Path(tmp) / "run", wandb_mode="disabled", progress=False)
+        try:
+            torch.save(trainer.policy(), start)
+        finally:
+            trainer.close()
+        files = [(0, 0, start)] + [(k, steps[k], run_dir / "policies" / f"iter_{k:04d}.pt") for k in points]
+        for k, env_steps, path in tqdm(files, desc=f"evaluate {run_dir.name}", disable=not progress):
+            rows.append({"iteration": k, "env_steps": env_steps, **evaluate_policy_file(path)})
+    tmp_out = out.with_suffix(".csv.tmp")  # all rows or none
+    tmp_out.unlink(missing_ok=True)
+    for row in rows:
+        _append_csv(tmp_out, row, ())
+    tmp_out.replace(out)
+    return out

@@ -58,6 +58,17 @@ def add_parser(sub) -> None:
               exclude=[f"env.{name}" for name in ENV_FLAGS_EXCLUDED])
     p.set_defaults(func=cmd_train, parser=p)
 
+    e = sub.add_parser("evaluate-run", help="write a run's eval.csv afterwards (a run trained with --eval-every 0)",
+                       description="The evaluation the run loop writes every --eval-every iterations "
+                                   "(analysis.training.evaluate), measured afterwards from the run's kept "
+                                   "policies (policies/iter_K.pt) and its starting policy.")
+    e.add_argument("run_dir", metavar="RUN_DIR")
+    e.add_argument("--every", type=positive_int, default=50,
+                   help="iterations between rows (default 50, the experiments' eval_every; a multiple of the "
+                        "run's save_every)")
+    e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    e.set_defaults(func=cmd_evaluate_run, parser=e)
+
 
 def refuse_renamed(argv: list[str], parser_error) -> None:
     """Old spellings of train flags get their new one, not argparse's generic complaint."""
@@ -143,3 +154,15 @@ def cmd_train(args: argparse.Namespace) -> int:
                                         evaluator=evaluate_policy_file))
     except ConfigError as e:  # the train module's RunError included
         parser.error(str(e))
+
+
+def cmd_evaluate_run(args: argparse.Namespace) -> int:
+    from research.analysis.training import evaluate_run
+
+    try:
+        out = evaluate_run(args.run_dir, args.every, progress=not args.no_progress)
+    except ConfigError as e:  # RunError: no run, an eval.csv there, a missing policy
+        args.parser.error(str(e))
+    print(f"wrote {out}")
+    return 0
+
