@@ -122,6 +122,9 @@ RECIPE_FREE = ("iterations", "init_from", "eval_every", "save_every", "threads",
 chain lengthened, a runs folder moved (a resumed run loads its own checkpoint), and how often
 it is measured and saved or where it runs (the physics' threads step each env alike:
 tests/envs/test_exo_env.py, a batch of n equals n batches of one)."""
+CORE_ONLY_FREE = ("bounds",)
+"""What a core-only run may differ in besides: its action space (its actions are zero,
+``algos.collect``, and a zero residual is the same in every space: tests/test_cli.py)."""
 
 
 def _check_same_recipe(run_dir: Path, cfg) -> None:
@@ -140,8 +143,9 @@ def _check_same_recipe(run_dir: Path, cfg) -> None:
 
     there = flat(TrainConfig.from_dict(json.loads((run_dir / "config.json").read_text())).to_dict())
     wanted = flat(cfg.to_dict())
+    free = RECIPE_FREE + (CORE_ONLY_FREE if cfg.core_only else ())
     differ = sorted(k for k in wanted.keys() | there.keys()
-                    if k not in RECIPE_FREE and k.split(".")[0] not in RECIPE_FREE and there.get(k) != wanted.get(k))
+                    if k not in free and k.split(".")[0] not in free and there.get(k) != wanted.get(k))
     if differ:
         raise RunError(f"{run_dir} was trained with other settings than its experiment ({', '.join(differ)}): "
                        f"move it aside to train it anew")

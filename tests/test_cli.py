@@ -404,3 +404,29 @@ def test_a_retrain_resumes_a_run_only_of_its_experiments_recipe(tmp_path):
     (run / "config.json").write_text(json.dumps(there))
     with pytest.raises(RunError, match="env.max_episode_steps"):
         reproduce._check_same_recipe(run, cfg)
+
+
+def test_a_core_only_run_resumes_in_any_action_space_for_it_collects_the_same(tmp_path):
+    from research.algos import experiments
+    from research.algos.train import RunError, read_progress, resolve, train
+
+    reproduce = _reproduce()
+    core = experiments.config("global_sym_explore", 0, tmp_path, core_only=True)
+    assert core.bounds.fast_ahead_m is None  # step-length
+    run = tmp_path / "run"
+    run.mkdir()
+    there = core.to_dict()
+    there["bounds"]["fast_ahead_m"] = 0.01  # step-length-capped
+    (run / "config.json").write_text(json.dumps(there))
+    reproduce._check_same_recipe(run, core)
+    (run / "config.json").write_text(json.dumps({**there, "core_only": False}))
+    with pytest.raises(RunError, match="bounds.fast_ahead_m"):  # a learning run's space is its recipe
+        reproduce._check_same_recipe(run, experiments.config("global_sym_explore", 0, tmp_path))
+    tiny = dict(iterations=1, num_envs=4, steps_per_env=8, minibatches_per_iteration=2, minibatch_size=8, threads=1,
+                target_speed_range_mps=(1.25, 1.3), core_only=True)  # commands where the cap acts
+    rows = []
+    for space in ("step-length", "step-length-capped"):
+        train(resolve("global", action_space=space, **tiny), tmp_path / space, progress=False)
+        rows.append(read_progress(tmp_path / space / "progress.csv"))
+    keys = ("mean_step_reward", "reward_speed_tracking", "mean_speed_error_mps")
+    assert [[r[k] for k in keys] for r in rows[0]] == [[r[k] for k in keys] for r in rows[1]]
