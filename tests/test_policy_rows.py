@@ -73,3 +73,25 @@ def test_bad_input_exits_2_and_writes_nothing(tmp_path, capsys, args, message):
     with pytest.raises(SystemExit) as e:
         policy_rows.main([str(f) if a == "POLICY" else a for a in args] + ["--json-out", str(out)])
     assert e.value.code == 2 and message in capsys.readouterr().err and not out.exists()
+
+
+def test_files_measured_apart_print_one_table_and_other_trials_are_refused(tmp_path, monkeypatch, capsys):
+    files = [tmp_path / "a.pt", tmp_path / "b.pt"]
+    for f in files:
+        f.write_bytes(b"")
+    walk = lambda v: lambda t: [{"mean_speed_mps": v, "falls": 0} for _ in t.speed_mps]  # noqa: E731
+    monkeypatch.setattr(policy_rows, "run_walk", _fake_walk({"core-clipped": walk(0.9), "a.pt": walk(1.0),
+                                                             "b.pt": walk(1.05)}))
+    for f in files:
+        assert policy_rows.main(["--policies", str(f), "--rows", "speeds", "--json-out", str(f) + ".json"]) == 0
+    capsys.readouterr()
+    both = f"{files[0]}.json,{files[1]}.json"
+    assert policy_rows.main(["--from-json", both]) == 0
+    assert "| speeds | 1.0 m/s | 1.000 (0 fell) | 1.050 (0 fell) | 1.025 (1.000-1.050) | 0.900 (0 fell) | yes |" \
+        in capsys.readouterr().out
+    other = json.loads(Path(f"{files[1]}.json").read_text())
+    other["seconds"] = 30.0
+    Path(f"{files[1]}.json").write_text(json.dumps(other))
+    with pytest.raises(SystemExit) as e:
+        policy_rows.main(["--from-json", both])
+    assert e.value.code == 2 and "trials differ" in capsys.readouterr().err

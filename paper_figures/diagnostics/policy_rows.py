@@ -21,7 +21,10 @@ same seeds), at 1.8 m unless the row says otherwise:
 The impact scan and the persistent force of the must-show are protocols
 (``reproduce.py --recompute``). Prints one JSON line per controller, row and group, then a
 markdown table: per file, then the mean and the range over the files. ``--json-out FILE``
-also writes the rows to FILE (atomically).
+also writes the rows to FILE (atomically). ``--from-json F1,F2`` prints the table of files
+measured apart (their rows side by side, the core's from the first), measuring nothing:
+
+    .venv/bin/python paper_figures/diagnostics/policy_rows.py --from-json seed0.json,seeds12.json
 """
 
 from __future__ import annotations
@@ -112,15 +115,51 @@ def table(results: dict[str, dict[str, list[dict]]], files: list[str]) -> str:
     return "\n".join(lines)
 
 
+def merge(saved: list[dict]) -> tuple[dict[str, dict[str, list[dict]]], list[str]]:
+    """The rows and files of several ``--json-out`` files side by side: the rows every file
+    measured, the core's from the first. A ``ValueError`` where their trials differ (seeds,
+    length, first seed) or the core's groups differ (not the same trials)."""
+    first = saved[0]
+    for d in saved[1:]:
+        if (d["seeds"], d["seconds"], d["seed0"]) != (first["seeds"], first["seconds"], first["seed0"]):
+            raise ValueError(f"trials differ: {d['seeds']} seeds x {d['seconds']} s from {d['seed0']} against "
+                             f"{first['seeds']} x {first['seconds']} s from {first['seed0']}")
+    rows = [r for r in first["rows"] if all(r in d["rows"] for d in saved)]
+    results = {}
+    for row in rows:
+        core = [(g["group"], g["falls"]) for g in first["rows"][row][CORE]]
+        if any([(g["group"], g["falls"]) for g in d["rows"][row][CORE]] != core for d in saved[1:]):
+            raise ValueError(f"the core's {row} rows differ between the files: not the same trials")
+        results[row] = {CORE: first["rows"][row][CORE]}
+        for d in saved:
+            results[row].update({f: d["rows"][row][f] for f in d["policies"]})
+    return results, [f for d in saved for f in d["policies"]]
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--policies", required=True, help="comma-separated policy files, one per training seed")
+    p.add_argument("--policies", help="comma-separated policy files, one per training seed")
+    p.add_argument("--from-json", help="comma-separated --json-out files: their table, nothing measured")
     p.add_argument("--rows", default=",".join(ROWS), help=f"from {', '.join(ROWS)} (default all)")
     p.add_argument("--seeds", type=int, default=10, help="walking seeds per group (pushes: always 6)")
     p.add_argument("--seconds", type=float, default=60.0, help="walking trial length, s")
     p.add_argument("--json-out", type=Path, help="also write every row to this JSON file")
     args = p.parse_args(argv)
-    files = [f for f in args.policies.split(",") if f]
+    if args.from_json is not None:
+        paths = [Path(f) for f in args.from_json.split(",") if f]
+        missing = [str(f) for f in paths if not f.is_file()]
+        if args.policies or not paths or missing:
+            p.error("--from-json takes existing --json-out files, without --policies"
+                    + (f": none at {', '.join(missing)}" if missing else ""))
+        try:
+            results, files = merge([json.loads(f.read_text()) for f in paths])
+        except (ValueError, KeyError, json.JSONDecodeError) as e:
+            p.error(f"--from-json: {e}")
+        if not results:
+            p.error("--from-json: the files share no row")
+        print(table(results, files))
+        return 0
+    files = [f for f in (args.policies or "").split(",") if f]
     rows = [r for r in args.rows.split(",") if r]
     missing = [f for f in files if not Path(f).is_file()]
     if not files or missing:
