@@ -35,15 +35,20 @@ def draw(out: Path, path: Path = DATA) -> Path:
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(4.8, 4.2))
     data = load(path)
+    stacked: dict[float, int] = {}  # commands where every seed of some controller fell: labels one above the other
     for k, (c, d) in enumerate(data.items()):
         mean = np.array([np.mean(w) if w else np.nan for w in d["walked"]])
         std = np.array([np.std(w) if w else np.nan for w in d["walked"]])
         x = d["cmd"] + (k - (len(data) - 1) / 2) * 0.008  # side by side
         ax.errorbar(x, mean, yerr=std, fmt="o-", ms=4, capsize=2, color=color(c), label=label(c))
-        for xi, m, f in zip(x, mean, d["falls"]):
-            if f:
-                ax.annotate(f"{f} fell", (xi, m if np.isfinite(m) else xi), fontsize=7, color=color(c),
-                            xytext=(3, -10), textcoords="offset points")
+        for v, xi, m, f in zip(d["cmd"], x, mean, d["falls"]):
+            if f and np.isfinite(m):
+                ax.annotate(f"{f} fell", (xi, m), fontsize=7, color=color(c), xytext=(3, -10),
+                            textcoords="offset points")
+            elif f:  # no speed: at the diagonal
+                row = stacked[v] = stacked.get(v, -1) + 1
+                ax.annotate(f"{f} fell", (v, v), fontsize=7, color=color(c), xytext=(3, -10 - 8 * row),
+                            textcoords="offset points")
     lo, hi = 0.6, 1.4
     ax.plot([lo, hi], [lo, hi], "k:", lw=0.8, label="walked = commanded")
     ax.fill_between([lo, hi], [lo - 0.1, hi - 0.1], [lo + 0.1, hi + 0.1], color="0.92", lw=0, zorder=0,
