@@ -321,6 +321,11 @@ class TrainConfig:
     """The global method: add -W mean((a_t - a_{t-1})^2) over the swing foot's three action
     components per control step (legged_gym's action_rate term), a cost on moving the foot's
     target from tick to tick; 0: none (the paper's reward)."""
+    fall_penalty: float = field(default=0.0, metadata={"metavar": "W"})
+    """The global method: add -W to the reward on the control step that ends in a fall
+    (legged_gym's termination term: its Cassie config prices a fall at 200 steps of the full
+    velocity-tracking reward), a cost of a fall that reaches the critic further ahead than the
+    reward lost after it; 0: none (the paper's reward)."""
     init_from: str | None = field(default=None, metadata={"metavar": "CHECKPOINT"})
     """Start from another run's networks: a checkpoint.pt (actor, critic, normaliser) or a
     policy.pt (actor and normaliser; the critic starts fresh). The optimiser, iteration count
@@ -435,6 +440,10 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         raise ConfigError(f"--action-rate-penalty is a weight >= 0, got {cfg.action_rate_penalty}")
     if cfg.action_rate_penalty > 0 and cfg.method != "global":
         raise ConfigError("--action-rate-penalty weighs the global method's residual action; give --method global")
+    if not (math.isfinite(cfg.fall_penalty) and cfg.fall_penalty >= 0):
+        raise ConfigError(f"--fall-penalty is a weight >= 0, got {cfg.fall_penalty}")
+    if cfg.fall_penalty > 0 and cfg.method != "global":
+        raise ConfigError("--fall-penalty prices the global method's falls; give --method global")
     if cfg.steer < 0:
         raise ConfigError(f"--steer is a turn rate >= 0 rad/s, got {cfg.steer}")
     if cfg.restart_std is not None:

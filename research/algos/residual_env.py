@@ -10,7 +10,10 @@ env's; ``action_penalty`` w > 0 adds -w mean(a^2) to the reward (and as the rewa
 swing foot's three components (the reward term ``action_rate``; legged_gym's ``action_rate``,
 Rudin et al. 2022), a cost on moving the foot's target from one control tick to the next, with
 a_t the policy's own action (the mirrored world's, with ``symmetric``), 0 at an env's first step
-after a reset. The layer's state (core controller, history) is reset with the env's
+after a reset; ``fall_penalty`` w > 0 adds -w on the step that ends in a fall (the reward term
+``fall``; legged_gym's ``termination`` term, -200 in its Cassie config against 1.0 for the
+velocity tracking, both scaled by the step: one fall costs 200 steps of the full tracking
+reward), a price on a fall that the discount alone lets the critic see only seconds ahead. The layer's state (core controller, history) is reset with the env's
 ``_reset`` mask, and where the inner env reset an env itself after a numerical blow-up
 (``unstable``).
 
@@ -49,11 +52,14 @@ class ResidualEnv(EnvBase):
         action_penalty: w of the reward's -w mean(a^2) (a: the action clamped to [-1, 1]); 0: none.
         action_rate_penalty: w of the reward's -w mean((a_t - a_{t-1})^2) over the foot's
             components (``FOOT``); 0: none.
+        fall_penalty: w of the reward's -w on a step whose ``terminated`` is a fall (not the
+            inner env's ``max_forward_m`` stop); 0: none.
     """
 
     def __init__(self, config: EnvConfig, seed: int = 0, controller: str = "core-clipped",
                  bounds: ResidualBounds = ResidualBounds(), compile: bool = False, steer: float = 0.0,
-                 symmetric: bool = False, action_penalty: float = 0.0, action_rate_penalty: float = 0.0):
+                 symmetric: bool = False, action_penalty: float = 0.0, action_rate_penalty: float = 0.0,
+                 fall_penalty: float = 0.0):
         inner = ExoBipedEnv(config, seed=seed)
         super().__init__(device="cpu", batch_size=inner.batch_size)
         self.inner = inner
@@ -61,6 +67,7 @@ class ResidualEnv(EnvBase):
                                    symmetric=symmetric)
         self.action_penalty = float(action_penalty)
         self.action_rate_penalty = float(action_rate_penalty)
+        self.fall_penalty = float(fall_penalty)
         n = self.batch_size
         terms = self.inner.observation_spec["reward_terms"].clone()
         for name in self._added_terms():
@@ -83,7 +90,8 @@ class ResidualEnv(EnvBase):
     def _added_terms(self) -> list[str]:
         """The reward terms this wrapper adds to the inner env's."""
         return [name for name, w in (("action_penalty", self.action_penalty),
-                                     ("action_rate", self.action_rate_penalty)) if w > 0]
+                                     ("action_rate", self.action_rate_penalty),
+                                     ("fall", self.fall_penalty)) if w > 0]
 
     def _set_seed(self, seed: int | None) -> None:
         self.inner._set_seed(seed)
@@ -127,6 +135,11 @@ class ResidualEnv(EnvBase):
             nxt["reward"] = nxt["reward"] + rate.to(nxt["reward"].dtype)
             nxt["reward_terms"]["action_rate"] = rate.to(torch.float32)
             self._last_foot, self._fresh = foot, torch.zeros_like(self._fresh)
+        if self.fall_penalty > 0:
+            fell = nxt["terminated"] & (nxt["torso_pos"][:, :1] <= self.inner.config.max_forward_m)
+            cost = -self.fall_penalty * fell.to(torch.float32)
+            nxt["reward"] = nxt["reward"] + cost.to(nxt["reward"].dtype)
+            nxt["reward_terms"]["fall"] = cost
         unstable = nxt["unstable"].reshape(-1)
         if unstable.any():  # the inner env already restarted these envs
             self._state = self.layer.reset_where(self._state, unstable, nxt)

@@ -62,7 +62,8 @@ def make_env(cfg: TrainConfig, seed: int, exo_env=None):
 
     return ResidualEnv(exo_env or exo_env_config(cfg), seed=seed, controller=cfg.controller, bounds=cfg.bounds,
                        compile=cfg.compile, steer=cfg.steer, symmetric=cfg.symmetric,
-                       action_penalty=cfg.action_penalty, action_rate_penalty=cfg.action_rate_penalty)
+                       action_penalty=cfg.action_penalty, action_rate_penalty=cfg.action_rate_penalty,
+                       fall_penalty=cfg.fall_penalty)
 
 
 def make_exo_env(cfg: TrainConfig, seed: int):

@@ -257,8 +257,33 @@ def test_action_rate_penalty_costs_the_foot_actions_change_from_the_last_step_on
     assert rated._fresh.tolist() == [True, False, False, False]  # a reset env starts without a last action
 
 
+def test_fall_penalty_costs_the_step_that_ends_in_a_fall_only():
+    """Envs 0 and 2 "fall" at their first step (the fall height raised above the torso), 1 and 3
+    walk on: only the fallen pay -w, in the reward and as the term ``fall``; nothing else changes."""
+    import numpy as np
+
+    plain, priced = ResidualEnv(CFG, seed=2), ResidualEnv(CFG, seed=2, fall_penalty=200.0)
+    tds = []
+    for e in (plain, priced):
+        td = e.reset()
+        e.inner._fall_height = np.array([10.0, 0.0, 10.0, 0.0])
+        tds.append(e.step(td.update({"action": torch.zeros(4, 6)}))["next"])
+    p, q = tds
+    assert p["terminated"][:, 0].tolist() == [True, False, True, False]
+    expected = torch.tensor([-200.0, 0.0, -200.0, 0.0])
+    assert torch.allclose(q["reward"][:, 0] - p["reward"][:, 0], expected.to(p["reward"].dtype))
+    assert torch.equal(q["reward_terms", "fall"][:, 0], expected)
+    assert torch.equal(q["observation"], p["observation"])
+    assert "fall" not in p["reward_terms"].keys()
+    # the forward stop ends an episode without a fall: no cost
+    stop = ResidualEnv(replace(CFG, max_forward_m=-10.0), seed=2, fall_penalty=200.0)
+    nxt = stop.step(stop.reset().update({"action": torch.zeros(4, 6)}))["next"]
+    assert nxt["terminated"].all() and torch.equal(nxt["reward_terms", "fall"], torch.zeros(4, 1))
+
+
 def test_residual_env_specs_with_the_action_penalty():
     from torchrl.envs.utils import check_env_specs
 
     check_env_specs(ResidualEnv(EnvConfig(num_envs=2), seed=0, action_penalty=0.1))
     check_env_specs(ResidualEnv(EnvConfig(num_envs=2), seed=0, action_rate_penalty=0.1))
+    check_env_specs(ResidualEnv(EnvConfig(num_envs=2), seed=0, fall_penalty=200.0))

@@ -351,3 +351,9 @@ def test_the_action_penalty_is_checked():
             resolve("global", action_rate_penalty=bad)
     with pytest.raises(ConfigError, match="--action-rate-penalty weighs the global"):
         resolve("local", action_rate_penalty=0.2)
+    assert resolve("global", fall_penalty=200.0).fall_penalty == 200.0
+    for bad in (-1.0, float("inf")):
+        with pytest.raises(ConfigError, match="--fall-penalty is a weight"):
+            resolve("global", fall_penalty=bad)
+    with pytest.raises(ConfigError, match="--fall-penalty prices the global"):
+        resolve("local", fall_penalty=200.0)
