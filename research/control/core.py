@@ -158,6 +158,13 @@ class CoreParams:
     """Feedback keeping the swing foot level and pointing along the heading (1/s)."""
     midstance_speed_ratio: float = 0.85
     """Forward orbital energy: that of a LIPM passing the stance foot at this fraction of the command."""
+    max_forward_placement_m: float = 0.0
+    """Correction (0: off): Eq. 17's forward target at most this far ahead of the COM (m). Eq. 16's
+    square root has an unbounded slope where the pendulum's energy first exceeds the target's,
+    so a body a little faster than ``midstance_speed_ratio`` x the command (a forward push or
+    force) gets its foot placed 0.1 m or more ahead at once, a braking step that trips this
+    gait; bounded, the placement still brakes, by a step the gait can take (the field's
+    placement laws are linear in the speed error and bounded by the step, Raibert 1986)."""
     lateral_energy: float = -0.08
     """Lateral orbital energy (J/kg): negative, so the COM does not cross the stance foot."""
     reflex_knee_nm: float = 40.0
@@ -494,6 +501,8 @@ class CoreController:
         """Whether any env shortens its swing with lateral speed (the parameters are fixed)."""
         self._retraction = bool((p.swing_retraction != 0).any())
         """Whether any env retracts its swing foot (the parameters are fixed)."""
+        self._placement_cap = bool((p.max_forward_placement_m > 0).any())
+        """Whether any env bounds Eq. 17's forward target (the parameters are fixed)."""
         self.compiled = compile
         self._tick_fn = torch.compile(self._tick, dynamic=False) if compile else self._tick
 
@@ -842,6 +851,9 @@ class CoreController:
         energy = fp.desired_energies(speed_cmd, p.midstance_speed_ratio, p.lateral_energy)
         place = fp.foot_placement(v_head, com_height, pm.torso_angle(q_p), energy, self.hip_lateral,
                                   side == gait.LEFT)
+        if self._placement_cap:  # the correction's bound on the forward target (0: that env unbounded)
+            cap = p.max_forward_placement_m
+            place = torch.stack([torch.where(cap > 0, torch.minimum(place[:, 0], cap), place[:, 0]), place[:, 1]], -1)
         if p.no_crossing:
             stance_rel = sw.foot_position_rel_com(kin, R, com[:, 2], g_state.stance)
             stance_lateral = -sy * stance_rel[:, 0] + cy * stance_rel[:, 1]

@@ -393,6 +393,30 @@ def test_torso_lean_tilts_the_walking_torso_forward_by_about_the_lean():
     assert bool(((leaned - upright) > 0.04).all()) and bool(((leaned - upright) < 0.12).all())
 
 
+def test_max_forward_placement_bounds_eq17s_forward_target_only():
+    """A body far faster than the command gets Eq. 17's foot well ahead of the COM; with
+    ``max_forward_placement_m`` the forward target stops at the bound, its lateral one and the
+    rest of the command stay; 0 (the default) is the plain controller's command to the bit."""
+    from dataclasses import replace
+
+    ctrl, obs, state = _single_support_obs(0.0)
+    obs["contact"][0, int(state.gait.swing[0])] = 0.0  # no touchdown at this tick
+    obs["torso_linvel"][0, 0] += 1.5  # about 2.5 m/s against the 1.0 m/s command
+    plain = CoreController([1.8], replace(ctrl.params, max_forward_placement_m=0.0))
+    capped = CoreController([1.8], replace(ctrl.params, max_forward_placement_m=0.05))
+    a_ref, s_ref, ref = plain(obs, state)
+    a_cap, _, raw = capped(obs, state)
+    a_def, _, _ = CoreController([1.8], ctrl.params)(obs, state)
+    assert all(torch.equal(a_def[k], a_ref[k]) for k in a_ref.keys())
+    c, s_ = torch.cos(s_ref.heading[0]), torch.sin(s_ref.heading[0])
+    ahead = lambda xy: float(c * xy[0] + s_ * xy[1])  # noqa: E731
+    side = lambda xy: float(-s_ * xy[0] + c * xy[1])  # noqa: E731
+    assert ahead(ref["foot_target"][0, :2]) > 0.1
+    assert abs(ahead(raw["foot_target"][0, :2]) - 0.05) < 1e-5
+    assert abs(side(raw["foot_target"][0, :2]) - side(ref["foot_target"][0, :2])) < 1e-5
+    assert float(raw["foot_target"][0, 2]) == float(ref["foot_target"][0, 2])
+
+
 def test_swing_retraction_adds_the_end_velocitys_hermite_term():
     """With ``swing_retraction`` rho the swing trajectory (relative to the COM) is the plain one
     plus -rho v T h(s), h the quintic Hermite basis of the end velocity, and its rate ends at
