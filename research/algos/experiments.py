@@ -111,10 +111,9 @@ EXPERIMENTS: dict[str, Experiment] = {
     "global_sym_payload": Experiment(
         dict(method="global", preset="paper", heights_m=STATURES, symmetric=True, iterations=150,
              random_payload_kg=(0.0, 20.0), **HELD_SPEEDS, **WAYPOINTS, **PUSHES, **SPEED_CHAIN),
-        parent="global_sym_explore", seeds=(0, 1, 2),
+        parent="global_sym_explore", seeds=(0, 1, 2), checkpoint="global_sym_payload.pt",
         doc="An arm beyond the paper's training: the committed default fine-tuned with a backpack load of 0-20 kg "
-            "drawn per env (dynamics randomisation), for the payload claim; three training seeds (no committed "
-            "file yet)."),
+            "drawn per env (dynamics randomisation), for the payload claim; three training seeds."),
 }
 """The committed policies' experiments and the ablation arms, in training order."""
 CHAIN = ("global_sym_statures", "global_sym_steered", "global_sym_pushes", "global_sym_explore", "global_sym_payload",
