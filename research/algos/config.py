@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
 
 from research.configs import ConfigError, field_flag, from_dict
 from research.envs.body import NOMINAL_HEIGHT_M, HeightOutOfRangeError, check_height
@@ -321,6 +322,10 @@ class TrainConfig:
     """The global method: add -W mean((a_t - a_{t-1})^2) over the swing foot's three action
     components per control step (legged_gym's action_rate term), a cost on moving the foot's
     target from tick to tick; 0: none (the paper's reward)."""
+    core_params: str | None = field(default=None, metadata={"metavar": "FILE"})
+    """The global method: train on the core parameters in FILE (a JSON file like
+    ``research/control/params/core_1.8m.json``) instead of the committed file, e.g. a candidate
+    correction of the core; the policy file carries them, so every evaluation runs on them."""
     fall_penalty: float = field(default=0.0, metadata={"metavar": "W"})
     """The global method: add -W to the reward on the control step that ends in a fall
     (legged_gym's termination term: its Cassie config prices a fall at 200 steps of the full
@@ -440,6 +445,11 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         raise ConfigError(f"--action-rate-penalty is a weight >= 0, got {cfg.action_rate_penalty}")
     if cfg.action_rate_penalty > 0 and cfg.method != "global":
         raise ConfigError("--action-rate-penalty weighs the global method's residual action; give --method global")
+    if cfg.core_params is not None:
+        if cfg.method != "global" or cfg.gym:
+            raise ConfigError("--core-params sets the core under the global method's residual; give --method global")
+        if not Path(cfg.core_params).is_file():
+            raise ConfigError(f"--core-params: no such file {cfg.core_params!r}")
     if not (math.isfinite(cfg.fall_penalty) and cfg.fall_penalty >= 0):
         raise ConfigError(f"--fall-penalty is a weight >= 0, got {cfg.fall_penalty}")
     if cfg.fall_penalty > 0 and cfg.method != "global":

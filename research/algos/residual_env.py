@@ -54,17 +54,18 @@ class ResidualEnv(EnvBase):
             components (``FOOT``); 0: none.
         fall_penalty: w of the reward's -w on a step whose ``terminated`` is a fall (not the
             inner env's ``max_forward_m`` stop); 0: none.
+        params: the core's ``CoreParams`` (default: the committed file's for ``controller``).
     """
 
     def __init__(self, config: EnvConfig, seed: int = 0, controller: str = "core-clipped",
                  bounds: ResidualBounds = ResidualBounds(), compile: bool = False, steer: float = 0.0,
                  symmetric: bool = False, action_penalty: float = 0.0, action_rate_penalty: float = 0.0,
-                 fall_penalty: float = 0.0):
+                 fall_penalty: float = 0.0, params=None):
         inner = ExoBipedEnv(config, seed=seed)
         super().__init__(device="cpu", batch_size=inner.batch_size)
         self.inner = inner
         self.layer = ResidualLayer(self.inner.heights, controller, bounds, compile=compile, steer=steer,
-                                   symmetric=symmetric)
+                                   symmetric=symmetric, params=params)
         self.action_penalty = float(action_penalty)
         self.action_rate_penalty = float(action_rate_penalty)
         self.fall_penalty = float(fall_penalty)

@@ -63,7 +63,17 @@ def make_env(cfg: TrainConfig, seed: int, exo_env=None):
     return ResidualEnv(exo_env or exo_env_config(cfg), seed=seed, controller=cfg.controller, bounds=cfg.bounds,
                        compile=cfg.compile, steer=cfg.steer, symmetric=cfg.symmetric,
                        action_penalty=cfg.action_penalty, action_rate_penalty=cfg.action_rate_penalty,
-                       fall_penalty=cfg.fall_penalty)
+                       fall_penalty=cfg.fall_penalty, params=train_core_params(cfg))
+
+
+def train_core_params(cfg: TrainConfig):
+    """The CoreParams a residual run trains on: ``cfg.core_params``' file, or None (the committed
+    file's, ``control.core.load_params``)."""
+    if cfg.core_params is None:
+        return None
+    from research.control.core import load_params  # noqa: PLC0415
+
+    return load_params(cfg.controller, cfg.core_params)
 
 
 def make_exo_env(cfg: TrainConfig, seed: int):

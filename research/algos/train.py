@@ -257,7 +257,8 @@ def policy_state(trainer: Trainer) -> dict:
     parameters it trained on (``policy.core_params``)."""
     cfg = trainer.cfg
     layer = getattr(trainer.env, "layer", None)
-    params = layer.params if layer is not None else None if cfg.gym else load_params(cfg.controller)  # workers: the file's
+    # workers (no layer here): the run's core file, as they load it
+    params = layer.params if layer is not None else None if cfg.gym else load_params(cfg.controller, cfg.core_params)
     return {"actor": trainer.actor.state_dict(), "norm": trainer.norm.state_dict(), "config": cfg.to_dict(),
             "iteration": trainer.iteration, "env_steps": trainer.env_steps,
             **({"core_params": asdict(params)} if params is not None else {})}

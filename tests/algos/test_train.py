@@ -28,6 +28,33 @@ def tiny_run(tmp_path_factory):
     return run_dir
 
 
+def test_core_params_trains_on_the_given_core_and_the_policy_file_carries_it(cli, small_ppo_updates, tmp_path):
+    """``--core-params FILE``: the run's core is FILE's (here the committed file with one value
+    changed), the policy file carries it, and the policy built from the file runs on it."""
+    from research.algos.policy import core_params
+    from research.control.core import PARAMS_DIR
+
+    params = json.loads((PARAMS_DIR / "core_1.8m.json").read_text())
+    params["max_forward_placement_m"] = 0.06
+    (tmp_path / "core.json").write_text(json.dumps(params))
+    run_dir = tmp_path / "run"
+    r = cli("train", "--method", "global", "--height", "1.8", "--num-envs", "2", "--iterations", "1", "--threads",
+            "1", "--core-params", str(tmp_path / "core.json"), "--run-dir", str(run_dir), "--wandb", "disabled",
+            "--no-progress", "--json", "--eval-every", "0")
+    assert r.returncode == 0, r.stderr
+    data = torch.load(run_dir / "policy.pt", weights_only=False)
+    assert data["core_params"]["max_forward_placement_m"] == 0.06
+    assert core_params(data, "core-clipped").max_forward_placement_m == 0.06
+    assert GlobalPolicy([1.8], run_dir / "policy.pt").layer.params.max_forward_placement_m == 0.06
+
+
+def test_core_params_is_checked():
+    with pytest.raises(ConfigError, match="--core-params: no such file"):
+        resolve("global", core_params="/nonexistent/core.json")
+    with pytest.raises(ConfigError, match="--core-params sets the core under the global"):
+        resolve("local", core_params="research/control/params/core_1.8m.json")
+
+
 def test_tiny_train_end_to_end_through_the_cli(cli, small_ppo_updates, tmp_path, monkeypatch):
     from research.analysis import training
 
