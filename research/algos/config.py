@@ -437,23 +437,19 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         if p.num_envs % cfg.workers:
             raise ConfigError(f"--num-envs {p.num_envs} must be a multiple of --workers {cfg.workers} "
                               "(each worker steps an equal share)")
-    if not (math.isfinite(cfg.action_penalty) and cfg.action_penalty >= 0):
-        raise ConfigError(f"--action-penalty is a weight >= 0, got {cfg.action_penalty}")
-    if cfg.action_penalty > 0 and cfg.method != "global":
-        raise ConfigError("--action-penalty weighs the global method's residual action; give --method global")
-    if not (math.isfinite(cfg.action_rate_penalty) and cfg.action_rate_penalty >= 0):
-        raise ConfigError(f"--action-rate-penalty is a weight >= 0, got {cfg.action_rate_penalty}")
-    if cfg.action_rate_penalty > 0 and cfg.method != "global":
-        raise ConfigError("--action-rate-penalty weighs the global method's residual action; give --method global")
+    for name, what in (("action_penalty", "weighs the global method's residual action"),
+                       ("action_rate_penalty", "weighs the global method's residual action"),
+                       ("fall_penalty", "prices the global method's falls")):  # the reward's added terms
+        w, flag = getattr(cfg, name), "--" + name.replace("_", "-")
+        if not (math.isfinite(w) and w >= 0):
+            raise ConfigError(f"{flag} is a weight >= 0, got {w}")
+        if w > 0 and cfg.method != "global":
+            raise ConfigError(f"{flag} {what}; give --method global")
     if cfg.core_params is not None:
         if cfg.method != "global" or cfg.gym:
             raise ConfigError("--core-params sets the core under the global method's residual; give --method global")
         if not Path(cfg.core_params).is_file():
             raise ConfigError(f"--core-params: no such file {cfg.core_params!r}")
-    if not (math.isfinite(cfg.fall_penalty) and cfg.fall_penalty >= 0):
-        raise ConfigError(f"--fall-penalty is a weight >= 0, got {cfg.fall_penalty}")
-    if cfg.fall_penalty > 0 and cfg.method != "global":
-        raise ConfigError("--fall-penalty prices the global method's falls; give --method global")
     if cfg.steer < 0:
         raise ConfigError(f"--steer is a turn rate >= 0 rad/s, got {cfg.steer}")
     if cfg.restart_std is not None:

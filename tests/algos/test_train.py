@@ -365,22 +365,14 @@ def test_a_policy_runs_on_the_core_it_trained_on(tiny_run):
     assert not any(core_params(older, "core-clipped").speed.terms().values())
 
 
-def test_the_action_penalty_is_checked():
-    assert resolve("global", action_penalty=0.2).action_penalty == 0.2
-    for bad in (-0.1, float("nan")):
-        with pytest.raises(ConfigError, match="--action-penalty is a weight"):
-            resolve("global", action_penalty=bad)
-    with pytest.raises(ConfigError, match="--action-penalty weighs the global"):
-        resolve("local", action_penalty=0.2)
-    assert resolve("global", action_rate_penalty=0.2).action_rate_penalty == 0.2
-    for bad in (-0.1, float("nan")):
-        with pytest.raises(ConfigError, match="--action-rate-penalty is a weight"):
-            resolve("global", action_rate_penalty=bad)
-    with pytest.raises(ConfigError, match="--action-rate-penalty weighs the global"):
-        resolve("local", action_rate_penalty=0.2)
-    assert resolve("global", fall_penalty=200.0).fall_penalty == 200.0
-    for bad in (-1.0, float("inf")):
-        with pytest.raises(ConfigError, match="--fall-penalty is a weight"):
-            resolve("global", fall_penalty=bad)
-    with pytest.raises(ConfigError, match="--fall-penalty prices the global"):
-        resolve("local", fall_penalty=200.0)
+@pytest.mark.parametrize("name, words", [("action_penalty", "weighs the global"),
+                                         ("action_rate_penalty", "weighs the global"),
+                                         ("fall_penalty", "prices the global")])
+def test_the_rewards_added_weights_are_checked(name, words):
+    flag = "--" + name.replace("_", "-")
+    assert getattr(resolve("global", **{name: 0.2}), name) == 0.2
+    for bad in (-0.1, float("nan"), float("inf")):
+        with pytest.raises(ConfigError, match=f"{flag} is a weight"):
+            resolve("global", **{name: bad})
+    with pytest.raises(ConfigError, match=f"{flag} {words}"):
+        resolve("local", **{name: 0.2})
