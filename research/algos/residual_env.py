@@ -13,9 +13,9 @@ a_t the policy's own action (the mirrored world's, with ``symmetric``), 0 at an 
 after a reset; ``fall_penalty`` w > 0 adds -w on the step that ends in a fall (the reward term
 ``fall``; legged_gym's ``termination`` term, -200 in its Cassie config against 1.0 for the
 velocity tracking, both scaled by the step: one fall costs 200 steps of the full tracking
-reward), a price on a fall that the discount alone lets the critic see only seconds ahead. The layer's state (core controller, history) is reset with the env's
-``_reset`` mask, and where the inner env reset an env itself after a numerical blow-up
-(``unstable``).
+reward), a price on a fall that the discount alone lets the critic see only seconds ahead.
+The layer's state (core controller, history) is reset with the env's ``_reset`` mask, and
+where the inner env reset an env itself after a numerical blow-up (``unstable``).
 
 ``snapshot()`` / ``restore()`` carry the whole mutable state (physics, commands, random
 generator, controller, history) so that a resumed training run continues the same episodes.
