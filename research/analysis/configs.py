@@ -368,6 +368,9 @@ class ImpactScanConfig:
     """first seed"""
     checkpoint: str | None = None
     """policy file of a learned controller (default: the committed one)"""
+    params: str | None = None
+    """parameter file of a core controller, CoreParams JSON (default: the committed
+    research/control/params/core_1.8m.json)"""
     out: str | None = None
     """write the tidy CSV here"""
     directions_rad: tuple[float, ...] = field(default=direction_range(-math.pi / 2, math.pi / 2, 0.1),
@@ -396,6 +399,7 @@ class ImpactScanConfig:
             _number(self, "directions_rad", -math.inf, unit="rad", value=d)
         _count(self, "repeats", 1)
         _count(self, "workers", 1)
+        _core_params(self)
         self.escalation.validate()
 
 
@@ -415,6 +419,9 @@ class StatureScanConfig:
     """first seed"""
     checkpoint: str | None = None
     """policy file of a learned controller (default: the committed one)"""
+    params: str | None = None
+    """parameter file of a core controller, CoreParams JSON (default: the committed
+    research/control/params/core_1.8m.json)"""
     out: str | None = None
     """write the tidy CSV here"""
     repeats: int = 6
@@ -436,6 +443,7 @@ class StatureScanConfig:
         _speeds(self, "speed_mps")
         _count(self, "repeats", 1)
         _count(self, "workers", 1)
+        _core_params(self)
         self.escalation.validate()
 
 
@@ -478,6 +486,9 @@ class PersistentForceConfig:
     """first seed"""
     checkpoint: str | None = None
     """policy file of a learned controller (default: the committed one)"""
+    params: str | None = None
+    """parameter file of a core controller, CoreParams JSON (default: the committed
+    research/control/params/core_1.8m.json)"""
     out: str | None = None
     """write the tidy CSV here"""
     forces_n: tuple[float, ...] = field(default=(10.0, 20.0, 30.0, 40.0), metadata={"flag": "--forces"})
@@ -504,6 +515,7 @@ class PersistentForceConfig:
         if unknown:
             raise ValueError(f"--directions: unknown {unknown}; choose from {', '.join(STATURE_DIRECTIONS)}")
         _count(self, "repeats", 1)
+        _core_params(self)
         self.protocol.validate()
 
 

@@ -146,16 +146,18 @@ class _Escalator:
 
 def run_escalation(controller: str, heights, directions, repeats_idx, esc: Escalation = Escalation(),
                    speed_mps: float = 1.0, seed0: int = 0, checkpoint=None, progress: bool = True,
-                   desc: str = "impact scan", payload_kg: float = 0.0, workers: int = 1) -> dict[str, np.ndarray]:
+                   desc: str = "impact scan", payload_kg: float = 0.0, workers: int = 1,
+                   params_path=None) -> dict[str, np.ndarray]:
     """Escalate every trial (one env each: ``heights``, ``directions``, ``repeats_idx`` per trial)
     until its end, ``payload_kg`` on every backpack, in one batch or split across ``workers``
-    processes; returns per-trial arrays (the module docstring's quantities)."""
+    processes; ``params_path`` a core controller's parameter file (None: the committed one);
+    returns per-trial arrays (the module docstring's quantities)."""
     esc.validate()
     n = len(heights)
     if not (len(directions) == len(repeats_idx) == n) or n == 0:
         raise ValueError("give one stature, direction and repeat index per trial (at least one trial)")
     steps = int(math.ceil(esc.max_seconds(int(np.max(repeats_idx)) + 1) / CONTROL_DT))
-    args = (controller, esc, speed_mps, seed0, checkpoint, payload_kg, steps)
+    args = (controller, esc, speed_mps, seed0, checkpoint, params_path, payload_kg, steps)
     heights, directions, repeats_idx = (np.asarray(a) for a in (heights, directions, repeats_idx))
     if workers <= 1:
         return _escalate(*args, heights, directions, repeats_idx, 0, desc, progress)
@@ -171,15 +173,15 @@ def run_escalation(controller: str, heights, directions, repeats_idx, esc: Escal
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 
-def _escalate(controller, esc, speed_mps, seed0, checkpoint, payload_kg, steps, heights, directions, repeats_idx,
-              trial_index0, desc, progress, threads=None) -> dict[str, np.ndarray]:
+def _escalate(controller, esc, speed_mps, seed0, checkpoint, params_path, payload_kg, steps, heights, directions,
+              repeats_idx, trial_index0, desc, progress, threads=None) -> dict[str, np.ndarray]:
     """``run_escalation``'s trials ``trial_index0``, ``trial_index0 + 1``, ... in one batched env."""
     if threads is not None:  # a worker process: one thread, as many workers as cores
         import torch
 
         torch.set_num_threads(threads)
     n = len(heights)
-    env, ctrl, obs = start_trials(controller, heights, [speed_mps] * n, seed0, checkpoint, path="straight",
+    env, ctrl, obs = start_trials(controller, heights, [speed_mps] * n, seed0, checkpoint, params_path, path="straight",
                                   lookahead_m=PATH_LOOKAHEAD_M, payload_kg=payload_kg, trial_index0=trial_index0,
                                   threads=threads)
     esc_state = _Escalator(env, heights, directions, repeats_idx, esc, seed0, trial_index0)
@@ -227,7 +229,7 @@ def impact_scan(cfg: ImpactScanConfig | str | None = None, *args, progress: bool
     reps = np.tile(np.arange(repeats), len(directions))
     heights = np.full(dirs.size, cfg.height_m)
     res = run_escalation(cfg.controller, heights, dirs, reps, esc, cfg.speed_mps, cfg.seed0, cfg.checkpoint, progress,
-                         f"impact scan {cfg.controller} {cfg.height_m} m", cfg.payload_kg, cfg.workers)
+                         f"impact scan {cfg.controller} {cfg.height_m} m", cfg.payload_kg, cfg.workers, cfg.params)
     rows = _rows(cfg.controller, heights, dirs, [""] * dirs.size, reps, res)
     if cfg.out is not None:
         write_csv(cfg.out, IMPACT_COLUMNS, [[r[c] for c in IMPACT_COLUMNS] for r in rows])
@@ -260,7 +262,7 @@ def stature_scan(cfg: StatureScanConfig | str | None = None, *args, progress: bo
     dirs = np.array([STATURE_DIRECTIONS[c] for c in dnames])
     reps = np.array([c[2] for c in combos])
     res = run_escalation(cfg.controller, heights, dirs, reps, esc, cfg.speed_mps, cfg.seed0, cfg.checkpoint, progress,
-                         f"stature scan {cfg.controller}", cfg.payload_kg, cfg.workers)
+                         f"stature scan {cfg.controller}", cfg.payload_kg, cfg.workers, cfg.params)
     rows = _rows(cfg.controller, heights, dirs, dnames, reps, res)
     if cfg.out is not None:
         write_csv(cfg.out, IMPACT_COLUMNS, [[r[c] for c in IMPACT_COLUMNS] for r in rows])

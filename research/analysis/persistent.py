@@ -55,7 +55,7 @@ def persistent_force(cfg: PersistentForceConfig | str | None = None, *args, prog
     p = cfg.protocol
     combos = [(d, f, r) for d in directions for f in forces for r in range(repeats)]
     n = len(combos)
-    env, ctrl, obs = start_trials(controller, [height_m] * n, [speed_mps] * n, cfg.seed0, cfg.checkpoint,
+    env, ctrl, obs = start_trials(controller, [height_m] * n, [speed_mps] * n, cfg.seed0, cfg.checkpoint, cfg.params,
                                   path="straight", lookahead_m=PATH_LOOKAHEAD_M, payload_kg=cfg.payload_kg)
     onset = p.settle_s + p.phase_step_s * np.array([c[2] for c in combos], float)
     env.perturbations.add(np.arange(n), [c[1] for c in combos], [STATURE_DIRECTIONS[c[0]] for c in combos], onset,

@@ -165,6 +165,14 @@ class CoreParams:
     force) gets its foot placed 0.1 m or more ahead at once, a braking step that trips this
     gait; bounded, the placement still brakes, by a step the gait can take (the field's
     placement laws are linear in the speed error and bounded by the step, Raibert 1986)."""
+    placement_bound_fade_from_mps: float = 0.0
+    """0: ``max_forward_placement_m`` bounds Eq. 17 at every command. Otherwise the bound acts
+    fully at commands up to this speed and fades out linearly to ``placement_bound_fade_to_mps``,
+    above which Eq. 17 is unbounded: a fast gait whose body the residual speeds up keeps the
+    full braking step, a slow one under a forward push or force gets the bounded one."""
+    placement_bound_fade_to_mps: float = 0.0
+    """The command from which Eq. 17's forward target is unbounded (m/s; above
+    ``placement_bound_fade_from_mps``; unused when that is 0)."""
     lateral_energy: float = -0.08
     """Lateral orbital energy (J/kg): negative, so the COM does not cross the stance foot."""
     reflex_knee_nm: float = 40.0
@@ -223,6 +231,9 @@ class CoreParams:
             d["gait"] = gait.GaitParams(**_without_retired(d["gait"], gait.RETIRED))
         if "speed" in d:
             d["speed"] = sp.SpeedParams(**d["speed"])
+        lo, hi = d.get("placement_bound_fade_from_mps", 0.0), d.get("placement_bound_fade_to_mps", 0.0)
+        if lo and not hi > lo:
+            raise ValueError(f"placement_bound_fade_to_mps ({hi}) must exceed placement_bound_fade_from_mps ({lo})")
         return CoreParams(**d)
 
 
@@ -852,8 +863,12 @@ class CoreController:
         place = fp.foot_placement(v_head, com_height, pm.torso_angle(q_p), energy, self.hip_lateral,
                                   side == gait.LEFT)
         if self._placement_cap:  # the correction's bound on the forward target (0: that env unbounded)
-            cap = p.max_forward_placement_m
-            place = torch.stack([torch.where(cap > 0, torch.minimum(place[:, 0], cap), place[:, 0]), place[:, 1]], -1)
+            cap, lo, hi = p.max_forward_placement_m, p.placement_bound_fade_from_mps, p.placement_bound_fade_to_mps
+            bounded = torch.where(cap > 0, torch.minimum(place[:, 0], cap), place[:, 0])
+            # The fade: 0 at commands up to lo (the bound), 1 from hi on (Eq. 17 unbounded).
+            fade = torch.where(lo > 0, ((speed_cmd - lo) / (hi - lo).clamp_min(1e-6)).clamp(0.0, 1.0),
+                               torch.zeros_like(speed_cmd))
+            place = torch.stack([bounded + fade * (place[:, 0] - bounded), place[:, 1]], -1)
         if p.no_crossing:
             stance_rel = sw.foot_position_rel_com(kin, R, com[:, 2], g_state.stance)
             stance_lateral = -sy * stance_rel[:, 0] + cy * stance_rel[:, 1]

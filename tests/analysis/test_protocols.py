@@ -57,7 +57,7 @@ def test_a_trial_scores_alike_alone_and_in_a_batch(controller):
     # Every trial draws its start and its jitters from its own stream (seed, its index): the
     # second of two trials, run alone as trial 1, gives the same row, to the bit. This is what
     # lets --workers split a scan without changing a number.
-    args = (controller, SHORT, 1.0, 0, None, 0.0, int(math.ceil(SHORT.max_seconds(2) / impact.CONTROL_DT)))
+    args = (controller, SHORT, 1.0, 0, None, None, 0.0, int(math.ceil(SHORT.max_seconds(2) / impact.CONTROL_DT)))
     both = impact._escalate(*args, np.array([1.8, 1.8]), np.array([0.0, -1.5]), np.array([0, 1]), 0, "", False)
     alone = impact._escalate(*args, np.array([1.8]), np.array([-1.5]), np.array([1]), 1, "", False)
     for key, value in alone.items():

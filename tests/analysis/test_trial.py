@@ -71,6 +71,9 @@ def test_the_configs_keep_the_command_lines_flags():
     (WalkConfig(params="/nonexistent/core.json"), "--params: no such file '/nonexistent/core.json'"),
     (PushConfig(params="/nonexistent/core.json"), "--params: no such file '/nonexistent/core.json'"),
     (PushConfig(controller="global", params="research/control/params/core_1.8m.json"), "--params is for a core"),
+    (ImpactScanConfig(params="/nonexistent/core.json"), "--params: no such file '/nonexistent/core.json'"),
+    (StatureScanConfig(controller="global", params="research/control/params/core_1.8m.json"), "--params is for a core"),
+    (PersistentForceConfig(params="/nonexistent/core.json"), "--params: no such file '/nonexistent/core.json'"),
     (WalkConfig(payload_kg=-1.0), r"^--payload-kg must be a finite number in \[0, 50\] kg, got -1.0$"),
     (WalkConfig(payload_kg=math.nan), r"^--payload-kg must be a finite number in \[0, 50\] kg, got nan$"),
     (PushConfig(payload_kg=50.5), r"^--payload-kg must be a finite number in \[0, 50\] kg, got 50.5$"),
@@ -132,6 +135,35 @@ def test_a_trial_record_and_its_fields_walk_alike():
     assert record == fields and record["falls"] == 0 and record["mean_speed_mps"] > 0
     with pytest.raises(TypeError, match="not both"):
         walking.run_walk(Trial(), seconds=1.0)
+
+
+@pytest.mark.parametrize("protocol", ["impact", "stature", "persistent"])
+def test_the_force_protocols_start_their_trials_on_the_core_of_their_params_file(monkeypatch, protocol):
+    """``impact-scan``, ``stature-scan`` and ``persistent-force --params F`` build their trials'
+    core from F (the file ``walk`` and ``push`` take)."""
+    from research.analysis import impact, persistent
+
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def fake_start_trials(controller, heights, speeds, seed0=0, checkpoint=None, params_path=None, *a, **k):
+        seen["params_path"] = params_path
+        raise Stop
+
+    path = "research/control/params/core_1.8m.json"
+    monkeypatch.setattr(impact, "start_trials", fake_start_trials)
+    monkeypatch.setattr(persistent, "start_trials", fake_start_trials)
+    run = {"impact": lambda: impact.impact_scan(ImpactScanConfig(params=path, directions_rad=(0.0,), repeats=1),
+                                                 progress=False),
+           "stature": lambda: impact.stature_scan(StatureScanConfig(params=path, heights_m=(1.8,), repeats=1),
+                                                  progress=False),
+           "persistent": lambda: persistent.persistent_force(PersistentForceConfig(params=path, forces_n=(10.0,),
+                                                                                   repeats=1), progress=False)}
+    with pytest.raises(Stop):
+        run[protocol]()
+    assert seen["params_path"] == path
 
 
 def test_push_walks_the_core_of_its_params_file(monkeypatch):

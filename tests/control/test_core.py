@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from research.control.core import CONTROLLERS, CoreController, load_params
+from research.control.core import CONTROLLERS, CoreController, CoreParams, load_params
 from research.control.gait import DOUBLE
 from research.envs.exo_env import EnvConfig, ExoBipedEnv
 from research.envs.mjcf import JOINTS
@@ -415,6 +415,36 @@ def test_max_forward_placement_bounds_eq17s_forward_target_only():
     assert abs(ahead(raw["foot_target"][0, :2]) - 0.05) < 1e-5
     assert abs(side(raw["foot_target"][0, :2]) - side(ref["foot_target"][0, :2])) < 1e-5
     assert float(raw["foot_target"][0, 2]) == float(ref["foot_target"][0, 2])
+
+
+def test_placement_bound_fades_out_with_the_command():
+    """With a fade from 1.0 to 1.2 m/s the bound acts fully at a 1.0 m/s command, not at all at
+    1.2 m/s (Eq. 17's own target), and halfway at 1.1 m/s; a fade whose end is not above its
+    start is refused."""
+    from dataclasses import replace
+
+    ctrl, obs, state = _single_support_obs(0.0)
+    obs["contact"][0, int(state.gait.swing[0])] = 0.0  # no touchdown at this tick
+    obs["torso_linvel"][0, 0] += 1.5
+    faded = replace(ctrl.params, max_forward_placement_m=0.05, placement_bound_fade_from_mps=1.0,
+                    placement_bound_fade_to_mps=1.2)
+
+    def ahead(params, speed):
+        o = obs.clone()
+        o["target_speed"][:] = speed
+        _, s_, info = CoreController([1.8], params)(o, state)
+        c, s = torch.cos(s_.heading[0]), torch.sin(s_.heading[0])
+        return float(c * info["foot_target"][0, 0] + s * info["foot_target"][0, 1])
+
+    plain = replace(ctrl.params, max_forward_placement_m=0.0)
+    capped = replace(ctrl.params, max_forward_placement_m=0.05)
+    assert abs(ahead(faded, 1.0) - ahead(capped, 1.0)) < 1e-6
+    assert abs(ahead(faded, 1.2) - ahead(plain, 1.2)) < 1e-6
+    mid = ahead(faded, 1.1)
+    assert abs(mid - 0.5 * (ahead(plain, 1.1) + ahead(capped, 1.1))) < 1e-5
+    assert ahead(plain, 1.1) > ahead(capped, 1.1) + 0.02
+    with pytest.raises(ValueError, match="must exceed"):
+        CoreParams.from_dict({"placement_bound_fade_from_mps": 1.0, "placement_bound_fade_to_mps": 1.0})
 
 
 def test_swing_retraction_adds_the_end_velocitys_hermite_term():
