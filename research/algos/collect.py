@@ -91,18 +91,38 @@ def check_ray() -> None:
         raise RunError('--ray needs Ray, an optional extra: pip install -e ".[distributed]"')
 
 
+RAY_WEIGHT_SYNC_TIMEOUT_S = 900.0
+"""How long the Gloo group that carries the weights to Ray's workers waits for all of them
+(TorchRL's own: 60 s, which a loaded machine's workers, each importing torch, TorchRL and
+MuJoCo and building its env, overran in 2 of 4 test runs; results.md, throughput)."""
+
+
+def longer_weight_sync_timeout() -> None:
+    """Set TorchRL's Ray weight-sync timeout (a module constant, read at each rendezvous) to
+    ``RAY_WEIGHT_SYNC_TIMEOUT_S``; run in the driver and, as Ray's worker setup hook, in every
+    worker, since both ends of the rendezvous wait with it. Hand-written: TorchRL 0.15 takes no
+    timeout argument for it."""
+    from datetime import timedelta
+
+    import torchrl.weight_update._ray as ray_sync
+
+    ray_sync._DIST_TIMEOUT = timedelta(seconds=RAY_WEIGHT_SYNC_TIMEOUT_S)
+
+
 def ray_collector(cfg: TrainConfig, fns, policy, frames: int):
     """TorchRL's ``RayCollector`` of ``len(fns)`` remote collectors, one CPU each, in sync mode
     (one batch from each per call, the workers idle in between: on-policy); ``cfg.ray`` is
     ``local`` (a Ray instance started here, as many CPUs as workers) or a cluster's address.
     The weights go by TorchRL's default for Ray (a Gloo group set up at the first update),
-    whose 60 s rendezvous timed out in 2 of 4 test runs on a loaded 2-core machine (results.md,
-    throughput)."""
+    with its rendezvous timeout raised (``longer_weight_sync_timeout``)."""
     check_ray()
     from torchrl.collectors.distributed import RayCollector
 
+    longer_weight_sync_timeout()
+    hook = {"worker_process_setup_hook": f"{__name__}.longer_weight_sync_timeout"}
     init = {"num_cpus": len(fns), "include_dashboard": False, "log_to_driver": False} if cfg.ray == "local" \
         else {"address": cfg.ray, "log_to_driver": False}
+    init["runtime_env"] = hook
     return RayCollector(fns, policy, frames_per_batch=frames, total_frames=2**62, sync=True, num_collectors=len(fns),
                         ray_init_config=init, remote_configs={"num_cpus": 1, "memory": 2 * 1024**3})
 

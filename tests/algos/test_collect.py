@@ -70,6 +70,28 @@ def test_a_run_on_a_local_ray_cluster_collects_what_two_local_workers_do(tmp_pat
     assert all(r["ratio_dev_first_minibatch"] < 1e-4 for r in ray_rows)
 
 
+def test_the_ray_collector_waits_longer_for_its_weight_sync_at_both_ends(monkeypatch):
+    """``--ray`` raises TorchRL's 60 s Gloo rendezvous timeout in the driver and hands the same
+    setting to every Ray worker as its setup hook (TorchRL's module constant, read at each
+    rendezvous)."""
+    from datetime import timedelta
+
+    import torchrl.collectors.distributed as distributed
+    import torchrl.weight_update._ray as ray_sync
+
+    from research.algos import collect
+
+    seen = {}
+    monkeypatch.setattr(collect, "check_ray", lambda: None)
+    monkeypatch.setattr(distributed, "RayCollector", lambda *a, **k: seen.update(k), raising=False)
+    monkeypatch.setattr(ray_sync, "_DIST_TIMEOUT", timedelta(seconds=60))
+    collect.ray_collector(resolve("global", workers=2, ray="local", **TINY), [None, None], None, 48)
+    assert ray_sync._DIST_TIMEOUT == timedelta(seconds=collect.RAY_WEIGHT_SYNC_TIMEOUT_S) > timedelta(seconds=60)
+    hook = seen["ray_init_config"]["runtime_env"]["worker_process_setup_hook"]
+    module, name = hook.rsplit(".", 1)
+    assert module == "research.algos.collect" and getattr(collect, name) is collect.longer_weight_sync_timeout
+
+
 def test_ray_without_its_extra_exits_2_and_writes_nothing(cli, tmp_path, monkeypatch):
     import importlib.util
 
