@@ -111,6 +111,17 @@ def trainable(batch: TensorDictBase) -> TensorDictBase:
     return flat
 
 
+def loss_inputs(loss_module: ClipPPOLoss) -> list:
+    """The keys the loss reads from a batch whose advantages are computed (``advantages``):
+    the networks' inputs, the action, its sampled log-probability, the advantage and the value
+    target; the rest of the batch (the raw and next observations, the reward terms) is left
+    out of the minibatches' gathers."""
+    k = loss_module.tensor_keys
+    keys = [*loss_module.actor_network.in_keys, *loss_module.critic_network.in_keys, k.action, k.sample_log_prob,
+            k.advantage, k.value_target]
+    return list(dict.fromkeys(keys))
+
+
 def update(loss_module: ClipPPOLoss, optimizer, data: TensorDictBase, cfg: PPOConfig,
            generator: torch.Generator | None = None, critic_only: bool = False) -> dict[str, float]:
     """``minibatches_per_iteration`` gradient steps on minibatches of ``data`` (flat [F]),
@@ -120,6 +131,7 @@ def update(loss_module: ClipPPOLoss, optimizer, data: TensorDictBase, cfg: PPOCo
     stepped; the actor gets no gradient and Adam leaves it, and its moments, untouched."""
     actor_params = list(loss_module.actor_network.parameters())
     critic_params = list(loss_module.critic_network.parameters())
+    data = data.select(*loss_inputs(loss_module), strict=False)  # gathered 10 times an iteration
     n = data.shape[0]
     size = min(cfg.minibatch_size, n)
     # One gather per pass over the data, then contiguous slices of it (views): the same

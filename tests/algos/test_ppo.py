@@ -173,3 +173,33 @@ def test_the_bf16_update_computes_the_losses_in_float32_and_moves_like_the_float
     moved = step32.abs() > 0.5e-3
     assert moved.float().mean() > 0.5
     assert (torch.sign(step16[moved]) == torch.sign(step32[moved])).float().mean() > 0.95
+
+
+def test_the_update_gathers_only_the_loss_inputs_and_moves_as_on_the_whole_batch(monkeypatch):
+    """``update`` selects ``loss_inputs`` (networks' inputs, action, its log-probability,
+    advantage, value target) before its gathers; with the rest of the batch carried through
+    every gather instead, the same minibatches give the same step, to the bit."""
+    cfg = ppo.preset("paper", minibatch_size=16, minibatches_per_iteration=5, actor_lr=1e-3, critic_lr=1e-3)
+    torch.manual_seed(0)
+    td = TensorDict({"obs_norm": torch.randn(40, 8), "observation": torch.randn(40, 8),
+                     "next": {"obs_norm": torch.randn(40, 8), "reward": torch.randn(40, 1)}}, [40])
+    with torch.no_grad():
+        make_actor(8, 2, (16,))(td)
+    td["action"] = td["action"] + 0.05 * torch.randn_like(td["action"])
+    td["advantage"], td["value_target"] = torch.randn(40, 1), torch.randn(40, 1)
+
+    def step(keys):
+        torch.manual_seed(1)
+        actor, critic = make_actor(8, 2, (16,)), make_critic(8, (16,))
+        loss, _ = ppo.make_loss(actor, critic, cfg)
+        if keys is not None:
+            monkeypatch.setattr(ppo, "loss_inputs", lambda _: keys)
+        logs = ppo.update(loss, ppo.make_optimizer(actor, critic, cfg), td, cfg, torch.Generator().manual_seed(2))
+        monkeypatch.undo()
+        return logs, [p.detach() for p in loss.parameters()]
+
+    loss, _ = ppo.make_loss(make_actor(8, 2, (16,)), make_critic(8, (16,)), cfg)
+    assert ppo.loss_inputs(loss) == ["obs_norm", "action", "action_log_prob", "advantage", "value_target"]
+    (logs, params), (logs_all, params_all) = step(None), step(list(td.keys(include_nested=True, leaves_only=True)))
+    assert logs == logs_all and logs["kl_approx"] > 0
+    assert all(torch.equal(a, b) for a, b in zip(params, params_all))
