@@ -41,6 +41,8 @@ loss x 0.5, gradient clipping 0.5, initial std 1, no learning-rate annealing.
 
 from __future__ import annotations
 
+import sys
+
 import torch
 from tensordict import TensorDictBase
 from torchrl.objectives import ClipPPOLoss, group_optimizers
@@ -49,8 +51,22 @@ from torchrl.objectives.value import GAE
 from research.algos.config import PRESETS, PPOConfig, preset  # noqa: F401  (the presets live with the config)
 
 
+def bf16_matmul_supported() -> bool:
+    """Whether this CPU multiplies bfloat16 matrices in hardware (oneDNN's check: AVX512-BF16,
+    AMX, or AVX512 cores); without it ``bf16_update`` emulates them, about 16 times slower than
+    float32 (measured on an AVX2 machine, results.md, training throughput)."""
+    try:
+        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except (AttributeError, RuntimeError):
+        return False
+
+
 def make_loss(actor, critic, cfg: PPOConfig) -> tuple[ClipPPOLoss, GAE]:
-    """The clipped-surrogate loss and GAE (value targets recomputed under no_grad)."""
+    """The clipped-surrogate loss and GAE (value targets recomputed under no_grad); with
+    ``bf16_update`` on a CPU without bfloat16 hardware a one-line warning on stderr."""
+    if cfg.bf16_update and not bf16_matmul_supported():
+        print("warning: --bf16-update on a CPU without bfloat16 matrix instructions (AVX512-BF16 or AMX): "
+              "the update runs many times slower than in float32", file=sys.stderr)
     loss = ClipPPOLoss(actor, critic, clip_epsilon=cfg.clip_epsilon, entropy_coeff=cfg.entropy_coeff,
                        critic_coeff=cfg.critic_coeff, loss_critic_type=cfg.critic_loss, normalize_advantage=True,
                        clip_value=False)

@@ -203,3 +203,14 @@ def test_the_update_gathers_only_the_loss_inputs_and_moves_as_on_the_whole_batch
     (logs, params), (logs_all, params_all) = step(None), step(list(td.keys(include_nested=True, leaves_only=True)))
     assert logs == logs_all and logs["kl_approx"] > 0
     assert all(torch.equal(a, b) for a, b in zip(params, params_all))
+
+
+def test_the_bf16_update_warns_on_a_cpu_without_bfloat16_hardware(monkeypatch, capsys):
+    actor, critic = make_actor(8, 2, (16,)), make_critic(8, (16,))
+    monkeypatch.setattr(ppo, "bf16_matmul_supported", lambda: False)
+    ppo.make_loss(actor, critic, ppo.preset("paper", bf16_update=True))
+    assert "without bfloat16 matrix instructions" in capsys.readouterr().err
+    ppo.make_loss(actor, critic, ppo.preset("paper"))
+    monkeypatch.setattr(ppo, "bf16_matmul_supported", lambda: True)
+    ppo.make_loss(actor, critic, ppo.preset("paper", bf16_update=True))
+    assert capsys.readouterr().err == ""
