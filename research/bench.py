@@ -134,9 +134,10 @@ def _bench_controller(env, td, seconds: float, compile: bool = False) -> dict:
 
 
 def bench_train(num_envs: int = 256, iterations: int = 4, compile_controller: bool = False,
-                collector: bool = True, bf16_update: bool = False) -> dict:
+                collector: bool = True, bf16_update: bool | None = None) -> dict:
     """Training throughput (collect + learn, the ``paper`` preset) against env + core stepping
-    alone, in the same process, on the same batch, measured back to back.
+    alone, in the same process, on the same batch, measured back to back; ``bf16_update``
+    None: the trainer's default (``config.resolve``).
 
     train_steps_per_s: env steps per second of whole PPO iterations (collection with the
         policy, GAE, 100 minibatch updates), after one warm-up iteration.
@@ -171,12 +172,12 @@ def bench_train(num_envs: int = 256, iterations: int = 4, compile_controller: bo
     train_s = sum(r["collect_s"] + r["update_s"] for r in rows)
     update_s = sum(r["update_s"] for r in rows) / iterations
     update_gflops = update_flops(cfg.ppo) / update_s / 1e9
-    peak = matmul_peak_gflops(cfg.ppo, torch.bfloat16 if bf16_update else torch.float32)
+    peak = matmul_peak_gflops(cfg.ppo, torch.bfloat16 if cfg.ppo.bf16_update else torch.float32)
     train_rate = iterations * cfg.ppo.frames_per_iteration / train_s
     env_rate = steps / env_s
     return {
         "num_envs": num_envs, "preset": cfg.preset, "frames_per_iteration": cfg.ppo.frames_per_iteration,
-        "iterations_timed": iterations, "controller_compiled": compile_controller, "bf16_update": bf16_update,
+        "iterations_timed": iterations, "controller_compiled": compile_controller, "bf16_update": cfg.ppo.bf16_update,
         "collect_s_per_iteration": round(sum(r["collect_s"] for r in rows) / iterations, 3),
         "update_s_per_iteration": round(sum(r["update_s"] for r in rows) / iterations, 3),
         "train_steps_per_s": round(train_rate, 1), "env_core_steps_per_s": round(env_rate, 1),

@@ -152,7 +152,8 @@ def add_flags(parser: argparse.ArgumentParser, cls, exclude: typing.Iterable[str
         choices = f.metadata.get("choices")
         if tp is bool:
             parser.add_argument(flag, dest=f.name, action=argparse.BooleanOptionalAction,
-                                default=argparse.SUPPRESS, help=f"{helptext} (default {'on' if value else 'off'})")
+                                default=argparse.SUPPRESS,
+                                help=f"{helptext} (default {f.metadata.get('show', 'on' if value else 'off')})")
             continue
         parse = f.metadata.get("parse") or value_parser(tp, flag)
         if choices:

@@ -111,6 +111,16 @@ def test_validate_names_the_flag_of_every_broken_rule(change, message):
         validate(dataclasses.replace(TrainConfig(), **change))
 
 
+@pytest.mark.parametrize("hardware", [True, False])
+def test_the_bf16_update_defaults_to_the_cpus_hardware_and_a_given_value_wins(monkeypatch, hardware):
+    from research.algos import config
+
+    monkeypatch.setattr(config, "bf16_matmul_supported", lambda: hardware)
+    assert resolve("global").ppo.bf16_update is hardware and resolve("local").ppo.bf16_update is hardware
+    assert resolve("global", bf16_update=not hardware).ppo.bf16_update is (not hardware)
+    assert config.preset("paper").bf16_update is False  # the presets themselves stay float32
+
+
 def test_resolve_routes_overrides_to_the_nested_configs():
     cfg = resolve("global", num_envs=8, heights_m=(1.4, 1.8), speed_range_mps=(1.1, 1.3), push_curriculum=None,
                   random_pushes_per_s=0.5, random_push_range_n=(100.0, 400.0), steer=0.25)

@@ -71,12 +71,16 @@ class PPOConfig:
     """Hidden activation (Table 2: Leaky ReLU)."""
     init_std: float = 0.1
     """Initial standard deviation of the Gaussian actor (action units)."""
-    bf16_update: bool = False
+    bf16_update: bool = field(default=False, metadata={"show": "on where the CPU has bfloat16 hardware"})
     """Run the update's forward and backward passes of both networks under CPU autocast to
-    bfloat16 (the matrix products on the CPU's AMX units where it has them); the weights, the
+    bfloat16 (the matrix products on the CPU's AVX512-BF16 or AMX units); the weights, the
     gradients' accumulation, Adam and the losses stay float32 (``networks._float32_output``).
-    Collection and GAE are float32 either way. Off in every preset (the committed policies
-    were trained without it); ``research train --bf16-update``."""
+    Collection and GAE are float32 either way. Not given, ``resolve`` turns it on where the CPU
+    multiplies bfloat16 in hardware (``bf16_matmul_supported``: three training seeds learned as
+    in float32, in half the update's time; results.md, training throughput) and off elsewhere
+    (emulated, it is many times slower); a run records the setting it took in its config.json.
+    The committed policies were trained in float32. ``research train --bf16-update`` /
+    ``--no-bf16-update`` to choose."""
 
     @property
     def frames_per_iteration(self) -> int:
@@ -527,6 +531,18 @@ def bounds_for(action_space: str | None) -> ResidualBounds:
     return getattr(ResidualBounds, action_space.replace("-", "_"))()
 
 
+def bf16_matmul_supported() -> bool:
+    """Whether this CPU multiplies bfloat16 matrices in hardware (oneDNN's check: AVX512-BF16,
+    AMX, or AVX512 cores); without it ``bf16_update`` emulates them, about 16 times slower than
+    float32 (measured on an AVX2 machine, results.md, training throughput)."""
+    import torch
+
+    try:
+        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except (AttributeError, RuntimeError):
+        return False
+
+
 def resolve(method: str | None = "global", gym: str | None = None, preset: str | None = None,
             action_space: str | None = None, **overrides) -> TrainConfig:
     """A TrainConfig from a method or a gym task (``"Hopper-v5"``; ``"gym:Hopper-v5"`` too), a
@@ -545,6 +561,7 @@ def resolve(method: str | None = "global", gym: str | None = None, preset: str |
     env_changes = {LEGACY_ENV_FIELDS.get(k, k): overrides.pop(k) for k in list(overrides)
                    if k in LEGACY_ENV_FIELDS or (k in env_names and k not in ("threads", "num_envs"))}
     ppo_changes = {k: overrides.pop(k) for k in list(overrides) if k in ppo_names}
+    ppo_changes.setdefault("bf16_update", bf16_matmul_supported())  # not given: the hardware's choice
     if method == "local":
         env_changes.setdefault("heights_m", (NOMINAL_HEIGHT_M,))
         env_changes.setdefault("target_speed_range_mps", (1.0, 1.0))

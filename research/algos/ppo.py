@@ -25,8 +25,9 @@ max episode 32,000     EnvConfig 32,000        truncation, bootstrapped
 (advantages)           normalised per minibatch
 (gradient clipping)    1.0 per network         not in the paper; a common safeguard
 (initial std)          0.1 (action units)      small, so iteration 0 walks as the core does
-(precision)            float32                 ``bf16_update`` (opt-in): the update's matrix
-                                               products in bfloat16 autocast
+(precision)            float32                 ``bf16_update``: the update's matrix products
+                                               in bfloat16 autocast, on by default where the
+                                               CPU has bfloat16 hardware (``config.resolve``)
 =====================  ======================  =============================================
 
 Preset ``paper_fast_actor``: ``paper`` with the actor's learning rate raised to the critic's,
@@ -48,17 +49,8 @@ from tensordict import TensorDictBase
 from torchrl.objectives import ClipPPOLoss, group_optimizers
 from torchrl.objectives.value import GAE
 
-from research.algos.config import PRESETS, PPOConfig, preset  # noqa: F401  (the presets live with the config)
-
-
-def bf16_matmul_supported() -> bool:
-    """Whether this CPU multiplies bfloat16 matrices in hardware (oneDNN's check: AVX512-BF16,
-    AMX, or AVX512 cores); without it ``bf16_update`` emulates them, about 16 times slower than
-    float32 (measured on an AVX2 machine, results.md, training throughput)."""
-    try:
-        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
-    except (AttributeError, RuntimeError):
-        return False
+from research.algos.config import (PRESETS, PPOConfig, bf16_matmul_supported,  # noqa: F401  (the presets live with
+                                   preset)  # the config)
 
 
 def make_loss(actor, critic, cfg: PPOConfig) -> tuple[ClipPPOLoss, GAE]:

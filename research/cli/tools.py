@@ -148,8 +148,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--train", action="store_true",
                    help="time PPO training (collect + learn, paper preset) against env + core stepping alone")
     p.add_argument("--iterations", type=positive_int, default=4, help="timed training iterations (--train)")
-    p.add_argument("--bf16-update", action="store_true",
-                   help="with --train: the PPO update's matrix products in bfloat16 (PPOConfig.bf16_update)")
+    p.add_argument("--bf16-update", action=argparse.BooleanOptionalAction, default=None,
+                   help="with --train: the PPO update's matrix products in bfloat16, or not (PPOConfig.bf16_update; "
+                        "default: the trainer's, on where the CPU has bfloat16 hardware)")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_bench)
     add_tune_parser(sub)
