@@ -165,6 +165,11 @@ class CoreParams:
     force) gets its foot placed 0.1 m or more ahead at once, a braking step that trips this
     gait; bounded, the placement still brakes, by a step the gait can take (the field's
     placement laws are linear in the speed error and bounded by the step, Raibert 1986)."""
+    max_rear_placement_m: float = 0.0
+    """Correction (0: off, Eq. 17's clamp at the COM): where the pendulum is slower than Eq. 17's
+    forward energy, the foot goes behind the COM by Eq. 16 continued to that side
+    (``foot_placement.placement_deficit``), at most this far (m): speed feedback in the placement
+    of a gait whose target is otherwise clamped at the COM on every step."""
     placement_bound_fade_from_mps: float = 0.0
     """0: ``max_forward_placement_m`` bounds Eq. 17 at every command. Otherwise the bound acts
     fully at commands up to this speed and fades out linearly to ``placement_bound_fade_to_mps``,
@@ -513,6 +518,8 @@ class CoreController:
         self._retraction = bool((p.swing_retraction != 0).any())
         """Whether any env retracts its swing foot (the parameters are fixed)."""
         self._placement_cap = bool((p.max_forward_placement_m > 0).any())
+        self._rear_placement = bool((p.max_rear_placement_m > 0).any())
+        """Whether any env continues Eq. 16 behind the COM (the parameters are fixed)."""
         """Whether any env bounds Eq. 17's forward target (the parameters are fixed)."""
         self.compiled = compile
         self._tick_fn = torch.compile(self._tick, dynamic=False) if compile else self._tick
@@ -862,6 +869,12 @@ class CoreController:
         energy = fp.desired_energies(speed_cmd, p.midstance_speed_ratio, p.lateral_energy)
         place = fp.foot_placement(v_head, com_height, pm.torso_angle(q_p), energy, self.hip_lateral,
                                   side == gait.LEFT)
+        if self._rear_placement:  # Eq. 16 continued behind the COM, bounded (0: that env clamped)
+            v_f = v_head[:, 0]
+            behind = fp.placement_deficit(v_f, energy[:, 0], com_height) * v_f.clamp(-1.0, 1.0) \
+                * (1.0 + fp.TORSO_ANGLE_GAIN * pm.torso_angle(q_p).abs())
+            rear = p.max_rear_placement_m
+            place = torch.stack([place[:, 0] - torch.minimum(behind, rear), place[:, 1]], -1)
         if self._placement_cap:  # the correction's bound on the forward target (0: that env unbounded)
             cap, lo, hi = p.max_forward_placement_m, p.placement_bound_fade_from_mps, p.placement_bound_fade_to_mps
             bounded = torch.where(cap > 0, torch.minimum(place[:, 0], cap), place[:, 0])

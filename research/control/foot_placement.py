@@ -56,6 +56,17 @@ def placement_from_energy(vel, desired_energy, com_height, g: float = GRAVITY_M_
     return torch.where(positive, torch.sqrt(torch.where(positive, radicand, torch.ones_like(radicand))), 0.0)
 
 
+def placement_deficit(vel, desired_energy, com_height, g: float = GRAVITY_M_S2):
+    """Eq. 16 continued to a pendulum too slow for ``desired_energy``: sqrt((E - vel^2 / 2) 2 z / g)
+    where vel^2 / 2 < E, else 0 (m, non-negative); ``placement_from_energy``'s mirror image. A
+    foot placed that far behind the COM (instead of under it) starts the pendulum past its
+    midstance, so it accelerates the body where a foot ahead brakes it: the continuation gives
+    the placement speed feedback of either sign (as Raibert's placement law has)."""
+    radicand = (desired_energy - 0.5 * vel**2) * (2.0 * com_height / g)
+    positive = radicand > 0
+    return torch.where(positive, torch.sqrt(torch.where(positive, radicand, torch.ones_like(radicand))), 0.0)
+
+
 def foot_placement(
     com_vel,
     com_height,

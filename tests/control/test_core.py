@@ -447,6 +447,30 @@ def test_placement_bound_fades_out_with_the_command():
         CoreParams.from_dict({"placement_bound_fade_from_mps": 1.0, "placement_bound_fade_to_mps": 1.0})
 
 
+def test_rear_placement_continues_eq16_behind_the_com_up_to_its_bound():
+    """With ``max_rear_placement_m`` a body slower than Eq. 17's target energy gets its foot
+    behind the COM (Eq. 16's distance continued, at most the bound), its lateral target the
+    same; a body faster than the target is placed as without it; 0 is the plain controller."""
+    from dataclasses import replace
+
+    ctrl, obs, state = _single_support_obs(0.0)
+    obs["contact"][0, int(state.gait.swing[0])] = 0.0  # no touchdown at this tick
+
+    def target(params, dv):
+        o = obs.clone()
+        o["torso_linvel"][0, 0] += dv
+        _, s_, info = CoreController([1.8], params)(o, state)
+        c, s = torch.cos(s_.heading[0]), torch.sin(s_.heading[0])
+        xy = info["foot_target"][0, :2]
+        return float(c * xy[0] + s * xy[1]), float(-s * xy[0] + c * xy[1])
+
+    plain, rear = replace(ctrl.params, max_rear_placement_m=0.0), replace(ctrl.params, max_rear_placement_m=0.03)
+    slow_plain, slow_rear = target(plain, -0.5), target(rear, -0.5)
+    assert abs(slow_rear[0] - (slow_plain[0] - 0.03)) < 1e-5 and abs(slow_rear[1] - slow_plain[1]) < 1e-5
+    fast_plain, fast_rear = target(plain, 1.5), target(rear, 1.5)
+    assert fast_plain == fast_rear and fast_plain[0] > 0.1
+
+
 def test_swing_retraction_adds_the_end_velocitys_hermite_term():
     """With ``swing_retraction`` rho the swing trajectory (relative to the COM) is the plain one
     plus -rho v T h(s), h the quintic Hermite basis of the end velocity, and its rate ends at

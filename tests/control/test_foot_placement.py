@@ -9,6 +9,7 @@ from research.control.foot_placement import (
     desired_energies,
     foot_placement,
     orbital_energy,
+    placement_deficit,
     placement_from_energy,
 )
 
@@ -144,3 +145,14 @@ def test_a_lipm_started_from_the_placement_has_the_desired_energy():
     assert (pos[:, :, 1] * pos[0, :, 1] > 0).all()
     turn = torch.sqrt(-2 * E_lat * z / G)
     torch.testing.assert_close(pos[:, :, 1].abs().min(0).values, turn, rtol=0, atol=1e-6)
+
+
+def test_the_deficit_mirrors_eq16_where_the_pendulum_is_too_slow():
+    """placement_deficit(v, E) = sqrt((E - v^2/2) 2z/g) where v^2/2 < E (Eq. 16 with the radicand's
+    sign turned), 0 where Eq. 16 itself has a solution."""
+    z, g = 1.0, 9.81
+    vel, energy = torch.tensor([0.5, 1.0, 1.5]), torch.tensor(0.5)
+    got = placement_deficit(vel, energy, z, g)
+    assert float(got[0]) == pytest.approx(math.sqrt((0.5 - 0.125) * 2 * z / g))
+    assert float(got[1]) == 0.0 and float(got[2]) == 0.0
+    assert float(placement_from_energy(vel, energy, z, g)[0]) == 0.0
