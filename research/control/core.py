@@ -518,9 +518,9 @@ class CoreController:
         self._retraction = bool((p.swing_retraction != 0).any())
         """Whether any env retracts its swing foot (the parameters are fixed)."""
         self._placement_cap = bool((p.max_forward_placement_m > 0).any())
+        """Whether any env bounds Eq. 17's forward target (the parameters are fixed)."""
         self._rear_placement = bool((p.max_rear_placement_m > 0).any())
         """Whether any env continues Eq. 16 behind the COM (the parameters are fixed)."""
-        """Whether any env bounds Eq. 17's forward target (the parameters are fixed)."""
         self.compiled = compile
         self._tick_fn = torch.compile(self._tick, dynamic=False) if compile else self._tick
 
