@@ -868,13 +868,8 @@ class CoreController:
         com_height = com[:, 2]
         energy = fp.desired_energies(speed_cmd, p.midstance_speed_ratio, p.lateral_energy)
         place = fp.foot_placement(v_head, com_height, pm.torso_angle(q_p), energy, self.hip_lateral,
-                                  side == gait.LEFT)
-        if self._rear_placement:  # Eq. 16 continued behind the COM, bounded (0: that env clamped)
-            v_f = v_head[:, 0]
-            behind = fp.placement_deficit(v_f, energy[:, 0], com_height) * v_f.clamp(-1.0, 1.0) \
-                * (1.0 + fp.TORSO_ANGLE_GAIN * pm.torso_angle(q_p).abs())
-            rear = p.max_rear_placement_m
-            place = torch.stack([place[:, 0] - torch.minimum(behind, rear), place[:, 1]], -1)
+                                  side == gait.LEFT,  # Eq. 16 behind the COM, bounded (0: that env clamped)
+                                  max_rear_m=p.max_rear_placement_m if self._rear_placement else None)
         if self._placement_cap:  # the correction's bound on the forward target (0: that env unbounded)
             cap, lo, hi = p.max_forward_placement_m, p.placement_bound_fade_from_mps, p.placement_bound_fade_to_mps
             bounded = torch.where(cap > 0, torch.minimum(place[:, 0], cap), place[:, 0])

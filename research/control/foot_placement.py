@@ -62,9 +62,7 @@ def placement_deficit(vel, desired_energy, com_height, g: float = GRAVITY_M_S2):
     foot placed that far behind the COM (instead of under it) starts the pendulum past its
     midstance, so it accelerates the body where a foot ahead brakes it: the continuation gives
     the placement speed feedback of either sign (as Raibert's placement law has)."""
-    radicand = (desired_energy - 0.5 * vel**2) * (2.0 * com_height / g)
-    positive = radicand > 0
-    return torch.where(positive, torch.sqrt(torch.where(positive, radicand, torch.ones_like(radicand))), 0.0)
+    return placement_from_energy(vel, vel**2 - desired_energy, com_height, g)  # radicand (E - vel^2 / 2) 2z/g
 
 
 def foot_placement(
@@ -76,6 +74,7 @@ def foot_placement(
     swing_is_left,
     clip_limit: float = 1.0,
     g: float = GRAVITY_M_S2,
+    max_rear_m=None,
 ):
     """Eq. 17: swing-foot target relative to the COM, in the heading frame.
 
@@ -96,6 +95,9 @@ def foot_placement(
         swing_is_left: (B,) bool, True where the left leg swings.
         clip_limit: c, the velocity clip of Eq. 17 (m/s; the paper's 1).
         g: gravity (m/s^2).
+        max_rear_m: None (the paper's clamp), or (B,) bounds (m): where the forward radicand is
+            negative the foot goes behind the COM by the same gain times ``placement_deficit``,
+            at most this far (``CoreParams.max_rear_placement_m``).
 
     Returns:
         (B, 2) foot minus COM [forward, lateral], heading frame, m.
@@ -104,7 +106,11 @@ def foot_placement(
     magnitude = placement_from_energy(com_vel, desired_energy, z, g)  # (B, 2)
     gain = torch.clamp(com_vel, -clip_limit, clip_limit) * (1.0 + TORSO_ANGLE_GAIN * torso_angle.abs())[:, None]
     side_offset = torch.where(swing_is_left, hip_offset, -hip_offset)
-    return gain * magnitude + torch.stack([torch.zeros_like(side_offset), side_offset], dim=-1)
+    place = gain * magnitude + torch.stack([torch.zeros_like(side_offset), side_offset], dim=-1)
+    if max_rear_m is None:
+        return place
+    behind = gain[:, 0] * placement_deficit(com_vel[:, 0], desired_energy[:, 0], com_height, g)
+    return torch.stack([place[:, 0] - torch.minimum(behind, max_rear_m), place[:, 1]], -1)
 
 
 def desired_energies(speed_cmd, midstance_speed_ratio: float, lateral_energy):
