@@ -22,7 +22,7 @@ from research.envs.rewards import REWARD_PRESETS
 
 METHODS = ("global", "local")
 ACTION_SPACES = ("paper", "extended", "push-off", "sagittal", "planar", "step-length", "step-length-push-off",
-                 "step-length-cadence", "step-length-capped",
+                 "step-length-cadence", "step-length-capped", "step-length-tapered",
                  "planar-outward", "planar-outward-held")
 """The residual's action spaces (``ResidualBounds``: the paper's, and its named variants)."""
 CORE_CONTROLLERS = ("core-clipped", "raw-core")
@@ -138,7 +138,16 @@ class ResidualBounds:
     constant +2 cm: 2 of 10 in 60 s) and takes one further back (-2 cm: 0 of 10;
     paper_figures/results.md, "held-fast-command"). None: the full bound at every command."""
     fast_ahead_from_mps: float = 1.2
-    """The command (m/s) from which ``fast_ahead_m`` caps the forward residual."""
+    """The command (m/s) from which ``fast_ahead_m`` (and ``fast_rear_m``) cap the forward residual."""
+    fast_rear_m: float | None = None
+    """At the fast commands, the forward residual places the foot at most this far behind the
+    core's target (m): the core at 1.15 and at 1.3 m/s falls under a constant -3 cm (10 and 9 of
+    10 in 60 s) and walks under -2 cm (paper_figures/results.md, "held-fast-command"). None:
+    the rearward side keeps ``foot_m``."""
+    fast_blend_from_mps: float | None = None
+    """With a fast cap: from this command the caps close linearly, from the full bound here to
+    their values at ``fast_ahead_from_mps`` (a gain schedule on the command, as the core's speed
+    regulation has). None: they act whole from ``fast_ahead_from_mps`` and not below."""
 
     @staticmethod
     def extended() -> "ResidualBounds":
@@ -217,6 +226,22 @@ class ResidualBounds:
         at the fast commands, where the fine-tuned policies' forward residual spread to +-9 cm
         and the core falls under +2 cm (paper_figures/results.md, "held-fast-command")."""
         return ResidualBounds(foot_m=(0.15, 0.0, 0.0), fast_ahead_m=0.01)
+
+    @staticmethod
+    def step_length_tapered() -> "ResidualBounds":
+        """``step_length`` with the forward residual's authority scheduled on the command: the full
+        +-0.15 m up to 1.15 m/s, closing linearly to +1 cm ahead and -2 cm behind at 1.3 m/s and
+        above, the core's own margin there (a constant +2 cm fells 2-3 of 10, -3 cm 9-10 of 10,
+        at 1.15 and 1.3 m/s; paper_figures/results.md, "held-fast-command"). The policies with the
+        full bound fell at a held 1.3 m/s where the core walks (29 of 30); with the ahead side
+        capped alone, ``step-length-capped``, 7 of 30."""
+        return ResidualBounds(foot_m=(0.15, 0.0, 0.0), fast_ahead_m=0.01, fast_rear_m=0.02,
+                              fast_ahead_from_mps=1.3, fast_blend_from_mps=1.15)
+
+    @property
+    def fast_capped(self) -> bool:
+        """Whether the forward residual's authority depends on the command."""
+        return self.fast_ahead_m is not None or self.fast_rear_m is not None
 
     @property
     def is_extended(self) -> bool:

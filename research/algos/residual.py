@@ -107,13 +107,24 @@ def outward_only(action: torch.Tensor, right_stance: torch.Tensor) -> torch.Tens
 
 
 def ahead_capped(action: torch.Tensor, command: torch.Tensor, bounds: ResidualBounds) -> torch.Tensor:
-    """``action`` (B, 6 or 8) with its forward foot component (0) at most ``fast_ahead_m`` of
-    its bound where the ``command`` (B,) m/s is ``fast_ahead_from_mps`` or above
-    (``ResidualBounds.fast_ahead_m``); the rearward side and the slower commands unchanged."""
-    cap = bounds.fast_ahead_m / bounds.foot_m[0]
-    fast = command.to(action.dtype) >= bounds.fast_ahead_from_mps
+    """``action`` (B, 6 or 8) with its forward foot component (0) at most ``fast_ahead_m`` ahead
+    and ``fast_rear_m`` behind the core's target where the ``command`` (B,) m/s is
+    ``fast_ahead_from_mps`` or above (``ResidualBounds.fast_ahead_m``; a cap that is None keeps
+    the full bound); with ``fast_blend_from_mps`` the caps close linearly between the two
+    commands. The slower commands, and the other components, unchanged."""
+    full = bounds.foot_m[0]
+    ahead = 1.0 if bounds.fast_ahead_m is None else bounds.fast_ahead_m / full
+    rear = 1.0 if bounds.fast_rear_m is None else bounds.fast_rear_m / full
+    command = command.to(action.dtype)
+    if bounds.fast_blend_from_mps is None:
+        w = (command >= bounds.fast_ahead_from_mps).to(action.dtype)
+    else:
+        span = bounds.fast_ahead_from_mps - bounds.fast_blend_from_mps
+        w = ((command - bounds.fast_blend_from_mps) / span).clamp(0.0, 1.0)
+    a = action[:, 0].clamp(-1.0, 1.0)
+    a = torch.minimum(torch.maximum(a, -(1.0 + w * (rear - 1.0))), 1.0 + w * (ahead - 1.0))
     out = action.clone()
-    out[:, 0] = torch.where(fast, action[:, 0].clamp(-1.0, 1.0).clamp(max=cap), action[:, 0])
+    out[:, 0] = torch.where(w > 0, a, action[:, 0])
     return out
 
 
@@ -259,7 +270,7 @@ class ResidualLayer:
             action = torch.where(self._right_stance(state), mirror_action(action), action)
         if action is not None and self.bounds.lateral_outward:  # the step only widened
             action = outward_only(action, self._right_stance(state)[:, 0])
-        if action is not None and self.bounds.fast_ahead_m is not None:  # at speed, the foot no further ahead
+        if action is not None and self.bounds.fast_capped:  # at speed, the foot near the core's target
             action = ahead_capped(action, obs["target_speed"][:, 0], self.bounds)
         if action is not None and self.bounds.foot_held:  # the lift-off's foot action, to touchdown
             action = torch.cat([torch.where(state.holding[:, None], state.foot_hold, action[:, :3]), action[:, 3:]], -1)

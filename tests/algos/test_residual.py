@@ -287,3 +287,17 @@ def test_residual_env_specs_with_the_action_penalty():
     check_env_specs(ResidualEnv(EnvConfig(num_envs=2), seed=0, action_penalty=0.1))
     check_env_specs(ResidualEnv(EnvConfig(num_envs=2), seed=0, action_rate_penalty=0.1))
     check_env_specs(ResidualEnv(EnvConfig(num_envs=2), seed=0, fall_penalty=200.0))
+
+
+def test_the_tapered_space_closes_the_forward_residual_between_its_commands():
+    from research.algos.config import bounds_for
+    from research.algos.residual import ahead_capped
+
+    bounds = bounds_for("step-length-tapered")  # +-0.15 m to 1.15 m/s, +0.01 / -0.02 m from 1.3 m/s
+    a = torch.tensor([[1.0, 0, 0, 0, 0, 0], [-1.0, 0, 0, 0, 0, 0]]).repeat(4, 1)
+    command = torch.tensor([1.0, 1.0, 1.225, 1.225, 1.3, 1.3, 1.4, 1.4])
+    out = ahead_capped(a, command, bounds)[:, 0] * 0.15
+    half_ahead, half_rear = (0.15 + 0.01) / 2, -(0.15 + 0.02) / 2
+    assert out.tolist() == pytest.approx([0.15, -0.15, half_ahead, half_rear, 0.01, -0.02, 0.01, -0.02], abs=1e-6)
+    inside = torch.tensor([[0.03, 0.7, 0, 0, 0, 0]])  # within the caps: the action as it was
+    assert torch.equal(ahead_capped(inside, torch.tensor([1.3]), bounds), inside)
