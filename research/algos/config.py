@@ -23,6 +23,7 @@ from research.envs.rewards import REWARD_PRESETS
 METHODS = ("global", "local")
 ACTION_SPACES = ("paper", "extended", "push-off", "sagittal", "planar", "step-length", "step-length-push-off",
                  "step-length-cadence", "step-length-capped", "step-length-tapered",
+                 "step-length-scheduled",
                  "planar-outward", "planar-outward-held")
 """The residual's action spaces (``ResidualBounds``: the paper's, and its named variants)."""
 CORE_CONTROLLERS = ("core-clipped", "raw-core")
@@ -144,6 +145,9 @@ class ResidualBounds:
     core's target (m): the core at 1.15 and at 1.3 m/s falls under a constant -3 cm (10 and 9 of
     10 in 60 s) and walks under -2 cm (paper_figures/results.md, "held-fast-command"). None:
     the rearward side keeps ``foot_m``."""
+    fast_scale: float | None = None
+    """At the fast commands the whole action (every component) is multiplied by this before it
+    is scaled to the bounds, blended in as the caps are (``fast_blend_from_mps``). None: 1."""
     fast_blend_from_mps: float | None = None
     """With a fast cap: from this command the caps close linearly, from the full bound here to
     their values at ``fast_ahead_from_mps`` (a gain schedule on the command, as the core's speed
@@ -237,6 +241,16 @@ class ResidualBounds:
         capped alone, ``step-length-capped``, 7 of 30."""
         return ResidualBounds(foot_m=(0.15, 0.0, 0.0), fast_ahead_m=0.01, fast_rear_m=0.02,
                               fast_ahead_from_mps=1.3, fast_blend_from_mps=1.15)
+
+    @staticmethod
+    def step_length_scheduled() -> "ResidualBounds":
+        """``step_length`` with the whole residual's authority scheduled on the command: full up to
+        1.0 m/s, scaled down linearly to a tenth at 1.3 m/s and above (``fast_scale``). Clamped to
+        the core's margin instead (``step-length-tapered``: +1 / -2 cm at 1.3 m/s), a policy
+        trained to use the full bound dithered between the two caps and still fell on 0-5 of 10
+        there, with the stance rates zeroed as well (paper_figures/results.md, "held-fast-command")."""
+        return ResidualBounds(foot_m=(0.15, 0.0, 0.0), fast_scale=0.1, fast_ahead_from_mps=1.3,
+                              fast_blend_from_mps=1.0)
 
     @property
     def fast_capped(self) -> bool:

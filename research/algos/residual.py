@@ -106,6 +106,26 @@ def outward_only(action: torch.Tensor, right_stance: torch.Tensor) -> torch.Tens
     return out
 
 
+def fast_weight(command: torch.Tensor, bounds: ResidualBounds, dtype: torch.dtype) -> torch.Tensor:
+    """(B,) how far the fast-command schedule has closed at ``command`` (B,) m/s: 0 below it, 1
+    from ``fast_ahead_from_mps``; linear from ``fast_blend_from_mps`` when that is set, a step
+    at ``fast_ahead_from_mps`` otherwise."""
+    command = command.to(dtype)
+    if bounds.fast_blend_from_mps is None:
+        return (command >= bounds.fast_ahead_from_mps).to(dtype)
+    span = bounds.fast_ahead_from_mps - bounds.fast_blend_from_mps
+    return ((command - bounds.fast_blend_from_mps) / span).clamp(0.0, 1.0)
+
+
+def fast_scaled(action: torch.Tensor, command: torch.Tensor, bounds: ResidualBounds) -> torch.Tensor:
+    """``action`` (B, A) clamped to [-1, 1] and multiplied by 1 + w (``fast_scale`` - 1), w the
+    schedule's weight at ``command`` (``fast_weight``): the residual's authority on the command.
+    Where w is 0 the action as it was."""
+    w = fast_weight(command, bounds, action.dtype)
+    scaled = action.clamp(-1.0, 1.0) * (1.0 + w * (bounds.fast_scale - 1.0))[:, None]
+    return torch.where((w > 0)[:, None], scaled, action)
+
+
 def ahead_capped(action: torch.Tensor, command: torch.Tensor, bounds: ResidualBounds) -> torch.Tensor:
     """``action`` (B, 6 or 8) with its forward foot component (0) at most ``fast_ahead_m`` ahead
     and ``fast_rear_m`` behind the core's target where the ``command`` (B,) m/s is
@@ -115,12 +135,7 @@ def ahead_capped(action: torch.Tensor, command: torch.Tensor, bounds: ResidualBo
     full = bounds.foot_m[0]
     ahead = 1.0 if bounds.fast_ahead_m is None else bounds.fast_ahead_m / full
     rear = 1.0 if bounds.fast_rear_m is None else bounds.fast_rear_m / full
-    command = command.to(action.dtype)
-    if bounds.fast_blend_from_mps is None:
-        w = (command >= bounds.fast_ahead_from_mps).to(action.dtype)
-    else:
-        span = bounds.fast_ahead_from_mps - bounds.fast_blend_from_mps
-        w = ((command - bounds.fast_blend_from_mps) / span).clamp(0.0, 1.0)
+    w = fast_weight(command, bounds, action.dtype)
     a = action[:, 0].clamp(-1.0, 1.0)
     a = torch.minimum(torch.maximum(a, -(1.0 + w * (rear - 1.0))), 1.0 + w * (ahead - 1.0))
     out = action.clone()
@@ -272,6 +287,8 @@ class ResidualLayer:
             action = outward_only(action, self._right_stance(state)[:, 0])
         if action is not None and self.bounds.fast_capped:  # at speed, the foot near the core's target
             action = ahead_capped(action, obs["target_speed"][:, 0], self.bounds)
+        if action is not None and self.bounds.fast_scale is not None:  # at speed, less authority
+            action = fast_scaled(action, obs["target_speed"][:, 0], self.bounds)
         if action is not None and self.bounds.foot_held:  # the lift-off's foot action, to touchdown
             action = torch.cat([torch.where(state.holding[:, None], state.foot_hold, action[:, :3]), action[:, 3:]], -1)
         residual = None if action is None else to_residual(action, self.bounds)

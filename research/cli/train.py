@@ -48,9 +48,10 @@ def add_parser(sub) -> None:
                           "foot residual decided at lift-off and held to touchdown), step-length (the foot's forward "
                           "residual alone), step-length-push-off (that with the push-off's ankle torque), "
                           "step-length-cadence (step-length with the swing duration's residual, +-0.03 s), "
-                          "step-length-capped (step-length with its ahead side at most +1 cm from 1.2 m/s up) or "
+                          "step-length-capped (step-length with its ahead side at most +1 cm from 1.2 m/s up), "
                           "step-length-tapered (step-length, its authority closing from +-15 cm at 1.15 m/s to "
-                          "+1 / -2 cm at 1.3 m/s); "
+                          "+1 / -2 cm at 1.3 m/s) or step-length-scheduled (step-length, the whole residual scaled "
+                          "from 1 at 1.0 m/s to 0.1 at 1.3 m/s); "
                           "--init-from a paper-space policy grows it into extended or push-off")
     run.add_argument("--wandb", choices=("offline", "disabled"), default="offline",
                      help="wandb run under the run dir, offline (default), or none")

@@ -301,3 +301,22 @@ def test_the_tapered_space_closes_the_forward_residual_between_its_commands():
     assert out.tolist() == pytest.approx([0.15, -0.15, half_ahead, half_rear, 0.01, -0.02, 0.01, -0.02], abs=1e-6)
     inside = torch.tensor([[0.03, 0.7, 0, 0, 0, 0]])  # within the caps: the action as it was
     assert torch.equal(ahead_capped(inside, torch.tensor([1.3]), bounds), inside)
+
+
+def test_the_scheduled_space_scales_the_whole_residual_with_the_command():
+    from research.algos.config import bounds_for
+    from research.algos.residual import fast_scaled
+
+    bounds = bounds_for("step-length-scheduled")  # 1 to 1.0 m/s, 0.1 from 1.3 m/s
+    a = torch.tensor([[0.5, 0.0, 0.0, -0.4, 0.2, 1.0]]).repeat(4, 1)
+    out = fast_scaled(a, torch.tensor([0.9, 1.15, 1.3, 1.5]), bounds)
+    assert torch.equal(out[0], a[0])
+    assert out[1].tolist() == pytest.approx((a[1] * 0.55).tolist(), abs=1e-6)
+    assert out[2].tolist() == pytest.approx((a[2] * 0.1).tolist(), abs=1e-6)
+    assert out[3].tolist() == pytest.approx(out[2].tolist(), abs=1e-6)
+    env = ExoBipedEnv(replace(CFG, target_speeds_mps=(1.0, 1.3, 1.0, 1.3)), seed=1)
+    layer = ResidualLayer(env.heights, bounds=bounds, symmetric=True)
+    obs = env.reset()
+    st = layer.initial_state(obs)
+    foot_x = lambda fwd: layer.act(obs, st, torch.tensor([[fwd, 0, 0, 0, 0, 0]] * 4))[2]["foot_target"][:, 0]  # noqa: E731
+    assert torch.allclose(foot_x(1.0) - foot_x(0.0), torch.tensor([0.15, 0.015, 0.15, 0.015]), atol=1e-5)
