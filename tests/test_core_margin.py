@@ -32,3 +32,25 @@ def test_each_condition_walks_its_own_seeds_and_a_residual_moves_the_gait(tmp_pa
     core, longer = rows
     assert core["fell"] == 0 and 0.8 < core["speed_mps"] < 1.1  # the core walks 0.96 m/s at 1.0 m/s
     assert longer["fell"] == 1 or longer["speed_mps"] != core["speed_mps"]
+
+
+def test_a_dithered_condition_moves_its_forward_residual_from_tick_to_tick(tmp_path):
+    assert core_margin.parse_condition("d:0,0,0,0,0,0~0.1") == ("d", [0.0] * 6, 0.1)
+    with pytest.raises(Exception, match="dither"):
+        core_margin.parse_condition("d:0,0,0,0,0,0~-1")
+    import torch
+
+    class Layer:  # records the actions it is given
+        def observe(self, obs, state):
+            return None, state
+
+        def act(self, obs, state, action):
+            self.seen = action
+            return action
+
+    layer = Layer()
+    c = core_margin.ConstantResidual(layer, torch.zeros(3, 6), torch.tensor([0.0, 0.1, 0.2]), seed=1)
+    first = c(None, None).clone()
+    second = c(None, None)
+    assert first[0].abs().sum() == 0 and (first[1:, 1:] == 0).all()
+    assert 0 < first[1, 0].abs() <= 0.1 and 0 < first[2, 0].abs() <= 0.2 and first[2, 0] != second[2, 0]

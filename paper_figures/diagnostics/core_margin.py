@@ -5,6 +5,10 @@ constant residual action, condition by condition (results.md, "held-fast-command
         [--seeds 10] [--seed 100] [--params FILE] [--condition NAME:A0,A1,A2,A3,A4,A5 ...]
         [--out FILE.json]
 
+A condition may end in ``~D`` (``NAME:A0,...,A5~D``): the forward component then also dithers,
+a fresh uniform draw in [-D, D] on every control tick and env (a generator seeded from
+``--seed``), as a policy's forward residual moves from tick to tick.
+
 Each condition is one constant action of the paper's action space (``ResidualBounds()``: the
 swing foot's forward / left / up target residual and the stance hip-y / hip-x / knee rates, each
 in [-1, 1] of its bound), applied on every control tick through the symmetric residual layer
@@ -37,26 +41,36 @@ class ConstantResidual:
     """A controller ``(obs, state) -> (action, state, raw)``: the core under a fixed residual
     action (B, 6) through the symmetric ``ResidualLayer``."""
 
-    def __init__(self, layer, action: torch.Tensor):
-        self.layer, self.action = layer, action
+    def __init__(self, layer, action: torch.Tensor, dither: torch.Tensor | None = None, seed: int = 0):
+        self.layer, self.action, self.dither = layer, action, dither
+        self.rng = torch.Generator().manual_seed(seed)
 
     def initial_state(self, obs):
         return self.layer.initial_state(obs)
 
     def __call__(self, obs, state):
         _, state = self.layer.observe(obs, state)
-        return self.layer.act(obs, state, self.action)
+        action = self.action
+        if self.dither is not None:  # the forward component moved from tick to tick
+            noise = 2.0 * torch.rand(action.shape[0], generator=self.rng) - 1.0
+            action = torch.cat([action[:, :1] + (self.dither * noise)[:, None], action[:, 1:]], -1)
+        return self.layer.act(obs, state, action)
 
 
-def parse_condition(text: str) -> tuple[str, list[float]]:
+def parse_condition(text: str) -> tuple[str, list[float]] | tuple[str, list[float], float]:
+    """``NAME:A0,...,A5`` -> (name, action); ``NAME:A0,...,A5~D`` -> (name, action, dither)."""
     name, sep, values = text.partition(":")
+    values, tilde, dither_text = values.partition("~")
     try:
         action = [float(v) for v in values.split(",")]
+        dither = float(dither_text) if tilde else 0.0
     except ValueError:
-        action = []
-    if not sep or not name or len(action) != 6 or not all(np.isfinite(action)):
-        raise argparse.ArgumentTypeError(f"a condition is NAME:A0,A1,A2,A3,A4,A5 (six finite numbers), got {text!r}")
-    return name, action
+        action, dither = [], 0.0
+    if (not sep or not name or len(action) != 6 or not all(np.isfinite(action)) or not np.isfinite(dither)
+            or dither < 0):
+        raise argparse.ArgumentTypeError(f"a condition is NAME:A0,A1,A2,A3,A4,A5 (six finite numbers), "
+                                         f"optionally ~D (a dither >= 0), got {text!r}")
+    return (name, action, dither) if tilde else (name, action)
 
 
 def margin(conditions, speed: float, seconds: float, seeds: int, seed0: int, params=None) -> list[dict]:
@@ -71,7 +85,10 @@ def margin(conditions, speed: float, seconds: float, seeds: int, seed0: int, par
     heights = [1.8] * n
     env, _, obs = start_trials("core-clipped", heights, [speed] * n, seed0, path="straight")
     layer = ResidualLayer(env.heights, "core-clipped", ResidualBounds(), symmetric=True, params=params)
-    action = torch.tensor([a for _, a in conditions for _ in range(seeds)], dtype=torch.float32)
+    action = torch.tensor([c[1] for c in conditions for _ in range(seeds)], dtype=torch.float32)
+    dithers = [c[2] if len(c) > 2 else 0.0 for c in conditions]
+    dither = (torch.tensor([d for d in dithers for _ in range(seeds)], dtype=torch.float32)
+              if any(dithers) else None)
     survival = Survival(heights)
     ticks = int(round(seconds / CONTROL_DT))
     k_from = int(round(SPEED_FROM_S / CONTROL_DT))
@@ -88,14 +105,14 @@ def margin(conditions, speed: float, seconds: float, seeds: int, seed0: int, par
             x_from[:] = x
         x_last[:] = x
 
-    trial_loop(env, ConstantResidual(layer, action), obs, ticks, on_step, "core margin", progress=True)
+    trial_loop(env, ConstantResidual(layer, action, dither, seed0), obs, ticks, on_step, "core margin", progress=True)
     env.close()
     return _rows(conditions, seeds, survival.fell_at, x_last, x_from, seconds, touches, first_touch)
 
 
 def _rows(conditions, seeds, fell_at, last_x, x_from, seconds, touches=None, first_touch=None) -> list[dict]:
     out = []
-    for c, (name, action) in enumerate(conditions):
+    for c, (name, action, *dither) in enumerate(conditions):
         sl = slice(c * seeds, (c + 1) * seeds)
         f = np.asarray(fell_at[sl], float)
         alive = np.isnan(f)
@@ -103,6 +120,8 @@ def _rows(conditions, seeds, fell_at, last_x, x_from, seconds, touches=None, fir
         out.append({"name": name, "action": action, "fell": int((~alive).sum()),
                     "fell_at_s": [round(float(t), 2) for t in f[~alive]],
                     "speed_mps": round(float(v.mean()), 4) if v.size else None})
+        if dither:
+            out[-1]["dither"] = dither[0]
         if touches is not None:  # control steps with a leg touching the other, before any fall
             t0 = np.asarray(first_touch[sl], float)
             out[-1].update(touch_steps=[int(t) for t in touches[sl]],
@@ -118,7 +137,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=100)
     ap.add_argument("--params", type=Path, default=None, help="a core parameter file (default: the committed one)")
     ap.add_argument("--condition", type=parse_condition, action="append", default=None,
-                    help="NAME:A0,...,A5, repeatable (default: " + " ".join(DEFAULT_CONDITIONS) + ")")
+                    help="NAME:A0,...,A5[~D], repeatable (default: " + " ".join(DEFAULT_CONDITIONS) + ")")
     ap.add_argument("--out", type=Path, default=None, help="write the rows as JSON here")
     a = ap.parse_args(argv)
     if not (a.seconds > SPEED_FROM_S and a.seeds >= 1 and np.isfinite(a.speed) and a.speed > 0):
