@@ -73,7 +73,8 @@ def parse_condition(text: str) -> tuple[str, list[float]] | tuple[str, list[floa
     return (name, action, dither) if tilde else (name, action)
 
 
-def margin(conditions, speed: float, seconds: float, seeds: int, seed0: int, params=None) -> list[dict]:
+def margin(conditions, speed: float, seconds: float, seeds: int, seed0: int, params=None,
+           foot_filter_s: float = 0.0) -> list[dict]:
     """One dict per condition: ``name``, ``action``, ``fell`` (of ``seeds``), ``fell_at_s`` and the
     survivors' mean forward speed after ``SPEED_FROM_S`` s (m/s)."""
     from research.algos.residual import ResidualBounds, ResidualLayer
@@ -84,7 +85,8 @@ def margin(conditions, speed: float, seconds: float, seeds: int, seed0: int, par
     n = len(conditions) * seeds
     heights = [1.8] * n
     env, _, obs = start_trials("core-clipped", heights, [speed] * n, seed0, path="straight")
-    layer = ResidualLayer(env.heights, "core-clipped", ResidualBounds(), symmetric=True, params=params)
+    layer = ResidualLayer(env.heights, "core-clipped", ResidualBounds(foot_filter_s=foot_filter_s), symmetric=True,
+                          params=params)
     action = torch.tensor([c[1] for c in conditions for _ in range(seeds)], dtype=torch.float32)
     dithers = [c[2] if len(c) > 2 else 0.0 for c in conditions]
     dither = (torch.tensor([d for d in dithers for _ in range(seeds)], dtype=torch.float32)
@@ -138,10 +140,13 @@ def main(argv=None) -> int:
     ap.add_argument("--params", type=Path, default=None, help="a core parameter file (default: the committed one)")
     ap.add_argument("--condition", type=parse_condition, action="append", default=None,
                     help="NAME:A0,...,A5[~D], repeatable (default: " + " ".join(DEFAULT_CONDITIONS) + ")")
+    ap.add_argument("--foot-filter-s", type=float, default=0.0,
+                    help="low-pass the foot residual with this time constant (s; ResidualBounds.foot_filter_s)")
     ap.add_argument("--out", type=Path, default=None, help="write the rows as JSON here")
     a = ap.parse_args(argv)
-    if not (a.seconds > SPEED_FROM_S and a.seeds >= 1 and np.isfinite(a.speed) and a.speed > 0):
-        ap.error(f"need --seconds > {SPEED_FROM_S}, --seeds >= 1 and a positive --speed")
+    if not (a.seconds > SPEED_FROM_S and a.seeds >= 1 and np.isfinite(a.speed) and a.speed > 0
+            and np.isfinite(a.foot_filter_s) and a.foot_filter_s >= 0):
+        ap.error(f"need --seconds > {SPEED_FROM_S}, --seeds >= 1, a positive --speed and --foot-filter-s >= 0")
     params = None
     if a.params is not None:
         if not a.params.is_file():
@@ -151,8 +156,9 @@ def main(argv=None) -> int:
 
         params = load_params("core-clipped", a.params)
     conditions = a.condition or [parse_condition(c) for c in DEFAULT_CONDITIONS]
-    rows = margin(conditions, a.speed, a.seconds, a.seeds, a.seed, params)
+    rows = margin(conditions, a.speed, a.seconds, a.seeds, a.seed, params, a.foot_filter_s)
     text = json.dumps({"speed_cmd": a.speed, "seconds": a.seconds, "seed0": a.seed, "seeds": a.seeds,
+                       "foot_filter_s": a.foot_filter_s,
                        "conditions": rows}, indent=1)
     if a.out is not None:
         a.out.parent.mkdir(parents=True, exist_ok=True)

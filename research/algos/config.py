@@ -123,6 +123,12 @@ class ResidualBounds:
     action space the extended one (8 components)."""
     stance_ankle_nm: float = 0.0
     """Stance ankle-y torque residual (N m), every tick (the extended action space)."""
+    foot_filter_s: float = 0.0
+    """> 0: the swing foot's residual (its three components) passes a first-order low-pass filter
+    of this time constant (s) before it moves the target, as legged robots' policies have their
+    actions smoothed: the core's 1.3 m/s gait falls under a foot target that moves +-3 cm from
+    tick to tick (5 of 10) and walks under +-0.75 cm (paper_figures/results.md, "core-dither").
+    0: the paper's, the action as it is."""
     foot_held: bool = False
     """The swing foot's residual is decided once per step: the policy's foot action at the tick
     of lift-off is held to touchdown (``ResidualLayer.act``), as the local method's step decision

@@ -165,6 +165,8 @@ class LayerState:
     None: not held)."""
     holding: torch.Tensor | None = None
     """(B,) bool: the swing is under way and ``foot_hold`` stands in for the policy's foot action."""
+    foot_filtered: torch.Tensor | None = None
+    """(B, 3) the low-passed foot action (``ResidualBounds.foot_filter_s``; None: not filtered)."""
 
     @property
     def gait(self) -> gait.GaitState:
@@ -244,7 +246,8 @@ class ResidualLayer:
                           history=first[:, None].expand(-1, HISTORY_FRAMES, -1).clone(),
                           core_raw=torch.zeros(self.batch, RAW_SIZE),
                           foot_hold=torch.zeros(self.batch, 3) if held else None,
-                          holding=torch.zeros(self.batch, dtype=torch.bool) if held else None)
+                          holding=torch.zeros(self.batch, dtype=torch.bool) if held else None,
+                          foot_filtered=torch.zeros(self.batch, 3) if self.bounds.foot_filter_s > 0 else None)
 
     def reset_where(self, state: LayerState, mask: torch.Tensor, obs: TensorDict) -> LayerState:
         """Fresh state for the envs in ``mask`` (B,) bool (the env reset them)."""
@@ -254,6 +257,8 @@ class ResidualLayer:
         if self.bounds.foot_held:
             held = dict(foot_hold=torch.where(m[:, None], fresh.foot_hold, state.foot_hold),
                         holding=torch.where(m, fresh.holding, state.holding))
+        if self.bounds.foot_filter_s > 0:
+            held["foot_filtered"] = torch.where(m[:, None], fresh.foot_filtered, state.foot_filtered)
         return LayerState(core=self.core.reset_where(state.core, m, obs),
                           history=torch.where(m[:, None, None], fresh.history, state.history),
                           core_raw=torch.where(m[:, None], fresh.core_raw, state.core_raw), **held)
@@ -291,6 +296,14 @@ class ResidualLayer:
             action = fast_scaled(action, obs["target_speed"][:, 0], self.bounds)
         if action is not None and self.bounds.foot_held:  # the lift-off's foot action, to touchdown
             action = torch.cat([torch.where(state.holding[:, None], state.foot_hold, action[:, :3]), action[:, 3:]], -1)
+        filtered = {}
+        if self.bounds.foot_filter_s > 0:  # the foot's target smoothed over ticks
+            foot = state.foot_filtered
+            if action is not None:
+                k = CONTROL_DT / (self.bounds.foot_filter_s + CONTROL_DT)
+                foot = foot + k * (action[:, :3].clamp(-1.0, 1.0) - foot)
+                action = torch.cat([foot, action[:, 3:]], -1)
+            filtered = dict(foot_filtered=foot)
         residual = None if action is None else to_residual(action, self.bounds)
         core_state = state.core
         if self.steer > 0:
@@ -301,7 +314,8 @@ class ResidualLayer:
             lift = raw["liftoff"].reshape(-1)
             foot = state.foot_hold if action is None else torch.where(lift[:, None], action[:, :3], state.foot_hold)
             held = dict(foot_hold=foot, holding=(state.holding | lift) & ~raw["touchdown"].reshape(-1))
-        return command, LayerState(core=core_state, history=state.history, core_raw=_core_raw(raw, obs), **held), raw
+        return command, LayerState(core=core_state, history=state.history, core_raw=_core_raw(raw, obs), **held,
+                                   **filtered), raw
 
 
 def state_fields(state: LayerState) -> dict:
@@ -309,6 +323,8 @@ def state_fields(state: LayerState) -> dict:
     out = {"history": state.history, "core_raw": state.core_raw}
     if state.foot_hold is not None:
         out.update(foot_hold=state.foot_hold, holding=state.holding)
+    if state.foot_filtered is not None:
+        out["foot_filtered"] = state.foot_filtered
     for f in fields(ControllerState):
         value = getattr(state.core, f.name)
         if f.name == "gait":
@@ -322,4 +338,4 @@ def state_from_fields(d: dict) -> LayerState:
     g = gait.GaitState(**{k.split(".", 1)[1]: v for k, v in d.items() if k.startswith("gait.")})
     core = ControllerState(gait=g, **{f.name: d.get(f.name) for f in fields(ControllerState) if f.name != "gait"})
     return LayerState(core=core, history=d["history"], core_raw=d["core_raw"], foot_hold=d.get("foot_hold"),
-                      holding=d.get("holding"))
+                      holding=d.get("holding"), foot_filtered=d.get("foot_filtered"))

@@ -320,3 +320,29 @@ def test_the_scheduled_space_scales_the_whole_residual_with_the_command():
     st = layer.initial_state(obs)
     foot_x = lambda fwd: layer.act(obs, st, torch.tensor([[fwd, 0, 0, 0, 0, 0]] * 4))[2]["foot_target"][:, 0]  # noqa: E731
     assert torch.allclose(foot_x(1.0) - foot_x(0.0), torch.tensor([0.15, 0.015, 0.15, 0.015]), atol=1e-5)
+
+
+def test_the_foot_filter_low_passes_the_foot_residual_and_resets_with_the_env():
+    bounds = ResidualBounds(foot_m=(0.15, 0.0, 0.0), foot_filter_s=0.1)
+    env = ExoBipedEnv(CFG, seed=1)
+    layer = ResidualLayer(env.heights, bounds=bounds, symmetric=True)
+    plain = ResidualLayer(env.heights, bounds=replace(bounds, foot_filter_s=0.0), symmetric=True)
+    obs = env.reset()
+    st = layer.initial_state(obs)
+    assert torch.equal(st.foot_filtered, torch.zeros(4, 3))
+    base = plain.act(obs, plain.initial_state(obs), torch.zeros(4, 6))[2]["foot_target"][:, 0]
+    step = torch.tensor([[1.0, 0, 0, 0.5, 0, 0]] * 4)
+    k = 0.02 / (0.1 + 0.02)
+    _, st1, raw = layer.act(obs, st, step)
+    assert torch.allclose(st1.foot_filtered[:, 0], torch.full((4,), k))
+    assert torch.allclose(raw["foot_target"][:, 0] - base, torch.full((4,), 0.15 * k), atol=1e-5)
+    _, st2, _ = layer.act(obs, st1, step)
+    assert torch.allclose(st2.foot_filtered[:, 0], torch.full((4,), k + k * (1 - k)))
+    _, same, _ = layer.act(obs, st2, None)  # the core alone: the filter holds
+    assert torch.equal(same.foot_filtered, st2.foot_filtered)
+    mask = torch.tensor([True, False, True, False])
+    reset = layer.reset_where(st2, mask, obs)
+    assert (reset.foot_filtered[mask] == 0).all() and torch.equal(reset.foot_filtered[~mask], st2.foot_filtered[~mask])
+    from research.algos.residual import state_fields, state_from_fields
+
+    assert torch.equal(state_from_fields(state_fields(st2)).foot_filtered, st2.foot_filtered)
