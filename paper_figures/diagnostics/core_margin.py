@@ -2,12 +2,13 @@
 constant residual action, condition by condition (results.md, "held-fast-command").
 
     .venv/bin/python paper_figures/diagnostics/core_margin.py [--speed 1.3] [--seconds 60]
-        [--seeds 10] [--seed 100] [--params FILE] [--condition NAME:A0,A1,A2,A3,A4,A5 ...]
-        [--out FILE.json]
+        [--seeds 10] [--seed 100] [--params FILE] [--condition NAME:A0,A1,A2,A3,A4,A5[~D] ...]
+        [--foot-filter-s T] [--out FILE.json]
 
 A condition may end in ``~D`` (``NAME:A0,...,A5~D``): the forward component then also dithers,
 a fresh uniform draw in [-D, D] on every control tick and env (a generator seeded from
-``--seed``), as a policy's forward residual moves from tick to tick.
+``--seed``), as a policy's forward residual moves from tick to tick. ``--foot-filter-s T``
+low-passes the foot residual before it moves the target (``ResidualBounds.foot_filter_s``).
 
 Each condition is one constant action of the paper's action space (``ResidualBounds()``: the
 swing foot's forward / left / up target residual and the stance hip-y / hip-x / knee rates, each
