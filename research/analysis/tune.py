@@ -70,6 +70,7 @@ SEARCH_SPACE = {
     "ik_damping": (0.003, 0.1, True),
     "midstance_speed_ratio": (0.5, 1.1, False),
     "max_rear_placement_m": (0.0, 0.08, False),
+    "step_feedback_s": (0.0, 0.2, False),
     "lateral_energy": (-0.2, -0.005, False),
     "gait.swing_s": (0.25, 0.5, False),
     "gait.ds_base_s": (0.02, 0.2, False),

@@ -170,6 +170,17 @@ class CoreParams:
     forward energy, the foot goes behind the COM by Eq. 16 continued to that side
     (``foot_placement.placement_deficit``), at most this far (m): speed feedback in the placement
     of a gait whose target is otherwise clamped at the COM on every step."""
+    step_feedback_s: float = 0.0
+    """Correction (0: off): step-to-step speed feedback on the forward target, K (s): at each
+    lift-off the foot's target moves K (e - e_slow) forward for the whole swing, e the forward
+    COM speed minus the speed regulation's reference (the command where it is off) and e_slow e
+    low-passed over ``step_feedback_filter_s``: a body faster than it has walked lately steps
+    further ahead, a slower one less far, as Raibert's placement and the H-LIP stepping
+    controller (Xiong and Ames 2021) correct each step from the one before, about the gait as it
+    walks rather than the command. Eq. 17's target is clamped at the COM at every touchdown, so
+    without it no step corrects the last (paper_figures/results.md, "core-dither")."""
+    step_feedback_filter_s: float = 2.0
+    """The low-pass time constant of ``step_feedback_s``'s slow speed error (s)."""
     placement_bound_fade_from_mps: float = 0.0
     """0: ``max_forward_placement_m`` bounds Eq. 17 at every command. Otherwise the bound acts
     fully at commands up to this speed and fades out linearly to ``placement_bound_fade_to_mps``,
@@ -239,8 +250,14 @@ class CoreParams:
         lo, hi = d.get("placement_bound_fade_from_mps", 0.0), d.get("placement_bound_fade_to_mps", 0.0)
         if lo and not hi > lo:
             raise ValueError(f"placement_bound_fade_to_mps ({hi}) must exceed placement_bound_fade_from_mps ({lo})")
+        k, tau = d.get("step_feedback_s", 0.0), d.get("step_feedback_filter_s", 2.0)
+        if not (k >= 0 and tau > 0):
+            raise ValueError(f"step_feedback_s ({k}) must be >= 0 and step_feedback_filter_s ({tau}) > 0")
         return CoreParams(**d)
 
+
+MAX_STEP_FEEDBACK_M = 0.1
+"""Bound on ``CoreParams.step_feedback_s``'s offset of the forward target (m)."""
 
 MAX_TORSO_LEAN_RAD = 0.35
 """Bound on the torso lean of ``CoreParams.torso_lean_rad`` (rad, about 20 degrees)."""
@@ -349,6 +366,10 @@ class ControllerState:
     the forward COM speed at reset."""
     speed_int: torch.Tensor | None = None
     """(B,) the speed regulation's integral offset (``speed.integral``), m/s: 0 at reset."""
+    speed_err_slow: torch.Tensor | None = None
+    """(B,) the low-passed speed error of ``CoreParams.step_feedback_s``, m/s: 0 at reset."""
+    step_offset: torch.Tensor | None = None
+    """(B,) the forward target's step feedback held since the last lift-off, m: 0 at reset."""
 
 
 def _held(state: ControllerState, batch: int, dtype) -> torch.Tensor:
@@ -520,6 +541,8 @@ class CoreController:
         self._placement_cap = bool((p.max_forward_placement_m > 0).any())
         """Whether any env bounds Eq. 17's forward target (the parameters are fixed)."""
         self._rear_placement = bool((p.max_rear_placement_m > 0).any())
+        self._step_feedback = bool((torch.as_tensor(p.step_feedback_s) > 0).any())
+        """Whether any env corrects its forward target from step to step (the parameters are fixed)."""
         """Whether any env continues Eq. 16 behind the COM (the parameters are fixed)."""
         self.compiled = compile
         self._tick_fn = torch.compile(self._tick, dynamic=False) if compile else self._tick
@@ -532,7 +555,9 @@ class CoreController:
         return ControllerState(gait=gait.GaitState.initial(self.batch), q_des=q.clone(), liftoff_xf=z3,
                                heading=torch.zeros(self.batch, dtype=self.dtype), step=z3.clone(),
                                speed_ref=sp.launch_reference(forward_speed, obs["target_speed"][:, 0].to(self.dtype)),
-                               speed_avg=forward_speed.clone(), speed_int=torch.zeros_like(forward_speed))
+                               speed_avg=forward_speed.clone(), speed_int=torch.zeros_like(forward_speed),
+                               speed_err_slow=torch.zeros_like(forward_speed),
+                               step_offset=torch.zeros_like(forward_speed))
 
     def reset_where(self, state: ControllerState, mask: torch.Tensor, obs: TensorDict) -> ControllerState:
         """Fresh state for the envs in ``mask`` (B,) bool, e.g. after the env reset them."""
@@ -547,6 +572,9 @@ class CoreController:
             speed_ref=fresh.speed_ref if state.speed_ref is None else torch.where(m, fresh.speed_ref, state.speed_ref),
             speed_avg=fresh.speed_avg if state.speed_avg is None else torch.where(m, fresh.speed_avg, state.speed_avg),
             speed_int=fresh.speed_int if state.speed_int is None else torch.where(m, fresh.speed_int, state.speed_int),
+            speed_err_slow=(fresh.speed_err_slow if state.speed_err_slow is None
+                            else torch.where(m, fresh.speed_err_slow, state.speed_err_slow)),
+            step_offset=fresh.step_offset if state.step_offset is None else torch.where(m, fresh.step_offset, state.step_offset),
         )
 
     # ---- the tick -----------------------------------------------------------------------------
@@ -569,7 +597,8 @@ class CoreController:
         action, new_state, raw = self._tick_fn(inputs, gait_state, state.q_des, state.liftoff_xf, state.heading,
                                                held_step=_held(state, self.batch, self.dtype),
                                                speed_ref=state.speed_ref, speed_avg=state.speed_avg,
-                                               speed_int=state.speed_int, **r)
+                                               speed_int=state.speed_int, speed_err_slow=state.speed_err_slow,
+                                               step_offset=state.step_offset, **r)
         new_state = ControllerState(gait=gait.GaitState(**new_state.pop("gait")), **new_state)
         return TensorDict(action, batch_size=[self.batch]), new_state, raw
 
@@ -578,7 +607,8 @@ class CoreController:
               stance_qd_residual: torch.Tensor | None = None, held_step: torch.Tensor | None = None,
               swing_s_residual: torch.Tensor | None = None, stance_ankle: torch.Tensor | None = None,
               step: torch.Tensor | None = None, speed_ref: torch.Tensor | None = None,
-              speed_avg: torch.Tensor | None = None, speed_int: torch.Tensor | None = None):
+              speed_avg: torch.Tensor | None = None, speed_int: torch.Tensor | None = None,
+              speed_err_slow: torch.Tensor | None = None, step_offset: torch.Tensor | None = None):
         """The tick on plain tensors: the observations ``_OBS_KEYS`` (and ``contact_force``
         with ``heading_hold``), the state's fields and the residual's (None: none); returns the
         action's, the new state's (``gait`` a dict of the GaitState's fields) and the raw
@@ -606,12 +636,15 @@ class CoreController:
         if any(self._speed.values()):  # what the schedules read, once for the tick
             f = replace(f, speed_sched=sp.schedule_reference(f.speed_ref, f.speed_int, self.p.speed))
         g_state, swing_s, held_step = self._phase(f, state, swing_s_residual, held_step, step)
+        if self._step_feedback:  # the forward target's step-to-step correction, decided at lift-off
+            speed_err_slow, step_offset = self._step_feedback_update(f, g_state, speed_err_slow, step_offset)
         f = self._with_kinematics(f, state, g_state)
         stance, swing_side, single = g_state.stance, g_state.swing, g_state.swinging()
         q_p, pend = self._pendulum(f, stance, single)
         # Swing leg command first: its hip reaction on the torso is cancelled by the stance hip.
         swing_cmd, xf_target, q_des_swing, xf_now, xf_traj, xf_model = self._swing(
-            f, state, g_state, q_p, swing_s, foot_residual, held_step if step is not None else None)
+            f, state, g_state, q_p, swing_s, foot_residual, held_step if step is not None else None,
+            step_offset if self._step_feedback else None)
         stance_cmd, hip_tau = self._stance_leg(f, state, g_state, pend, swing_cmd, stance_qd_residual, stance_ankle)
         hold = self._trailing_hold(f, state, swing_side)
         other = {k: torch.where(single[:, None], swing_cmd[k], hold[k]) for k in hold}
@@ -626,7 +659,8 @@ class CoreController:
                          heading=state.heading, step=held_step,
                          speed_ref=speed_ref if f.speed_ref is None else f.speed_ref,
                          speed_avg=speed_avg if f.speed_avg is None else f.speed_avg,
-                         speed_int=speed_int if f.speed_int is None else f.speed_int)
+                         speed_int=speed_int if f.speed_int is None else f.speed_int,
+                         speed_err_slow=speed_err_slow, step_offset=step_offset)
         f32 = torch.float32
         action = {
             "q_target": cmd["q"].clamp(self.q_low, self.q_high).to(f32),
@@ -853,7 +887,20 @@ class CoreController:
         halves = [{f.name: getattr(both, f.name)[k * B:(k + 1) * B] for f in fields(both)} for k in (0, 1)]
         return type(both)(**halves[0]), type(both)(**halves[1])
 
-    def _swing(self, f: "_Frame", state, g_state, q_p, swing_s, foot_residual=None, step=None):
+    def _step_feedback_update(self, f: "_Frame", g_state, err_slow, offset):
+        """``CoreParams.step_feedback_s``: the slow speed error after this tick, and the forward
+        offset (m), set at this tick's lift-off and held otherwise."""
+        p = self.p
+        ref = f.speed_ref if f.speed_ref is not None else f.speed_cmd
+        err = sp.forward_speed(f.com_vel, f.cy, f.sy) - ref
+        if err_slow is None:
+            err_slow, offset = torch.zeros_like(err), torch.zeros_like(err)
+        new = (p.step_feedback_s * (err - err_slow)).clamp(-MAX_STEP_FEEDBACK_M, MAX_STEP_FEEDBACK_M)
+        offset = torch.where(g_state.liftoff, new, offset)
+        err_slow = err_slow + self.dt / (p.step_feedback_filter_s + self.dt) * (err - err_slow)
+        return err_slow, offset
+
+    def _swing(self, f: "_Frame", state, g_state, q_p, swing_s, foot_residual=None, step=None, step_offset=None):
         """Swing-leg command: Eq. 17 target (plus the foot residual, heading frame, and the held
         step decision's angle and clearance timing, ``Residual.step``), a clearance trajectory
         in X_f, Eq. 26 velocities."""
@@ -884,6 +931,8 @@ class CoreController:
             lateral = sign * torch.maximum(sign * place[:, 1], sign * stance_lateral + p.min_foot_separation_m)
             place = torch.stack([place[:, 0], lateral], -1)
         depth = -p.touchdown_depth_m
+        if step_offset is not None:  # the step-to-step correction, ahead of the clamped target
+            place = torch.stack([place[:, 0] + step_offset, place[:, 1]], -1)
         if foot_residual is not None:
             place = place + foot_residual[:, :2]
             depth = depth + foot_residual[:, 2]

@@ -499,3 +499,42 @@ def test_swing_retraction_adds_the_end_velocitys_hermite_term():
     (d1,) = torch.autograd.grad(hh.sum(), t, create_graph=True)
     (d2,) = torch.autograd.grad(d1.sum(), t)
     assert hh.detach().abs().max() < 1e-12 and d1.detach().tolist() == [0.0, 1.0] and d2.abs().max() < 1e-12
+
+
+def test_step_feedback_holds_its_forward_offset_through_the_swing():
+    """With ``step_feedback_s`` the swing's forward target moves by the offset held since lift-off
+    (the lateral target and the height stay); 0 (the default) is the plain controller to the bit."""
+    from dataclasses import replace
+
+    ctrl, obs, state = _single_support_obs(0.0)
+    obs["contact"][0, int(state.gait.swing[0])] = 0.0  # no touchdown at this tick
+    held = replace(state, step_offset=torch.full((1,), 0.04, dtype=state.step_offset.dtype))
+    a_plain, _, plain = CoreController([1.8], ctrl.params)(obs, held)
+    a_ref, _, _ = CoreController([1.8], ctrl.params)(obs, state)
+    assert all(torch.equal(a_plain[k], a_ref[k]) for k in a_ref.keys())  # off: the held offset is inert
+    fb = CoreController([1.8], replace(ctrl.params, step_feedback_s=0.1))
+    _, s_fb, raw = fb(obs, held)
+    assert float(s_fb.step_offset[0]) == pytest.approx(0.04)  # no lift-off at this tick: held
+    c, s = torch.cos(s_fb.heading[0]), torch.sin(s_fb.heading[0])
+    d = raw["foot_target"][0] - plain["foot_target"][0]
+    assert float(c * d[0] + s * d[1]) == pytest.approx(0.04, abs=1e-5)
+    assert abs(float(-s * d[0] + c * d[1])) < 1e-5 and abs(float(d[2])) < 1e-6
+
+
+def test_step_feedback_sets_its_offset_at_lift_off_from_the_fast_speed_error():
+    from dataclasses import replace
+    from types import SimpleNamespace
+
+    ctrl = CoreController([1.8, 1.8, 1.8], replace(load_params(), step_feedback_s=0.2, step_feedback_filter_s=1.0))
+    one = torch.ones(3, dtype=ctrl.dtype)
+    f = SimpleNamespace(speed_ref=1.2 * one, speed_cmd=1.3 * one, cy=one, sy=0 * one,
+                        com_vel=torch.tensor([[1.3, 0, 0], [1.0, 0, 0], [3.0, 0, 0]], dtype=ctrl.dtype))
+    g = SimpleNamespace(liftoff=torch.tensor([True, False, True]))
+    slow, offset = ctrl._step_feedback_update(f, g, torch.full((3,), 0.05, dtype=ctrl.dtype), 0.01 * one)
+    err = torch.tensor([0.1, -0.2, 1.8], dtype=ctrl.dtype)  # speed minus the regulation's reference
+    assert offset.tolist() == pytest.approx([0.2 * (0.1 - 0.05), 0.01, 0.1], abs=1e-6)  # at lift-off, held, bounded
+    k = ctrl.dt / (1.0 + ctrl.dt)
+    for bad in ({"step_feedback_s": -0.1}, {"step_feedback_filter_s": 0.0}):
+        with pytest.raises(ValueError, match="step_feedback"):
+            CoreParams.from_dict(bad)
+    assert slow.tolist() == pytest.approx((0.05 + k * (err - 0.05)).tolist(), abs=1e-6)
