@@ -166,13 +166,13 @@ UNMEASURED_LANDING_ERROR_M = 0.3
 def evaluate(params, seconds: float, seeds: int, speed: float = 1.0, seed0: int = 0, push: Push | None = None,
              placement_weight: float = 0.0, fall_weight: float = 0.0, torso_weight: float = 0.0,
              landing_weight: float = 0.0, speed_weight: float = 0.5, max_cadence: float = 140.0,
-             payload_kg: float = 0.0):
+             payload_kg: float = 0.0, foot_dither_m: float = 0.0):
     """The objective of one candidate (see module docstring) and its trial's summary; for a
     list of candidates, a list of (cost, summary), all walked in one batch. With a ``push``,
     or a ``payload_kg`` on the backpack, the cost is the fraction of seeds that fell."""
     many = isinstance(params, (list, tuple))
     trial = Trial("core-clipped", 1.8, speed, seconds, seeds, push=push, seed0=seed0, settle_s=SETTLE_S,
-                  params=list(params) if many else params, payload_kg=payload_kg)
+                  params=list(params) if many else params, payload_kg=payload_kg, foot_dither_m=foot_dither_m)
     res = run_walk(trial, progress=False, stop_when_all_fell=True)
     score = (lambda r: r["falls"] / seeds) if push is not None or payload_kg > 0 else (
         lambda r: _cost(r, seconds, speed, placement_weight, fall_weight, torso_weight, landing_weight,
@@ -202,13 +202,14 @@ def _cost(res: dict, seconds: float, speed: float, placement_weight: float = 0.0
 
 
 def _candidate_costs(candidates, seconds, seeds, seed0, speeds, pushes, placement_weight, fall_weight,
-                     torso_weight, landing_weight=0.0, speed_weight=0.5, max_cadence=140.0, payloads=()):
+                     torso_weight, landing_weight=0.0, speed_weight=0.5, max_cadence=140.0, payloads=(),
+                     foot_dither_m=0.0):
     """Each candidate's cost (module docstring; averaged over ``speeds``, plus one fall
     fraction per push and per payload) and its first speed's trial summary with every
     walking trial's falls."""
     per_speed = [evaluate(candidates, seconds, seeds, speed=v, seed0=seed0, placement_weight=placement_weight,
                           fall_weight=fall_weight, torso_weight=torso_weight, landing_weight=landing_weight,
-                          speed_weight=speed_weight, max_cadence=max_cadence)
+                          speed_weight=speed_weight, max_cadence=max_cadence, foot_dither_m=foot_dither_m)
                  for v in speeds]
     per_push = [evaluate(candidates, seconds, seeds, seed0=seed0, push=Push(f, d, start_s=PUSH_START_S))
                 for f, d in pushes]
@@ -229,13 +230,17 @@ def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: 
          search: tuple[str, ...] | None = None, placement_weight: float = 0.0, fall_weight: float = 0.0,
          torso_weight: float = 0.0, confirm_seeds: int = 0, landing_weight: float = 0.0,
          speed_weight: float = 0.5, max_cadence: float = MAX_CADENCE_PER_MIN,
-         payloads: tuple[float, ...] = ()) -> dict:
+         payloads: tuple[float, ...] = (), foot_dither_m: float = 0.0) -> dict:
     """Run CMA-ES from the current parameter file (or the defaults); return the best cost and parameters.
 
     A candidate's cost is the mean of its costs at the commanded ``speeds``, plus, for each
     (force N, direction rad) of ``pushes``, the fraction of its seeds that fall after a 0.1 s
     push at 1 m/s (at 4 s + 0.07 s per seed, within the trial), and for each mass (kg) of
-    ``payloads`` the fraction that fall at 1 m/s with it on the backpack. Each generation
+    ``payloads`` the fraction that fall at 1 m/s with it on the backpack. ``foot_dither_m`` > 0
+    walks the speeds' trials with the swing foot's forward target dithered by up to that much on
+    every tick (``walking.ForwardDither``): the candidates are scored for the margin a feedback
+    residual needs (robust tuning, as Wang, Fleet and Hertzmann 2010 optimised walking
+    controllers under noise). Each generation
     walks all its candidates and seeds in one batch per speed, push and payload. ``search`` names the
     SEARCH_SPACE entries to vary (default: all); the others keep the starting file's values.
     ``placement_weight`` adds that weight times the fraction of touchdowns at which Eq. 17's
@@ -273,7 +278,8 @@ def tune(generations: int = 40, popsize: int = 12, seconds: float = 6.0, seeds: 
     t0 = time.time()
     trials = dict(seconds=seconds, speeds=speeds, pushes=pushes, placement_weight=placement_weight,
                   fall_weight=fall_weight, torso_weight=torso_weight, landing_weight=landing_weight,
-                  speed_weight=speed_weight, max_cadence=max_cadence, payloads=tuple(payloads))
+                  speed_weight=speed_weight, max_cadence=max_cadence, payloads=tuple(payloads),
+                  foot_dither_m=foot_dither_m)
 
     def log(writer, gen, k, cost, res, params):
         surv = np.mean([seconds if v is None else v for v in res["fell_at_s"]])

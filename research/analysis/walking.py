@@ -123,6 +123,10 @@ class Trial:
     """initial forward torso speed, m/s, or the command if lower; None: the command"""
     payload_kg: float = 0.0
     """mass added to every env's backpack, kg (``EnvConfig.payload_kg``)"""
+    foot_dither_m: float = 0.0
+    """core controllers: the swing foot's forward target moved by a fresh uniform draw in
+    [-foot_dither_m, foot_dither_m] on every control tick and env (``ForwardDither``), as a
+    feedback policy's residual moves it; 0: none"""
 
     def groups(self) -> int | None:
         """K, the number of groups, or None for a trial of one."""
@@ -136,6 +140,35 @@ class Trial:
         """The field ``name`` for each group (a single value repeated)."""
         v = getattr(self, name)
         return list(v) if isinstance(v, (list, tuple)) else [v] * (self.groups() or 1)
+
+
+class ForwardDither:
+    """A core controller whose swing-foot forward target moves by a fresh uniform draw in
+    [-amplitude_m, amplitude_m] on every tick and env (``Trial.foot_dither_m``; a generator seeded
+    with ``seed``): the core's margin for a residual that moves from tick to tick
+    (paper_figures/results.md, "core-dither")."""
+
+    def __init__(self, core, amplitude_m: float, seed: int = 0):
+        from research.control.core import CoreController
+
+        if not isinstance(core, CoreController):
+            raise ValueError("a foot dither moves a core controller's target: core-clipped or raw-core only")
+        self.core, self.amplitude_m = core, float(amplitude_m)
+        self.rng = torch.Generator().manual_seed(seed)
+
+    def __getattr__(self, name):
+        return getattr(self.core, name)
+
+    def initial_state(self, obs):
+        return self.core.initial_state(obs)
+
+    def __call__(self, obs, state):
+        from research.control.core import Residual
+
+        b = self.core.batch
+        foot = torch.zeros(b, 3)
+        foot[:, 0] = self.amplitude_m * (2.0 * torch.rand(b, generator=self.rng) - 1.0)
+        return self.core(obs, state, Residual(foot=foot, stance_qd=torch.zeros(b, 3)))
 
 
 def start_trials(controller: str, heights, speeds, seed0: int = 0, checkpoint=None, params_path=None, params=None,
@@ -427,6 +460,8 @@ def run_walk(trial: Trial | None = None, *fields_, progress: bool = True, log_pa
     env, ctrl, obs = start_trials(trial.controller, heights, speeds, trial.seed0, trial.checkpoint, trial.params_path,
                                   params, trial.launch_speed_mps, path=trial.path,
                                   lookahead_m=PATH_LOOKAHEAD_M if trial.path else 0.0, payload_kg=trial.payload_kg)
+    if trial.foot_dither_m > 0:
+        ctrl = ForwardDither(ctrl, trial.foot_dither_m, trial.seed0)
     launch = env.config.init_forward_speed_mps[0]
     group_pushes = trial.per_group("push")
     for g, push in enumerate(group_pushes):

@@ -110,7 +110,8 @@ def cmd_tune_core(args: argparse.Namespace) -> int:
                       placement_weight=args.placement_weight, fall_weight=args.fall_weight,
                       torso_weight=args.torso_weight, confirm_seeds=args.confirm_seeds,
                       landing_weight=args.landing_weight, speed_weight=args.speed_weight,
-                      max_cadence=args.max_cadence, payloads=args.payloads, **kwargs)
+                      max_cadence=args.max_cadence, payloads=args.payloads, foot_dither_m=args.foot_dither_m,
+                      **kwargs)
     except TuningLogError as e:  # found before any trial
         print(f"research: error: {e}", file=sys.stderr)
         return 2
@@ -184,6 +185,9 @@ def add_tune_parser(sub) -> None:
                    help="cost per m/s of mean speed error at each command (default 0.5)")
     p.add_argument("--max-cadence", type=positive_float, default=140.0,
                    help="cadences above this many steps/min cost 1 per 100 steps/min (default 140)")
+    p.add_argument("--foot-dither-m", type=nonnegative_float, default=0.0,
+                   help="walk the speeds' trials with the swing foot's forward target moved by a fresh uniform "
+                        "draw within +-this (m) every tick, for the margin a residual policy needs (default 0)")
     p.add_argument("--search", type=search_list, default=None,
                    help="comma-separated parameters to vary (default: the whole search space)")
     p.add_argument("--confirm-seeds", type=nonnegative_int, default=0,

@@ -191,3 +191,15 @@ def test_bad_payload_lists_exit_2(text):
     with pytest.raises(SystemExit) as e:
         main(["tune-core", "--payloads", text])
     assert e.value.code == 2
+
+
+def test_tune_core_passes_its_foot_dither_to_the_walking_trials(monkeypatch):
+    from research.analysis import tune as tune_mod
+
+    seen = []
+    real = tune_mod.run_walk
+    monkeypatch.setattr(tune_mod, "run_walk", lambda trial, **kw: seen.append(trial.foot_dither_m) or real(trial, **kw))
+    base = tune_mod.load_params("core-clipped")
+    tune_mod._candidate_costs([base], seconds=1.0, seeds=1, seed0=0, speeds=(1.0,), pushes=(), placement_weight=0,
+                              fall_weight=0, torso_weight=0, foot_dither_m=0.02)
+    assert seen == [0.02]

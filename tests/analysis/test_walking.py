@@ -116,3 +116,24 @@ def test_the_leg_touch_fraction_is_reported_and_zero_for_the_core_at_1_8_m():
     res = run_walk(Trial("core-clipped", 1.8, 1.0, seconds=6.0, seeds=2, settle_s=2.0, path="straight", seed0=100),
                    progress=False)
     assert res["falls"] == 0 and res["leg_touch_fraction"] == 0.0
+
+
+def test_a_foot_dither_moves_the_cores_forward_target_from_tick_to_tick():
+    from research.analysis.walking import ForwardDither, start_trials
+    from research.control.core import CoreController
+
+    env, ctrl, obs = start_trials("core-clipped", [1.8, 1.8], [1.0, 1.0], 0, path="straight")
+    assert isinstance(ctrl, CoreController)
+    dithered = ForwardDither(ctrl, 0.03, seed=1)
+    state = ctrl.initial_state(obs)
+    _, _, plain = ctrl(obs, state)
+    targets = [dithered(obs, state)[2]["foot_target"] - plain["foot_target"] for _ in range(2)]
+    env.close()
+    for d in targets:  # heading world +x at reset: the offset is along x, within the amplitude
+        assert (d[:, 0].abs() <= 0.03 + 1e-6).all() and (d[:, 0].abs() > 0).all()
+        assert torch.allclose(d[:, 1:], torch.zeros(2, 2), atol=1e-6)
+    assert not torch.equal(targets[0], targets[1])  # a fresh draw every tick
+    with pytest.raises(ValueError, match="core controller"):
+        ForwardDither(object(), 0.03)
+    walked = run_walk(Trial("core-clipped", 1.8, 1.0, 3.0, 1, path="straight", foot_dither_m=0.03), progress=False)
+    assert walked["falls"] == 0
