@@ -153,7 +153,7 @@ def test_a_payload_trial_is_scored_by_its_falls_and_enters_the_cost(monkeypatch,
 
     def fake_evaluate(candidates, seconds, seeds, speed=1.0, seed0=0, push=None, placement_weight=0.0,
                       fall_weight=0.0, torso_weight=0.0, landing_weight=0.0, speed_weight=0.5, max_cadence=140.0,
-                      payload_kg=0.0):  # evaluate's own signature: a keyword it does not take fails here
+                      payload_kg=0.0, foot_dither_m=0.0):  # evaluate's own signature: a keyword it does not take fails here
         asked.append(payload_kg)
         return [(0.25 * payload_kg / 10 if payload_kg else -1.0, {"fell_at_s": [None] * seeds})
                 for _ in candidates]
