@@ -53,7 +53,9 @@ class ConstantResidual:
         _, state = self.layer.observe(obs, state)
         action = self.action
         if self.dither is not None:  # the forward component moved from tick to tick
-            noise = 2.0 * torch.rand(action.shape[0], generator=self.rng) - 1.0
+            from research.analysis.walking import uniform_draws
+
+            noise = uniform_draws(self.rng, action.shape[0])
             action = torch.cat([action[:, :1] + (self.dither * noise)[:, None], action[:, 1:]], -1)
         return self.layer.act(obs, state, action)
 

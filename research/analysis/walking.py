@@ -142,6 +142,12 @@ class Trial:
         return list(v) if isinstance(v, (list, tuple)) else [v] * (self.groups() or 1)
 
 
+def uniform_draws(rng: torch.Generator, n: int) -> torch.Tensor:
+    """(n,) fresh uniform draws in [-1, 1) from ``rng``: the dither of ``ForwardDither`` and of
+    ``paper_figures/diagnostics/core_margin.py``."""
+    return 2.0 * torch.rand(n, generator=rng) - 1.0
+
+
 class ForwardDither:
     """A core controller whose swing-foot forward target moves by a fresh uniform draw in
     [-amplitude_m, amplitude_m] on every tick and env (``Trial.foot_dither_m``; a generator seeded
@@ -167,7 +173,7 @@ class ForwardDither:
 
         b = self.core.batch
         foot = torch.zeros(b, 3)
-        foot[:, 0] = self.amplitude_m * (2.0 * torch.rand(b, generator=self.rng) - 1.0)
+        foot[:, 0] = self.amplitude_m * uniform_draws(self.rng, b)
         return self.core(obs, state, Residual(foot=foot, stance_qd=torch.zeros(b, 3)))
 
 

@@ -541,9 +541,9 @@ class CoreController:
         self._placement_cap = bool((p.max_forward_placement_m > 0).any())
         """Whether any env bounds Eq. 17's forward target (the parameters are fixed)."""
         self._rear_placement = bool((p.max_rear_placement_m > 0).any())
+        """Whether any env continues Eq. 16 behind the COM (the parameters are fixed)."""
         self._step_feedback = bool((torch.as_tensor(p.step_feedback_s) > 0).any())
         """Whether any env corrects its forward target from step to step (the parameters are fixed)."""
-        """Whether any env continues Eq. 16 behind the COM (the parameters are fixed)."""
         self.compiled = compile
         self._tick_fn = torch.compile(self._tick, dynamic=False) if compile else self._tick
 
